@@ -1,0 +1,42 @@
+"""Joint angle <-> servo angle of one DoFbot joint, from the per-arm calibration in the cell file.
+
+servo_deg = zero_deg + sign * gain * degrees(joint_rad). The sign absorbs a servo mounted the
+other way round, zero_deg the servo angle at the URDF's joint zero, and gain the gripper's
+linkage ratio (1 for the arm joints).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# What each servo can physically reach (robot-facts.md): servos 1-4 and the gripper 0..180
+# degrees, the wrist-roll servo 0..270.
+SERVO_RANGE_DEG: dict[str, tuple[float, float]] = {
+    "arm_joint1": (0.0, 180.0),
+    "arm_joint2": (0.0, 180.0),
+    "arm_joint3": (0.0, 180.0),
+    "arm_joint4": (0.0, 180.0),
+    "arm_joint5": (0.0, 270.0),
+    "grip_joint": (0.0, 180.0),
+}
+
+
+@dataclass(frozen=True)
+class ServoCalibration:
+    sign: int
+    zero_deg: float
+    gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.sign not in (-1, 1):
+            raise ValueError(f"sign must be +1 or -1, got {self.sign}")
+        if not self.gain > 0:
+            raise ValueError(f"gain must be positive, got {self.gain}")
+
+    def joint_to_servo_deg(self, joint_rad):
+        return self.zero_deg + self.sign * self.gain * np.degrees(joint_rad)
+
+    def servo_deg_to_joint(self, servo_deg):
+        return np.radians((np.asarray(servo_deg, dtype=np.float64) - self.zero_deg) / (self.sign * self.gain))

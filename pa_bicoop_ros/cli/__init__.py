@@ -1,0 +1,1 @@
+"""The `pa-bicoop` command line: one module per subcommand group."""

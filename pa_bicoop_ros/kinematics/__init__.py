@@ -1,0 +1,1 @@
+"""Kinematics of the cell: the two-arm URDF and its Pinocchio model."""

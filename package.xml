@@ -1,0 +1,32 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>pa_bicoop_ros</name>
+  <version>0.1.0</version>
+  <description>
+    PA-BiCoop, a single-model bimanual manipulation policy with dynamic primary/auxiliary roles,
+    deployed on two Yahboom DoFbot arms: inference, Pinocchio IK and Ruckig trajectories, servo-bus
+    driver, rosbag2 recording, training and a MuJoCo twin of the cell.
+  </description>
+  <maintainer email="maintainers@pa-bicoop-ros.invalid">pa_bicoop_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- Not in rosdep for Jazzy: installed with pip (see README): torch, pin, ruckig, rosbags,
+       opencv-python-headless. -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
