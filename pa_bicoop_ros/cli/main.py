@@ -12,10 +12,10 @@ import sys
 from typing import Sequence
 
 from pa_bicoop_ros import __version__
-from pa_bicoop_ros.cli import cell, demo
+from pa_bicoop_ros.cli import bench, cell, demo
 from pa_bicoop_ros.configuration import ConfigError
 
-COMMAND_GROUPS = (cell, demo)
+COMMAND_GROUPS = (cell, demo, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -15,8 +15,9 @@ from numpy.typing import ArrayLike
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-ARM_JOINT_COUNT = 5
-JOINTS_PER_ARM = ARM_JOINT_COUNT + 1  # the arm joints, then the gripper
+from pa_bicoop_ros.cell.config import ARM_JOINTS
+
+JOINTS_PER_ARM = len(ARM_JOINTS)  # the arm joints, then the gripper
 
 _NANOSECONDS_PER_SECOND = 1_000_000_000
 
@@ -43,8 +44,7 @@ class ArmJointNames(tuple[str, ...]):
     @classmethod
     def with_prefix(cls, prefix: str) -> ArmJointNames:
         """``prefix`` + arm_joint1..5 and ``prefix`` + grip_joint, the DoFbot URDF's naming."""
-        arm_joints = (f"{prefix}arm_joint{number}" for number in range(1, ARM_JOINT_COUNT + 1))
-        return cls((*arm_joints, f"{prefix}grip_joint"))
+        return cls(prefix + joint for joint in ARM_JOINTS)
 
 
 # eq=False: the generated __eq__ would compare numpy arrays, which have no single truth value.

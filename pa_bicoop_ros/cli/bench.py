@@ -1,0 +1,35 @@
+"""`pa-bicoop bench TARGET [--json]`: benchmarks that print measured figures.
+
+Each target lives beside the code it measures, as a `run(args) -> dict` function named in
+BENCHMARKS; it is imported only when asked for, so one benchmark's heavy imports (torch, MuJoCo)
+never slow another. Figures are medians / percentiles measured in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+# target -> "module:function" returning a flat dict of figures.
+BENCHMARKS: dict[str, str] = {}
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("bench", help="run a benchmark and print its figures")
+    parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--config", help="configuration name, for targets that take one")
+    parser.set_defaults(handler=run_bench)
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    module_name, function_name = BENCHMARKS[args.target].split(":")
+    figures = getattr(importlib.import_module(module_name), function_name)(args)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        width = max(len(key) for key in figures)
+        for key, value in figures.items():
+            print(f"{key:<{width}}  {value:.4g}" if isinstance(value, float) else f"{key:<{width}}  {value}")
+    return 0
