@@ -14,10 +14,12 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import yaml
 
+from pa_bicoop_ros.errors import InputError
+
 _MISSING = object()
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration value is missing, malformed or out of range."""
 
     def __init__(self, source: str, key: str, message: str) -> None:

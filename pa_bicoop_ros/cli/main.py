@@ -12,10 +12,10 @@ import sys
 from typing import Sequence
 
 from pa_bicoop_ros import __version__
-from pa_bicoop_ros.cli import bench, cell, demo
-from pa_bicoop_ros.configuration import ConfigError
+from pa_bicoop_ros.cli import bench, cell, demo, record, replay
+from pa_bicoop_ros.errors import InputError
 
-COMMAND_GROUPS = (cell, demo, bench)
+COMMAND_GROUPS = (cell, demo, record, replay, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,7 +38,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return args.handler(args)
-    except ConfigError as error:
+    except InputError as error:
         print(f"pa-bicoop: error: {error}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,46 @@
+"""`pa-bicoop record`: record topics to one rosbag2 per episode until Ctrl-C / SIGTERM / ~/stop."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "record",
+        help="record topics to rosbag2 (MCAP), one bag per episode",
+        description="Record raw messages of the given topics. Episodes are started and ended through "
+        "the ~/start, ~/stop (SetBool: success) and ~/discard services, or with --autostart "
+        "for one episode that ends at Ctrl-C or SIGTERM with a complete, readable bag.",
+    )
+    parser.add_argument("--out", required=True, help="folder of the episodes (numbering resumes)")
+    parser.add_argument(
+        "--topic", action="append", required=True, dest="topics", metavar="NAME[:pkg/msg/Type]",
+        help="a topic to record (repeat); without a type it is taken from the publishers",
+    )
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    parser.add_argument("--task", default="")
+    parser.add_argument("--instruction", default="")
+    parser.add_argument("--seed", type=int, default=-1)
+    parser.add_argument("--autostart", action="store_true", help="start the first episode at once")
+    parser.add_argument("--status-period", type=float, default=2.0, metavar="S")
+    parser.set_defaults(handler=run_record)
+
+
+def run_record(args: argparse.Namespace) -> int:
+    # rclpy is imported only when a ROS command runs: the other subcommands start faster without it.
+    from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings
+    from pa_bicoop_ros.nodes.ros_io import run_node
+
+    settings = RecorderSettings(
+        output_dir=args.out,
+        topics=args.topics,
+        storage=args.storage,
+        task=args.task,
+        instruction=args.instruction,
+        seed=args.seed,
+        autostart=args.autostart,
+        status_period_s=args.status_period,
+    )
+    run_node(lambda: RecorderNode(settings), on_exit=RecorderNode.close)
+    return 0

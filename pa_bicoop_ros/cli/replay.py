@@ -1,0 +1,67 @@
+"""`pa-bicoop replay BAG`: publish a bag's raw messages with their original timing."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from pa_bicoop_ros.data.player import BagPlayer, PlaybackOptions, PlaybackProgress
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("replay", help="publish a rosbag2 with its original timing")
+    parser.add_argument("bag", help="the bag folder")
+    parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
+    parser.add_argument("--loop", action="store_true")
+    parser.add_argument("--topic", action="append", default=[], dest="topics", help="play only these (repeat)")
+    parser.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="rename a topic (repeat)")
+    parser.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
+    parser.add_argument("--clock", action="store_true", help="also publish /clock from the bag's timestamps")
+    parser.add_argument("--wait-for-subscribers", type=float, default=2.0, metavar="S",
+                        help="wait up to S seconds for a subscriber on every topic before playing")
+    parser.set_defaults(handler=run_replay)
+
+
+def parse_remaps(entries: list[str]) -> dict[str, str]:
+    remap = {}
+    for entry in entries:
+        source, separator, target = entry.partition(":=")
+        if not separator or not source or not target:
+            raise SystemExit(f"pa-bicoop replay: --remap expects FROM:=TO, got {entry!r}")
+        remap[source] = target
+    return remap
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    options = PlaybackOptions(
+        rate=args.rate,
+        loop=args.loop,
+        topics=tuple(args.topics),
+        remap=parse_remaps(args.remap),
+        start_offset_s=args.start_offset,
+    )
+    player = BagPlayer(args.bag, options)
+    # rclpy is imported only when a ROS command runs: the other subcommands start faster without it.
+    import rclpy
+
+    from pa_bicoop_ros.nodes.player_node import PlayerNode
+
+    rclpy.init()
+    node = PlayerNode(player, publish_clock=args.clock)
+    try:
+        node.wait_for_subscribers(args.wait_for_subscribers)
+        played = player.play(node.publish, on_progress=_print_progress, should_stop=lambda: not rclpy.ok())
+        print(f"\nreplayed {played} messages from {args.bag}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def _print_progress(progress: PlaybackProgress) -> None:
+    if progress.played % 50 == 0 or progress.played == progress.total:
+        print(f"\r{progress.played}/{progress.total} messages, bag time {progress.bag_time_s:.2f} s",
+              end="", file=sys.stderr, flush=True)

@@ -1,0 +1,76 @@
+"""The on-disk layout of recorded demonstrations: one rosbag2 per episode, its metadata beside it.
+
+    DIR/episode_0000/          the rosbag2 bag (metadata.yaml + the .mcap or .db3 file)
+    DIR/episode_0000.yaml      the episode's metadata (task, instruction, seed, success, notes, counts)
+
+Episode numbers resume after the highest one present and an existing episode is never overwritten.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import yaml
+
+from pa_bicoop_ros.configuration import ConfigNode
+
+_EPISODE_NAME = re.compile(r"^episode_(\d{4,})$")
+
+
+@dataclass
+class EpisodeMetadata:
+    task: str = ""
+    instruction: str = ""
+    seed: int | None = None
+    success: bool | None = None  # None: not judged (e.g. a demonstration recorded by hand)
+    notes: str = ""
+    start_time_ns: int = 0
+    end_time_ns: int = 0
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+    def write(self, path: Path) -> None:
+        path.write_text(yaml.safe_dump(asdict(self), sort_keys=False))
+
+    @classmethod
+    def read(cls, path: Path) -> "EpisodeMetadata":
+        node = ConfigNode.from_file(path)
+        seed = node.raw("seed", None)
+        success = node.raw("success", None)
+        counts = node.raw("message_counts", {})
+        metadata = cls(
+            task=str(node.raw("task", "")),
+            instruction=str(node.raw("instruction", "")),
+            seed=None if seed is None else node.integer("seed"),
+            success=None if success is None else bool(success),
+            notes=str(node.raw("notes", "")),
+            start_time_ns=node.integer("start_time_ns", 0),
+            end_time_ns=node.integer("end_time_ns", 0),
+            message_counts={str(k): int(v) for k, v in dict(counts).items()},
+        )
+        node.finish()
+        return metadata
+
+
+def episode_number(name: str) -> int | None:
+    """The number in `episode_NNNN` (a bag folder) or `episode_NNNN.yaml` (its metadata)."""
+    match = _EPISODE_NAME.match(name.removesuffix(".yaml"))
+    return int(match.group(1)) if match else None
+
+
+def next_episode_path(directory: Path) -> Path:
+    """The bag path of the next episode in `directory`: one past the highest number present."""
+    entries = directory.iterdir() if directory.is_dir() else ()
+    numbers = [number for entry in entries if (number := episode_number(entry.name)) is not None]
+    return directory / f"episode_{max(numbers, default=-1) + 1:04d}"
+
+
+def metadata_path(bag_path: Path) -> Path:
+    return bag_path.with_name(bag_path.name + ".yaml")
+
+
+def list_episodes(directory: Path) -> list[Path]:
+    """The bag directories of all episodes in `directory`, in episode order."""
+    bags = [entry for entry in directory.iterdir() if entry.is_dir() and episode_number(entry.name) is not None]
+    return sorted(bags, key=lambda bag: episode_number(bag.name))

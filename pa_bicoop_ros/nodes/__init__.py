@@ -1,0 +1,1 @@
+"""The rclpy node shells: parameters, topics, QoS and timers around the plain-Python cores."""

@@ -1,0 +1,43 @@
+"""The rclpy side of bag replay: publishers for a bag's topics, fed raw bytes by data.player.BagPlayer."""
+
+from __future__ import annotations
+
+import time
+
+from builtin_interfaces.msg import Time
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from pa_bicoop_ros.data.player import BagPlayer
+from pa_bicoop_ros.messages.types import message_class
+from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS
+
+_NS = 1_000_000_000
+
+
+class PlayerNode(Node):
+    """Reliable publishers (they match reliable and best-effort subscribers alike), and /clock."""
+
+    def __init__(self, player: BagPlayer, publish_clock: bool = False) -> None:
+        super().__init__("bag_player")
+        self.player = player
+        self._topic_publishers = {
+            topic: self.create_publisher(message_class(type_name), topic, COMMAND_QOS)
+            for topic, type_name in player.topics.items()
+        }
+        self._clock = self.create_publisher(Clock, "/clock", COMMAND_QOS) if publish_clock else None
+
+    def wait_for_subscribers(self, timeout_s: float) -> bool:
+        """Wait until every topic has a subscriber (discovery takes a moment), at most timeout_s."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if all(publisher.get_subscription_count() > 0 for publisher in self._topic_publishers.values()):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def publish(self, topic: str, data: bytes, timestamp_ns: int) -> None:
+        if self._clock is not None:
+            seconds, nanoseconds = divmod(timestamp_ns, _NS)
+            self._clock.publish(Clock(clock=Time(sec=seconds, nanosec=nanoseconds)))
+        self._topic_publishers[topic].publish(data)

@@ -1,0 +1,164 @@
+"""recorder_node: records chosen topics, raw, into one rosbag2 per episode (pa_bicoop_ros.data.recorder).
+
+Parameters: output_dir, topics (entries `name` or `name:pkg/msg/Type`; a bare name takes its type
+from the publishers in the graph), storage (mcap | sqlite3), task, instruction, seed, autostart,
+status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
+~/discard (Trigger). A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
+is recorded reliably and a best-effort one is still received.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool, Trigger
+
+from pa_bicoop_ros.data.episodes import EpisodeMetadata
+from pa_bicoop_ros.data.recorder import EpisodeRecorder, RecorderError, RecorderStatus
+from pa_bicoop_ros.messages.types import message_class
+from pa_bicoop_ros.nodes.ros_io import run_node
+
+_TYPE_DISCOVERY_TIMEOUT_S = 10.0
+_SUBSCRIBE_POLL_S = 0.1
+
+
+@dataclass
+class RecorderSettings:
+    output_dir: str = "recordings"
+    topics: list[str] = field(default_factory=list)
+    storage: str = "mcap"
+    task: str = ""
+    instruction: str = ""
+    seed: int = -1  # -1: none
+    autostart: bool = False
+    status_period_s: float = 2.0
+
+
+class RecorderNode(Node):
+    def __init__(self, defaults: RecorderSettings = RecorderSettings()) -> None:
+        super().__init__("recorder")
+        settings = RecorderSettings(
+            **{name: self.declare_parameter(name, value).value for name, value in vars(defaults).items()}
+        )
+        self.settings = settings
+        topic_types = self._resolve_topic_types(settings.topics)
+        self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage)
+        self._unsubscribed = dict(topic_types)
+        self._subscribe_to_published_topics()
+        self.create_timer(_SUBSCRIBE_POLL_S, self._subscribe_to_published_topics)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(SetBool, "~/stop", self._on_stop)
+        self.create_service(Trigger, "~/discard", self._on_discard)
+        self._last_status = (time.monotonic(), self.recorder.status())
+        self.create_timer(settings.status_period_s, self._log_status)
+        if settings.autostart:
+            self._start()
+
+    def _resolve_topic_types(self, entries: Sequence[str]) -> dict[str, str]:
+        if not entries:
+            raise ValueError("parameter topics is empty: name the topics to record")
+        types = {}
+        for entry in entries:
+            topic, _, type_name = entry.partition(":")
+            types[topic] = type_name or self._discover_type(topic)
+        return types
+
+    def _discover_type(self, topic: str) -> str:
+        deadline = time.monotonic() + _TYPE_DISCOVERY_TIMEOUT_S
+        while time.monotonic() < deadline:
+            kinds = {info.topic_type for info in self.get_publishers_info_by_topic(topic)}
+            if len(kinds) == 1:
+                return kinds.pop()
+            if len(kinds) > 1:
+                raise ValueError(f"topic {topic} has publishers of several types: {sorted(kinds)}")
+            time.sleep(0.1)
+        raise ValueError(f"no publisher on {topic} within {_TYPE_DISCOVERY_TIMEOUT_S:g} s: give its type as {topic}:pkg/msg/Type")
+
+    def _subscribe_to_published_topics(self) -> None:
+        """Subscribe to each topic once it has a publisher, matching that publisher's reliability."""
+        for topic, type_name in list(self._unsubscribed.items()):
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            self.create_subscription(
+                message_class(type_name),
+                topic,
+                lambda data, topic=topic: self.recorder.on_message(topic, data, self.get_clock().now().nanoseconds),
+                _matching_qos(publishers),
+                raw=True,
+            )
+            del self._unsubscribed[topic]
+
+
+    def _start(self) -> str:
+        seed = self.settings.seed
+        metadata = EpisodeMetadata(
+            task=self.settings.task,
+            instruction=self.settings.instruction,
+            seed=None if seed < 0 else seed,
+        )
+        episode = self.recorder.start(metadata)
+        self.get_logger().info(f"recording {episode}")
+        return str(episode)
+
+    def _on_start(self, _request, response):
+        return _answer(response, self._start)
+
+    def _on_stop(self, request, response):
+        return _answer(response, lambda: str(self.recorder.stop(success=request.data)))
+
+    def _on_discard(self, _request, response):
+        return _answer(response, lambda: f"discarded {self.recorder.discard()}")
+
+    def _log_status(self) -> None:
+        now, status = time.monotonic(), self.recorder.status()
+        previous_time, previous = self._last_status
+        self._last_status = (now, status)
+        self.get_logger().info(format_status(status, previous, now - previous_time))
+
+    def close(self) -> None:
+        episode = self.recorder.close()
+        if episode is not None:
+            # After SIGINT the context is already shut down: the logger could not reach /rosout.
+            print(f"recorder: closed {episode}", file=sys.stderr)
+
+
+def _matching_qos(publishers) -> QoSProfile:
+    """Reliable when every publisher is (nothing lost), else best effort (matches any publisher)."""
+    reliable = all(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE for info in publishers)
+    return QoSProfile(
+        depth=100,
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def format_status(status: RecorderStatus, previous: RecorderStatus, elapsed_s: float) -> str:
+    """One line: what is being recorded, each topic's rate since the last line, drops."""
+    head = f"recording {status.episode.name}" if status.recording else "idle"
+    parts = []
+    for topic, counts in status.topics.items():
+        before = previous.topics.get(topic)
+        rate = (counts.received - (before.received if before else 0)) / elapsed_s if elapsed_s > 0 else 0.0
+        parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop")
+    return f"{head} | " + " | ".join(parts) + f" | queue {status.queued_bytes / 1e6:.1f} MB"
+
+
+def _answer(response, action):
+    try:
+        response.message = action()
+        response.success = True
+    except RecorderError as error:
+        response.message = str(error)
+        response.success = False
+    return response
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    run_node(RecorderNode, args, on_exit=RecorderNode.close)
