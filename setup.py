@@ -14,7 +14,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (SHARE, ["package.xml"]),
-        (f"{SHARE}/config", glob("config/*.yaml")),
+        (f"{SHARE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"{SHARE}/config/model", glob("config/model/*.yaml")),
         (f"{SHARE}/urdf", glob("urdf/*.urdf")),
         (f"{SHARE}/launch", glob("launch/*.launch.py")),
         (f"{SHARE}/models", glob("models/*")),

@@ -37,3 +37,8 @@ def share_directory() -> Path:
 
 def default_cell_file() -> Path:
     return share_directory() / "config" / "cell.yaml"
+
+
+def fastdds_profile_file() -> Path:
+    """The FastDDS profile (shared memory + loopback UDP) for image-heavy processes on one host."""
+    return share_directory() / "config" / "fastdds.xml"

@@ -12,7 +12,11 @@ import importlib
 import json
 
 # target -> "module:function" returning a flat dict of figures.
-BENCHMARKS: dict[str, str] = {}
+BENCHMARKS: dict[str, str] = {
+    "control": "pa_bicoop_ros.control.benchmark:run",
+    "record": "pa_bicoop_ros.data.benchmark:record_benchmark",
+    "render": "pa_bicoop_ros.perception.benchmark:render_benchmark",
+}
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--config", help="configuration name, for targets that take one")
+    parser.add_argument("--duration", type=float, metavar="S", help="measurement time, for targets that take one")
     parser.set_defaults(handler=run_bench)
 
 

@@ -1,4 +1,4 @@
-"""Pinocchio model of the whole cell (both arms in the cell frame C_bc): forward kinematics.
+"""Pinocchio model of the whole cell (both arms in the cell frame C_bc): forward kinematics, Jacobians.
 
 The configuration vector of the model is the cell's twelve joints in `CellConfig.joint_names`
 order (left arm, then right; each arm_joint1..5 then grip_joint). All joints are revolute, so the
@@ -53,6 +53,35 @@ class CellKinematics:
 
     def home_tool_poses(self) -> dict[str, np.ndarray]:
         return self.tool_poses(self.cell.home, self.cell.home)
+
+    def arm_joint_ids(self, side: str) -> tuple[int, ...]:
+        """Pinocchio joint ids of one arm's joints, in ARM_JOINTS order."""
+        return tuple(self.model.getJointId(name) for name in self.cell.arms[side].joint_names)
+
+    def tool_pose(self, side: str, q_arm: np.ndarray) -> np.ndarray:
+        """4x4 pose of one arm's tool frame in the cell frame (the other arm does not affect it)."""
+        q = self._one_arm_configuration(side, q_arm)
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.tool_frame_ids[side]).homogeneous.copy()
+
+    def tool_jacobian(self, side: str, q_arm: np.ndarray) -> np.ndarray:
+        """(6, 6) Jacobian of one arm's tool frame w.r.t. its ARM_JOINTS, rows (linear, angular).
+
+        Expressed in the cell frame at the tool origin (Pinocchio's LOCAL_WORLD_ALIGNED): the first
+        three rows are d(tool position in the cell)/dq, the last three the angular velocity in the cell.
+        """
+        q = self._one_arm_configuration(side, q_arm)
+        jacobian = pin.computeFrameJacobian(
+            self.model, self.data, q, self.tool_frame_ids[side], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        columns = [self.model.joints[joint_id].idx_v for joint_id in self.arm_joint_ids(side)]
+        return jacobian[:, columns]
+
+    def _one_arm_configuration(self, side: str, q_arm: np.ndarray) -> np.ndarray:
+        if side not in self.tool_frame_ids:
+            raise ValueError(f"unknown arm {side!r}, expected one of {', '.join(ARM_SIDES)}")
+        home = self.cell.home
+        return self.configuration(q_arm, home) if side == "left" else self.configuration(home, q_arm)
 
 
 def _arm_vector(q: np.ndarray, side: str) -> np.ndarray:
