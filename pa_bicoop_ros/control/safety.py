@@ -1,0 +1,497 @@
+"""The safety layer: the last check every joint command of both arms passes before a servo sees it.
+
+Once per control cycle the driver hands `SafetyLayer.check` the newest command (twelve positions
+in `CellConfig.joint_names` order, optional velocities) and the time; the verdict says what to
+send now:
+
+- ACCEPTED: the command, possibly clamped into the joint limits (`clamped` names the joints).
+- REFUSED: the command broke a rule (`reason`, and a message naming the joint or link and values).
+- HOLD: the watchdog fired: joint states stale or missing, or no fresh command.
+- STOPPED: the e-stop is engaged (`engage_estop` ... `release_estop`).
+
+Every verdict but ACCEPTED carries a hold target for both arms: the last finite measured position
+(clamped into the limits), latched when holding begins, so the arms stop where they are and do not
+creep after a drifting measurement; it is None only while no joint state has ever arrived (send
+nothing then). After any hold the next command is measured from that hold target, so a motion
+can resume only from where the arms were stopped (the trajectory planner re-plans from there).
+
+Rules, in order: shape, finite values, joint limits (clamped within `limit_tolerance_rad`, refused
+beyond), maximum step per cycle, velocity, acceleration and jerk by finite differences of the
+commanded positions at the control period (limits from the cell plus `dynamics_margin`), both tools
+and all links above the table, both tools inside the workspace, and a minimum distance between the
+two arms' link capsules. Acceleration and jerk are judged over commanded samples only: a
+difference with a measured position would turn one count of servo noise into a jerk of hundreds of
+rad/s^3; until there are enough commanded samples, the step and velocity limits bound the motion.
+
+`check_configuration` applies the rules that hold for one configuration on its own (values, limits,
+table, workspace, arm distance) without touching any state: a planner checks every sample of a
+motion with it before the motion starts. Capsules are checked at the sampled configurations, not
+swept between them; at the step limit a link moves at most a few millimetres per cycle.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, fields
+from enum import Enum
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, CellConfig
+from pa_bicoop_ros.control.trajectory import CellJointLimits
+from pa_bicoop_ros.geometry.rotations import euler_to_matrix
+from pa_bicoop_ros.geometry.se3 import apply, compose, make_transform
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.kinematics.cell_urdf import read_arm_urdf
+
+CELL_JOINTS = 2 * len(ARM_JOINTS)
+# The table top is the cell frame's z = 0 plane (config/cell.yaml).
+TABLE_HEIGHT_M = 0.0
+# The safety parameters that may be 0 (a margin or tolerance); all others must be positive.
+_MAY_BE_ZERO = ("limit_tolerance_rad", "dynamics_margin", "min_arm_distance_m", "tool_floor_margin_m")
+
+
+@dataclass(frozen=True)
+class SafetyParameters:
+    control_period_s: float = 0.02  # one check per cycle; finite differences use this period
+    # Per ARM_JOINTS entry, the same for both arms.
+    max_step_rad: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05, 0.05, 0.1)
+    limit_tolerance_rad: float = 0.02  # beyond a joint limit by less: clamped; by more: refused
+    # Velocity, acceleration and jerk may exceed the cell's limits by this fraction.
+    dynamics_margin: float = 0.1
+    min_arm_distance_m: float = 0.02  # between any capsule of one arm and any of the other
+    tool_floor_margin_m: float = 0.005  # the tools (gripping points) stay this high above the table
+    # The fingers have no collision geometry in the URDF: a capsule of this radius covers them.
+    gripper_radius_m: float = 0.025
+    joint_state_timeout_s: float = 0.25
+    command_timeout_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for field in fields(self):
+            value = getattr(self, field.name)
+            may_be_zero = field.name in _MAY_BE_ZERO
+            for v in value if isinstance(value, tuple) else (value,):
+                number = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+                if not number or v < 0 or (v == 0 and not may_be_zero):
+                    kind = "non-negative" if may_be_zero else "positive"
+                    raise ValueError(
+                        f"safety parameter {field.name} must be finite and {kind}, got {value!r}"
+                    )
+        if len(self.max_step_rad) != len(ARM_JOINTS):
+            raise ValueError(
+                f"safety parameter max_step_rad needs {len(ARM_JOINTS)} values ({', '.join(ARM_JOINTS)}), "
+                f"got {len(self.max_step_rad)}"
+            )
+
+
+
+class VerdictKind(Enum):
+    ACCEPTED = "accepted"
+    REFUSED = "refused"
+    HOLD = "hold"
+    STOPPED = "stopped"
+
+
+class SafetyReason(Enum):
+    MALFORMED = "malformed"
+    NON_FINITE = "non_finite"
+    JOINT_LIMIT = "joint_limit"
+    STEP_LIMIT = "step_limit"
+    VELOCITY_LIMIT = "velocity_limit"
+    ACCELERATION_LIMIT = "acceleration_limit"
+    JERK_LIMIT = "jerk_limit"
+    TABLE = "table"
+    WORKSPACE = "workspace"
+    ARM_DISTANCE = "arm_distance"
+    NO_JOINT_STATE = "no_joint_state"
+    STALE_JOINT_STATE = "stale_joint_state"
+    NO_FRESH_COMMAND = "no_fresh_command"
+    ESTOP = "estop"
+
+
+@dataclass(frozen=True, eq=False)
+class JointCommand:
+    """Twelve joint positions (cell order, radians), when they were produced, optional velocities."""
+
+    positions: ArrayLike
+    stamp_s: float  # on the same monotonic clock as the `now_s` given to `check`
+    velocities: ArrayLike | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class SafetyVerdict:
+    kind: VerdictKind
+    target: np.ndarray | None  # the twelve positions to send now; None: send nothing
+    reason: SafetyReason | None  # None only when accepted
+    message: str
+    clamped: tuple[str, ...] = ()  # joints clamped into their limits (accepted only)
+
+    @property
+    def accepted(self) -> bool:
+        return self.kind is VerdictKind.ACCEPTED
+
+
+class SafetyRefusal(NamedTuple):
+    """Why a command or configuration breaks a rule: the rule, and the joint or link with its values."""
+
+    reason: SafetyReason
+    message: str
+
+
+# --- capsules around the links ---------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class LinkCapsule:
+    """A segment swept by a sphere, fixed to one joint frame of the cell model."""
+
+    name: str  # the link it covers, e.g. left_link3, or left_gripper
+    joint_id: int  # Pinocchio joint whose frame carries it (0: the fixed cell)
+    start: np.ndarray  # (3,) segment ends in that joint's frame
+    end: np.ndarray
+    radius: float
+    # Must its surface stay above the table? Not the base, which stands on it, nor the fingers, which
+    # grasp from it: the tool's own floor margin covers them.
+    above_table: bool
+
+
+def arm_capsules(kinematics: CellKinematics, side: str, gripper_radius_m: float) -> tuple[LinkCapsule, ...]:
+    """Capsules around one arm's links, from the URDF's collision geometry, plus one for the fingers."""
+    model = kinematics.model
+    arm_urdf = read_arm_urdf(kinematics.cell)
+    arm = kinematics.cell.arms[side]
+    capsules = []
+    for link in arm_urdf.robot.findall("link"):
+        name = arm.frame(link.get("name"))
+        frame = model.frames[model.getFrameId(name)]
+        for collision in link.findall("collision"):
+            shape_in_link, shape_ends, radius = _collision_capsule(collision, name)
+            ends = apply(compose(frame.placement.homogeneous, shape_in_link), shape_ends)
+            # The base stands on the table; every link that moves must stay off it.
+            moving = frame.parentJoint != 0
+            capsules.append(LinkCapsule(name, int(frame.parentJoint), ends[0], ends[1], radius, moving))
+    # From the wrist-roll joint to the gripping point: the fingers, open or closed.
+    tool = model.frames[kinematics.tool_frame_ids[side]]
+    capsules.append(
+        LinkCapsule(
+            name=arm.frame("gripper"),
+            joint_id=int(tool.parentJoint),
+            start=np.zeros(3),
+            end=tool.placement.translation.copy(),
+            radius=gripper_radius_m,
+            above_table=False,
+        )
+    )
+    return tuple(capsules)
+
+
+def _collision_capsule(collision: ET.Element, link: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """A capsule enclosing one collision shape: the shape's pose in the link, (2, 3) segment ends, radius."""
+    origin = collision.find("origin")
+    xyz = np.array((origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split(), dtype=np.float64)
+    rpy = np.array((origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split(), dtype=np.float64)
+    # URDF rpy are fixed-axis x-y-z rotations: the project's Euler convention.
+    shape_in_link = make_transform(euler_to_matrix(np.degrees(rpy)), xyz)
+    geometry = collision.find("geometry")
+    shape = geometry[0] if geometry is not None and len(geometry) else None
+    if shape is not None and shape.tag == "cylinder":
+        half_length, radius = float(shape.get("length")) / 2, float(shape.get("radius"))
+        axis = np.array([0.0, 0.0, half_length])
+    elif shape is not None and shape.tag == "box":
+        size = np.array(shape.get("size").split(), dtype=np.float64)
+        longest = int(np.argmax(size))
+        # Along the longest edge, wide enough to enclose the cross-section's corners.
+        axis = np.zeros(3)
+        axis[longest] = size[longest] / 2
+        radius = float(np.linalg.norm(np.delete(size, longest))) / 2
+    elif shape is not None and shape.tag == "sphere":
+        axis, radius = np.zeros(3), float(shape.get("radius"))
+    else:
+        tag = shape.tag if shape is not None else "nothing"
+        raise ValueError(f"{link}: collision geometry <{tag}> has no capsule; use a cylinder, box or sphere")
+    return shape_in_link, np.stack([-axis, axis]), radius
+
+
+def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Shortest distances between segments [p0, p1] and [q0, q1] (..., 3), broadcast over leading axes.
+
+    The closest points of the two lines, clamped to the segments, re-solving the first segment's
+    parameter when the second's is clamped; zero-length segments (spheres) are handled.
+    """
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    tiny = 1e-15
+    a_safe, e_safe = np.where(a > tiny, a, 1.0), np.where(e > tiny, e, 1.0)
+    denominator = a * e - b * b
+    parallel = denominator <= 1e-12 * a * e
+    s = np.where(parallel, 0.0, np.clip((b * f - c * e) / np.where(parallel, 1.0, denominator), 0.0, 1.0))
+    t = (b * s + f) / e_safe
+    # The second parameter clamped to an end: the first is re-solved against that end point.
+    s = np.where(t < 0, np.clip(-c / a_safe, 0.0, 1.0), s)
+    s = np.where(t > 1, np.clip((b - c) / a_safe, 0.0, 1.0), s)
+    t = np.clip(t, 0.0, 1.0)
+    # Degenerate segments: a point's parameter is 0, the other segment's is its projection.
+    point_second = e <= tiny
+    s = np.where(point_second, np.clip(-c / a_safe, 0.0, 1.0), s)
+    t = np.where(point_second, 0.0, t)
+    point_first = a <= tiny
+    t = np.where(point_first, np.clip(f / e_safe, 0.0, 1.0), t)
+    s = np.where(point_first, 0.0, s)
+    gap = (p0 + d1 * s[..., None]) - (q0 + d2 * t[..., None])
+    return np.linalg.norm(gap, axis=-1)
+
+
+class PlacedCapsules(NamedTuple):
+    ends: np.ndarray  # (n, 2, 3): both segment ends of every capsule in the cell frame
+    tools: np.ndarray  # (2, 3): each arm's tool (gripping point) in ARM_SIDES order
+
+
+class CellCapsules:
+    """Both arms' capsules, placed in the cell frame for a configuration with the cell's Pinocchio model."""
+
+    def __init__(self, kinematics: CellKinematics, gripper_radius_m: float) -> None:
+        self.kinematics = kinematics
+        self.model = kinematics.model
+        self._data = self.model.createData()  # its own, so other users of the model never interfere
+        per_arm = {side: arm_capsules(kinematics, side, gripper_radius_m) for side in ARM_SIDES}
+        self.capsules: tuple[LinkCapsule, ...] = sum(per_arm.values(), ())
+        self.names = tuple(c.name for c in self.capsules)
+        self.radii = np.array([c.radius for c in self.capsules])
+        self.above_table = np.array([c.above_table for c in self.capsules])
+        arm_index = np.repeat(np.arange(len(ARM_SIDES)), [len(per_arm[side]) for side in ARM_SIDES])
+        self.left = np.flatnonzero(arm_index == 0)
+        self.right = np.flatnonzero(arm_index == 1)
+        self._joint_ids = sorted({c.joint_id for c in self.capsules})
+        self._joint_of_capsule = np.array([self._joint_ids.index(c.joint_id) for c in self.capsules])
+        self._local_ends = np.array([[c.start, c.end] for c in self.capsules])
+        self._tool_frame_ids = [kinematics.tool_frame_ids[side] for side in ARM_SIDES]
+
+    def place(self, q_cell: np.ndarray) -> PlacedCapsules:
+        """Every capsule and both tools in the cell frame, for the twelve cell joints."""
+        q = self.kinematics.configuration(q_cell[: len(ARM_JOINTS)], q_cell[len(ARM_JOINTS) :])
+        pin.forwardKinematics(self.model, self._data, q)
+        placements = [self._data.oMi[joint_id] for joint_id in self._joint_ids]
+        rotations = np.array([m.rotation for m in placements])[self._joint_of_capsule]
+        translations = np.array([m.translation for m in placements])[self._joint_of_capsule]
+        ends = np.einsum("nij,nkj->nki", rotations, self._local_ends) + translations[:, None, :]
+        tools = np.array(
+            [pin.updateFramePlacement(self.model, self._data, f).translation for f in self._tool_frame_ids]
+        )
+        return PlacedCapsules(ends, tools)
+
+
+# --- the layer -------------------------------------------------------------------------------
+
+
+class SafetyLayer:
+    """Checks every joint command of both arms; holds and stops them when it must."""
+
+    def __init__(
+        self, cell: CellConfig, kinematics: CellKinematics, parameters: SafetyParameters | None = None
+    ) -> None:
+        self.cell = cell
+        self.parameters = parameters or SafetyParameters()
+        self.limits = CellJointLimits.from_cell(cell)
+        self.capsules = CellCapsules(kinematics, self.parameters.gripper_radius_m)
+        self._max_step = np.tile(np.asarray(self.parameters.max_step_rad, dtype=np.float64), 2)
+        self._measured: np.ndarray | None = None
+        self._measured_stamp = -math.inf
+        self._hold_target: np.ndarray | None = None
+        self._history: list[np.ndarray] = []  # accepted commands since the last hold, newest last
+        self._estop_reason: str | None = None
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def observe_joint_state(self, positions: ArrayLike, stamp_s: float) -> bool:
+        """Record the measured twelve positions; a non-finite state is ignored (so the watchdog ages)."""
+        positions = np.asarray(positions, dtype=np.float64)
+        if positions.shape != (CELL_JOINTS,):
+            raise ValueError(f"a joint state of the cell has {CELL_JOINTS} positions, got {positions.shape}")
+        if not np.all(np.isfinite(positions)):
+            return False
+        self._measured = positions.copy()
+        self._measured_stamp = float(stamp_s)
+        return True
+
+    def engage_estop(self, reason: str = "e-stop") -> None:
+        """Every following verdict is STOPPED, both arms holding, until `release_estop`."""
+        self._estop_reason = reason
+
+    def release_estop(self) -> None:
+        self._estop_reason = None
+
+    @property
+    def estopped(self) -> bool:
+        return self._estop_reason is not None
+
+    # --- the check -------------------------------------------------------------------------
+
+    def check(self, command: JointCommand | None, now_s: float) -> SafetyVerdict:
+        """The verdict on the newest command (None: none has arrived) at time `now_s`."""
+        p = self.parameters
+        if self._estop_reason is not None:
+            message = f"{self._estop_reason}: both arms stopped until released"
+            return self._hold(VerdictKind.STOPPED, SafetyReason.ESTOP, message)
+        if self._measured is None:
+            return self._hold(VerdictKind.HOLD, SafetyReason.NO_JOINT_STATE, "no joint state received yet")
+        state_age = now_s - self._measured_stamp
+        if state_age > p.joint_state_timeout_s:
+            message = f"the last joint state is {state_age:.3f} s old (timeout {p.joint_state_timeout_s:g} s)"
+            return self._hold(VerdictKind.HOLD, SafetyReason.STALE_JOINT_STATE, message)
+        if command is None:
+            return self._hold(VerdictKind.HOLD, SafetyReason.NO_FRESH_COMMAND, "no command received yet")
+        command_age = now_s - command.stamp_s
+        if command_age > p.command_timeout_s:
+            message = f"the newest command is {command_age:.3f} s old (timeout {p.command_timeout_s:g} s)"
+            return self._hold(VerdictKind.HOLD, SafetyReason.NO_FRESH_COMMAND, message)
+        outcome = self._judge(command)
+        if isinstance(outcome, SafetyRefusal):
+            return self._hold(VerdictKind.REFUSED, outcome.reason, outcome.message)
+        positions, clamped = outcome
+        self._history = (self._history + [positions])[-3:]
+        self._hold_target = None
+        message = "accepted"
+        if clamped:
+            message += "; clamped into the joint limits: " + ", ".join(clamped)
+        return SafetyVerdict(VerdictKind.ACCEPTED, positions.copy(), None, message, clamped)
+
+    def _hold(self, kind: VerdictKind, reason: SafetyReason, message: str) -> SafetyVerdict:
+        if self._hold_target is None and self._measured is not None:
+            self._hold_target = np.clip(self._measured, self.limits.lower, self.limits.upper)
+        self._history = []
+        if self._hold_target is None:
+            return SafetyVerdict(kind, None, reason, f"{message}; no position known, send nothing")
+        target = self._hold_target.copy()
+        return SafetyVerdict(kind, target, reason, f"{message}; holding at the last measured position")
+
+    def check_configuration(self, positions: ArrayLike) -> SafetyRefusal | None:
+        """The rules one configuration of both arms must pass on its own, whatever came before.
+
+        Shape, finite values, joint limits (within the tolerance is fine: a command would be
+        clamped), both tools and all links above the table, both tools in the workspace, the
+        minimum distance between the arms. For checking every sample of a planned motion before
+        it starts; None when all pass. Changes no state.
+        """
+        positions = np.array(positions, dtype=np.float64)
+        refusal = self._check_values("position", positions) or self._check_joint_limits(positions)
+        if refusal is not None:
+            return refusal
+        return self._check_geometry(np.clip(positions, self.limits.lower, self.limits.upper))
+
+    def _judge(self, command: JointCommand) -> SafetyRefusal | tuple[np.ndarray, tuple[str, ...]]:
+        positions = np.array(command.positions, dtype=np.float64)
+        velocities = None if command.velocities is None else np.array(command.velocities, dtype=np.float64)
+        refusal = self._check_values("position", positions)
+        if refusal is None and velocities is not None:
+            refusal = self._check_values("velocity", velocities)
+        if refusal is None:
+            refusal = self._check_joint_limits(positions)
+        if refusal is not None:
+            return refusal
+        clamped_mask = (positions < self.limits.lower) | (positions > self.limits.upper)
+        clamped = tuple(self.limits.names[i] for i in np.flatnonzero(clamped_mask))
+        positions = np.clip(positions, self.limits.lower, self.limits.upper)
+        refusal = self._check_motion(positions, velocities) or self._check_geometry(positions)
+        return refusal if refusal is not None else (positions, clamped)
+
+    def _check_values(self, label: str, values: np.ndarray) -> SafetyRefusal | None:
+        if values.shape != (CELL_JOINTS,):
+            message = f"a command has {CELL_JOINTS} {label} values, got shape {values.shape}"
+            return SafetyRefusal(SafetyReason.MALFORMED, message)
+        if not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            return SafetyRefusal(SafetyReason.NON_FINITE, f"{self.limits.names[bad]} {label} is {values[bad]}")
+        return None
+
+    def _check_joint_limits(self, positions: np.ndarray) -> SafetyRefusal | None:
+        tolerance = self.parameters.limit_tolerance_rad
+        below, above = self.limits.lower - positions, positions - self.limits.upper
+        excess = np.maximum(below, above)
+        i = int(np.argmax(excess))
+        if excess[i] <= tolerance:
+            return None
+        side, limit = ("lower", self.limits.lower[i]) if below[i] > 0 else ("upper", self.limits.upper[i])
+        return SafetyRefusal(
+            SafetyReason.JOINT_LIMIT,
+            f"{self.limits.names[i]} = {positions[i]:.4f} rad is beyond its {side} limit {limit:.4f} rad "
+            f"by {excess[i]:.4f} rad (tolerance {tolerance:g} rad)",
+        )
+
+    def _check_motion(self, positions: np.ndarray, velocities: np.ndarray | None) -> SafetyRefusal | None:
+        dt = self.parameters.control_period_s
+        scale = 1.0 + self.parameters.dynamics_margin
+        limits = self.limits
+        max_velocity = limits.velocity * scale
+        history = self._history
+        step = positions - (history[-1] if history else self._reference_without_history())
+        velocity = step / dt
+        # (reason, values, bound, what the joint would do, unit), checked in this order.
+        checks = [
+            (SafetyReason.STEP_LIMIT, step, self._max_step, "would step in one cycle by", "rad"),
+            (SafetyReason.VELOCITY_LIMIT, velocity, max_velocity, "would move at", "rad/s"),
+        ]
+        if velocities is not None:
+            checks.append((SafetyReason.VELOCITY_LIMIT, velocities, max_velocity, "is commanded at", "rad/s"))
+        if len(history) >= 2:
+            previous_velocity = (history[-1] - history[-2]) / dt
+            acceleration = (velocity - previous_velocity) / dt
+            bound = limits.acceleration * scale
+            checks.append(
+                (SafetyReason.ACCELERATION_LIMIT, acceleration, bound, "would accelerate at", "rad/s^2")
+            )
+            if len(history) >= 3:
+                jerk = (acceleration - (previous_velocity - (history[-2] - history[-3]) / dt) / dt) / dt
+                checks.append((SafetyReason.JERK_LIMIT, jerk, limits.jerk * scale, "would jerk at", "rad/s^3"))
+        for reason, values, bound, verb, unit in checks:
+            ratio = np.abs(values) / bound
+            i = int(np.argmax(ratio))
+            if ratio[i] > 1.0:
+                message = f"{limits.names[i]} {verb} {values[i]:+.4f} {unit} (limit {bound[i]:.4f} {unit})"
+                return SafetyRefusal(reason, message)
+        return None
+
+    def _reference_without_history(self) -> np.ndarray:
+        """Where the arms are told to be when no accepted command precedes: the hold target, or measured."""
+        return self._hold_target if self._hold_target is not None else self._measured
+
+    def _check_geometry(self, positions: np.ndarray) -> SafetyRefusal | None:
+        p = self.parameters
+        capsules = self.capsules
+        placed = capsules.place(positions)
+        for side, tool in zip(ARM_SIDES, placed.tools):
+            if tool[2] < TABLE_HEIGHT_M + p.tool_floor_margin_m:
+                message = f"{side} tool at z = {tool[2]:.4f} m is below the table margin {p.tool_floor_margin_m:g} m"
+                return SafetyRefusal(SafetyReason.TABLE, message)
+        lowest = np.where(capsules.above_table, placed.ends[:, :, 2].min(axis=1) - capsules.radii, np.inf)
+        i = int(np.argmin(lowest))
+        if lowest[i] < TABLE_HEIGHT_M:
+            message = f"{capsules.names[i]} reaches z = {lowest[i]:.4f} m, into the table"
+            return SafetyRefusal(SafetyReason.TABLE, message)
+        workspace = self.cell.workspace
+        for side, tool in zip(ARM_SIDES, placed.tools):
+            if not workspace.contains(tool):
+                return SafetyRefusal(
+                    SafetyReason.WORKSPACE,
+                    f"{side} tool at {np.round(tool, 4).tolist()} m is outside the workspace "
+                    f"{workspace.minimum.tolist()} .. {workspace.maximum.tolist()} m",
+                )
+        left, right = placed.ends[capsules.left], placed.ends[capsules.right]
+        clearance = segment_distances(left[:, None, 0], left[:, None, 1], right[None, :, 0], right[None, :, 1])
+        clearance -= capsules.radii[capsules.left][:, None] + capsules.radii[capsules.right][None, :]
+        i, j = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
+        if clearance[i, j] < p.min_arm_distance_m:
+            overlap = ", they overlap" if clearance[i, j] < 0 else ""
+            return SafetyRefusal(
+                SafetyReason.ARM_DISTANCE,
+                f"{capsules.names[capsules.left[i]]} and {capsules.names[capsules.right[j]]} are "
+                f"{clearance[i, j]:.4f} m apart (minimum {p.min_arm_distance_m:g} m{overlap})",
+            )
+        return None

@@ -1,0 +1,341 @@
+"""The safety layer: every rule refuses (or clamps, or holds) with the right reason and values."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.control.safety import (
+    JointCommand,
+    SafetyLayer,
+    SafetyParameters,
+    SafetyReason,
+    VerdictKind,
+    arm_capsules,
+    segment_distances,
+)
+from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner, MotionState
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+
+DT = SafetyParameters().control_period_s
+HALF_PI = 1.5707  # the cell's upper limit of arm joints 1-4
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def kinematics(cell):
+    return CellKinematics(cell)
+
+
+@pytest.fixture()
+def layer(cell, kinematics):
+    return SafetyLayer(cell, kinematics)
+
+
+@pytest.fixture()
+def new_layer(cell, kinematics):
+    """A factory: after a refusal a layer holds, so each unrelated configuration gets its own."""
+    return lambda: SafetyLayer(cell, kinematics)
+
+
+def both(left, right=None):
+    """A cell vector from two per-arm 6-vectors (right defaults to home)."""
+    return np.concatenate([np.asarray(left, float), np.zeros(6) if right is None else np.asarray(right, float)])
+
+
+def at(layer, q, now=0.0):
+    """Measure the arms at q, then check a command to exactly q."""
+    layer.observe_joint_state(q, now)
+    return layer.check(JointCommand(q, now), now)
+
+
+def test_a_command_where_the_arms_are_is_accepted(layer):
+    q = both([0.1, 0.2, 0.3, 0.0, 0.5, 0.4])
+    verdict = at(layer, q)
+    assert verdict.kind is VerdictKind.ACCEPTED and verdict.accepted
+    assert verdict.reason is None and verdict.clamped == ()
+    np.testing.assert_array_equal(verdict.target, q)
+
+
+def test_non_finite_values_are_refused(layer):
+    layer.observe_joint_state(np.zeros(12), 0.0)
+    q = np.zeros(12)
+    q[2] = np.nan
+    verdict = layer.check(JointCommand(q, 0.0), 0.0)
+    assert verdict.kind is VerdictKind.REFUSED and verdict.reason is SafetyReason.NON_FINITE
+    assert "left_arm_joint3 position is nan" in verdict.message
+    np.testing.assert_array_equal(verdict.target, np.zeros(12))  # hold where the arms are
+    velocities = np.zeros(12)
+    velocities[7] = np.inf
+    verdict = layer.check(JointCommand(np.zeros(12), 0.0, velocities), 0.0)
+    assert verdict.reason is SafetyReason.NON_FINITE and "right_arm_joint2 velocity is inf" in verdict.message
+
+
+def test_malformed_commands_are_refused(layer):
+    layer.observe_joint_state(np.zeros(12), 0.0)
+    assert layer.check(JointCommand(np.zeros(6), 0.0), 0.0).reason is SafetyReason.MALFORMED
+    assert layer.check(JointCommand(np.zeros(12), 0.0, np.zeros(3)), 0.0).reason is SafetyReason.MALFORMED
+
+
+def test_joint_limits_clamp_within_the_tolerance_and_refuse_beyond(layer, cell):
+    upper = cell.joint_limits[0].upper
+    layer.observe_joint_state(both([1.56, 0, 0, 0, 0, 0]), 0.0)
+    verdict = layer.check(JointCommand(both([upper + 0.01, 0, 0, 0, 0, 0]), 0.0), 0.0)
+    assert verdict.accepted and verdict.clamped == ("left_arm_joint1",)
+    assert verdict.target[0] == upper and "clamped into the joint limits: left_arm_joint1" in verdict.message
+    verdict = layer.check(JointCommand(both([1.60, 0, 0, 0, 0, 0]), 0.02), 0.02)
+    assert verdict.kind is VerdictKind.REFUSED and verdict.reason is SafetyReason.JOINT_LIMIT
+    assert "left_arm_joint1 = 1.6000 rad is beyond its upper limit 1.5707 rad by 0.0293 rad" in verdict.message
+    lower_gripper = both([0] * 6, [0, 0, 0, 0, 0, -0.05])
+    verdict = layer.check(JointCommand(lower_gripper, 0.04), 0.04)
+    assert verdict.reason is SafetyReason.JOINT_LIMIT and "right_grip_joint = -0.0500 rad is beyond its lower limit 0.0000" in verdict.message
+
+
+def test_step_and_velocity_limits(layer):
+    layer.observe_joint_state(np.zeros(12), 0.0)
+    verdict = layer.check(JointCommand(both([0] * 6, [0, 0.06, 0, 0, 0, 0]), 0.0), 0.0)
+    assert verdict.reason is SafetyReason.STEP_LIMIT
+    assert "right_arm_joint2 would step in one cycle by +0.0600 rad (limit 0.0500 rad)" in verdict.message
+    # 0.03 rad in one 20 ms cycle is 1.5 rad/s: within the step limit, over 1 rad/s + 10 %.
+    verdict = layer.check(JointCommand(both([0, 0, 0.03, 0, 0, 0]), 0.0), 0.0)
+    assert verdict.reason is SafetyReason.VELOCITY_LIMIT
+    assert "left_arm_joint3 would move at +1.5000 rad/s (limit 1.1000 rad/s)" in verdict.message
+    velocities = np.zeros(12)
+    velocities[11] = -2.5  # the gripper's limit is 2 rad/s
+    verdict = layer.check(JointCommand(np.zeros(12), 0.0, velocities), 0.0)
+    assert verdict.reason is SafetyReason.VELOCITY_LIMIT and "right_grip_joint is commanded at -2.5000 rad/s" in verdict.message
+    assert layer.check(JointCommand(both([0, 0, 0.02, 0, 0, 0]), 0.0), 0.0).accepted  # 1.0 rad/s
+
+
+def stream(layer, positions, start=0.0):
+    """Feed commands one per cycle (the arms measured at each one); the verdicts."""
+    verdicts = []
+    for k, q in enumerate(positions):
+        now = start + k * DT
+        layer.observe_joint_state(q, now)
+        verdicts.append(layer.check(JointCommand(q, now), now))
+    return verdicts
+
+
+def test_acceleration_limit(layer):
+    # 0.5 rad/s for three cycles, then 1.0 rad/s: 25 rad/s^2 against 2 (+10 %).
+    steps = np.cumsum([0.01, 0.01, 0.01, 0.02])
+    verdicts = stream(layer, [both([0, 0, 0, s, 0, 0]) for s in steps])
+    assert [v.kind for v in verdicts[:3]] == [VerdictKind.ACCEPTED] * 3
+    assert verdicts[3].reason is SafetyReason.ACCELERATION_LIMIT
+    assert "left_arm_joint4 would accelerate at +25.0000 rad/s^2 (limit 2.2000 rad/s^2)" in verdicts[3].message
+
+
+def test_jerk_limit(layer):
+    # At rest for three cycles, then 2 rad/s^2 at once: within the acceleration limit, 100 rad/s^3 of jerk.
+    positions = [np.zeros(12)] * 3 + [both([0] * 6, [0, 0, 0, 0, 2.0 * DT * DT, 0])]
+    verdicts = stream(layer, positions)
+    assert all(v.accepted for v in verdicts[:3])
+    assert verdicts[3].reason is SafetyReason.JERK_LIMIT
+    assert "right_arm_joint5 would jerk at +100.0000 rad/s^3 (limit 11.0000 rad/s^3)" in verdicts[3].message
+
+
+def test_a_trajectory_planned_within_the_cell_limits_passes_every_sample(cell, layer):
+    start = both([0.0, 0.2, 0.3, 0.2, 0.0, 0.2], [0.1, 0.1, 0.4, 0.1, 0.3, 0.0])
+    target = both([0.6, 0.5, 0.2, 0.5, 1.0, 0.2], [-0.5, 0.3, 0.5, 0.3, -0.3, 0.0])
+    samples = CellTrajectoryPlanner(cell).plan(MotionState.at_rest(start), target).sample(DT)
+    verdicts = stream(layer, [samples.positions[0]] + list(samples.positions))
+    refused = [v.message for v in verdicts if not v.accepted]
+    assert refused == []
+    assert len(verdicts) > 20  # a real motion, not a single step
+
+
+# Both arms turned towards each other with the shoulders tipped 35 degrees: the tools meet mid-cell.
+ARMS_TOUCHING = both([-HALF_PI, 0.61, 0, 0, 0, 0], [HALF_PI, 0.61, 0, 0, 0, 0])
+ARMS_APART = both([-HALF_PI, 0.35, 0, 0, 0, 0], [HALF_PI, 0.35, 0, 0, 0, 0])
+
+
+def test_arms_touching_in_the_middle_are_refused(new_layer):
+    verdict = at(new_layer(), ARMS_TOUCHING)
+    assert verdict.kind is VerdictKind.REFUSED and verdict.reason is SafetyReason.ARM_DISTANCE
+    assert "left_gripper and right_gripper are -0.0" in verdict.message and "they overlap" in verdict.message
+    assert at(new_layer(), ARMS_APART).accepted
+
+
+def test_check_configuration_applies_the_stateless_rules_only(layer, cell):
+    assert layer.check_configuration(ARMS_APART) is None
+    refusal = layer.check_configuration(ARMS_TOUCHING)
+    assert refusal.reason is SafetyReason.ARM_DISTANCE and "left_gripper and right_gripper" in refusal.message
+    assert layer.check_configuration(both([0, 2.0, 0, 0, 0, 0])).reason is SafetyReason.JOINT_LIMIT
+    assert layer.check_configuration(both([np.nan, 0, 0, 0, 0, 0])).reason is SafetyReason.NON_FINITE
+    assert layer.check_configuration(np.zeros(11)).reason is SafetyReason.MALFORMED
+    # Within the tolerance past a limit is fine (a command there is clamped), and no step rule applies.
+    assert layer.check_configuration(both([cell.joint_limits[0].upper + 0.01, 0.5, 0, 0, 0, 0])) is None
+    # Nothing was latched: a command where the arms are is still accepted.
+    assert at(layer, np.zeros(12)).accepted
+
+
+def test_minimum_arm_distance_is_a_parameter(cell, kinematics):
+    layer = SafetyLayer(cell, kinematics, SafetyParameters(min_arm_distance_m=0.3))
+    verdict = at(layer, ARMS_APART)
+    assert verdict.reason is SafetyReason.ARM_DISTANCE and "(minimum 0.3 m)" in verdict.message
+
+
+def test_a_tool_outside_the_workspace_is_refused(layer):
+    # The left arm turned outwards (+y) and reaching out: its tool passes y = 0.36.
+    verdict = at(layer, both([HALF_PI, 1.2, 0, 0, 0, 0]))
+    assert verdict.reason is SafetyReason.WORKSPACE
+    assert verdict.message.startswith("left tool at [") and "is outside the workspace" in verdict.message
+
+
+def test_tools_and_links_stay_above_the_table(new_layer):
+    # Shoulder forward, elbow down and further: the right tool would go through the table.
+    verdict = at(new_layer(), both([0] * 6, [0, HALF_PI, 1.5, 0, 0, 0]))
+    assert verdict.reason is SafetyReason.TABLE and verdict.message.startswith("right tool at z = -0.1")
+    # Wrist pitched back to horizontal just above the table, rolled so the wrist housing points down:
+    # the tool is 2 cm up, the housing is in the table.
+    verdict = at(new_layer(), both([0, HALF_PI, HALF_PI, -1.5358, HALF_PI, 0]))
+    assert verdict.reason is SafetyReason.TABLE and verdict.message.startswith("left_link5 reaches z = -0.0")
+    assert at(new_layer(), both([0, HALF_PI, HALF_PI, -1.5358, 0, 0])).accepted
+
+
+def test_watchdog_holds_without_joint_states(layer):
+    verdict = layer.check(JointCommand(np.zeros(12), 0.0), 0.0)
+    assert verdict.kind is VerdictKind.HOLD and verdict.reason is SafetyReason.NO_JOINT_STATE
+    assert verdict.target is None and "send nothing" in verdict.message
+    q = both([0.2, 0, 0, 0, 0, 0])
+    assert at(layer, q, now=1.0).accepted
+    verdict = layer.check(JointCommand(q, 1.3), 1.3)  # the command is fresh, the joint state 0.3 s old
+    assert verdict.kind is VerdictKind.HOLD and verdict.reason is SafetyReason.STALE_JOINT_STATE
+    assert "0.300 s old (timeout 0.25 s)" in verdict.message
+    np.testing.assert_array_equal(verdict.target, q)
+    # A non-finite joint state does not refresh the watchdog.
+    assert not layer.observe_joint_state(np.full(12, np.nan), 1.3)
+    assert layer.check(JointCommand(q, 1.3), 1.3).reason is SafetyReason.STALE_JOINT_STATE
+
+
+def test_watchdog_holds_without_fresh_commands(layer):
+    q = both([0.2, 0, 0, 0, 0, 0])
+    layer.observe_joint_state(q, 0.0)
+    verdict = layer.check(None, 0.0)
+    assert verdict.kind is VerdictKind.HOLD and verdict.reason is SafetyReason.NO_FRESH_COMMAND
+    np.testing.assert_array_equal(verdict.target, q)
+    layer.observe_joint_state(q, 0.15)
+    verdict = layer.check(JointCommand(q, 0.0), 0.15)  # the newest command is 0.15 s old
+    assert verdict.reason is SafetyReason.NO_FRESH_COMMAND and "0.150 s old (timeout 0.1 s)" in verdict.message
+
+
+def test_the_hold_target_is_latched_and_motion_resumes_only_from_it(layer):
+    q = both([0.2, 0, 0, 0, 0, 0])
+    layer.observe_joint_state(q, 0.0)
+    assert layer.check(None, 0.0).kind is VerdictKind.HOLD
+    drifted = both([0.23, 0, 0, 0, 0, 0])
+    layer.observe_joint_state(drifted, 0.02)  # the arm sags while holding: the hold target stays put
+    np.testing.assert_array_equal(layer.check(None, 0.02).target, q)
+    # Resuming: a command one big step from the hold target is refused; one near it is accepted.
+    assert layer.check(JointCommand(both([0.3, 0, 0, 0, 0, 0]), 0.04), 0.04).reason is SafetyReason.STEP_LIMIT
+    assert layer.check(JointCommand(both([0.21, 0, 0, 0, 0, 0]), 0.04), 0.04).accepted
+
+
+def test_hold_target_is_clamped_into_the_limits(layer, cell):
+    measured = both([cell.joint_limits[0].upper + 0.01, 0, 0, 0, 0, 0])
+    layer.observe_joint_state(measured, 0.0)
+    assert layer.check(None, 0.0).target[0] == cell.joint_limits[0].upper
+
+
+def test_estop_stops_both_arms_in_the_next_verdict_until_released(layer):
+    start = both([0.1, 0.1, 0, 0, 0, 0], [-0.1, 0.1, 0, 0, 0, 0])
+    verdicts = stream(layer, [start, start + 0.01])
+    assert all(v.accepted for v in verdicts)
+    layer.observe_joint_state(start + 0.01, 0.04)
+    layer.engage_estop("e-stop topic")
+    assert layer.estopped
+    for k in range(3):  # a perfectly good command, every cycle: stopped
+        now = 0.04 + k * DT
+        verdict = layer.check(JointCommand(start + 0.02, now), now)
+        assert verdict.kind is VerdictKind.STOPPED and verdict.reason is SafetyReason.ESTOP
+        assert "e-stop topic: both arms stopped until released" in verdict.message
+        np.testing.assert_array_equal(verdict.target, start + 0.01)  # all twelve joints hold
+    layer.release_estop()
+    assert not layer.estopped
+    assert layer.check(JointCommand(start + 0.02, 0.1), 0.1).accepted
+
+
+def test_every_refusal_and_hold_carries_a_reason(layer):
+    verdicts = [layer.check(None, 0.0)]
+    layer.observe_joint_state(np.zeros(12), 0.0)
+    verdicts += [layer.check(JointCommand(np.full(12, 5.0), 0.0), 0.0), layer.check(None, 0.0)]
+    assert all(v.reason is not None and v.message for v in verdicts)
+
+
+@pytest.mark.parametrize(
+    "parameters, message",
+    [
+        (dict(control_period_s=0.0), "control_period_s must be finite and positive"),
+        (dict(min_arm_distance_m=-0.01), "min_arm_distance_m must be finite and non-negative"),
+        (dict(command_timeout_s=float("nan")), "command_timeout_s must be finite"),
+        (dict(max_step_rad=(0.1,) * 5), "max_step_rad needs 6 values"),
+    ],
+)
+def test_bad_parameters_are_refused(parameters, message):
+    with pytest.raises(ValueError, match=message):
+        SafetyParameters(**parameters)
+
+
+def test_capsules_come_from_the_urdf_collision_cylinders(kinematics):
+    capsules = {c.name: c for c in arm_capsules(kinematics, "right", 0.025)}
+    link2 = capsules["right_link2"]  # cylinder r 0.02, length 0.0829 centred at z 0.0414
+    assert link2.radius == 0.02
+    np.testing.assert_allclose([link2.start, link2.end], [[0, 0, -0.00005], [0, 0, 0.08285]], atol=1e-12)
+    gripper = capsules["right_gripper"]
+    np.testing.assert_allclose(gripper.end, [0, 0, 0.0681], atol=1e-12)
+    assert not capsules["right_base_link"].above_table and capsules["right_link3"].above_table
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-1.5, 1.5), min_size=5, max_size=5))
+def test_the_wrist_box_lies_inside_its_capsule(kinematics, cell, q):
+    # The URDF's link5 box (0.03 x 0.05 x 0.03 at z 0.015): all eight corners inside the capsule.
+    layer = SafetyLayer(cell, kinematics)
+    placed = layer.capsules.place(both(q + [0.0]))
+    index = layer.capsules.names.index("left_link5")
+    start, end = placed.ends[index]
+    data = kinematics.model.createData()
+    pin.forwardKinematics(kinematics.model, data, kinematics.configuration(np.array(q + [0.0]), np.zeros(6)))
+    frame = pin.updateFramePlacement(kinematics.model, data, kinematics.model.getFrameId("left_link5"))
+    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+    corners = signs * [0.015, 0.025, 0.015] + [0, 0, 0.015]
+    corners_cell = corners @ frame.rotation.T + frame.translation
+    distances = segment_distances(corners_cell, corners_cell, start[None], end[None])
+    assert np.all(distances <= layer.capsules.radii[index] + 1e-12)
+
+
+def brute_force_distance(p0, p1, q0, q1, n=201):
+    s = np.linspace(0, 1, n)
+    a = p0 + np.outer(s, p1 - p0)
+    b = q0 + np.outer(s, q1 - q0)
+    return np.min(np.linalg.norm(a[:, None] - b[None], axis=-1))
+
+
+def test_segment_distances_known_cases():
+    o = np.zeros(3)
+    x = np.array([1.0, 0, 0])
+    # Crossing at right angles 0.5 apart in z; parallel overlapping 0.3 apart; collinear with a gap; point.
+    assert segment_distances(o, x, np.array([0.5, -1, 0.5]), np.array([0.5, 1, 0.5])) == pytest.approx(0.5)
+    assert segment_distances(o, x, np.array([0.5, 0.3, 0]), np.array([2, 0.3, 0])) == pytest.approx(0.3)
+    assert segment_distances(o, x, np.array([1.5, 0, 0]), np.array([3, 0, 0])) == pytest.approx(0.5)
+    assert segment_distances(o, x, np.array([0.5, 2, 0]), np.array([0.5, 2, 0])) == pytest.approx(2.0)
+    assert segment_distances(o, o, x, x) == pytest.approx(1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=12, max_size=12))
+def test_segment_distances_match_brute_force(values):
+    p0, p1, q0, q1 = np.array(values).reshape(4, 3)
+    exact = float(segment_distances(p0, p1, q0, q1))
+    sampled = brute_force_distance(p0, p1, q0, q1)
+    # The sampled minimum is an upper bound, at most half a sample spacing along each segment above.
+    spacing = (np.linalg.norm(p1 - p0) + np.linalg.norm(q1 - q0)) / 200
+    assert exact <= sampled + 1e-12
+    assert sampled - exact <= spacing / 2 + 1e-12

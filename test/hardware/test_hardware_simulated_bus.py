@@ -1,0 +1,128 @@
+"""The simulated servo bus: first-order response behind a ramped target, real ranges, integer counts."""
+
+import numpy as np
+import pytest
+
+from pa_bicoop_ros.hardware import ServoBusError, SimulatedServoBus
+from pa_bicoop_ros.hardware import dofbot_protocol as protocol
+from pa_bicoop_ros.hardware.servo_bus import BusWrite
+
+
+class Clock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+def make_bus(**kwargs):
+    clock = Clock()
+    return SimulatedServoBus(clock=clock, **kwargs), clock
+
+
+def test_step_response_is_first_order():
+    tau = 0.05
+    bus, clock = make_bus(time_constant_s=tau)
+    bus.write(protocol.write_servo(1, 150.0, 0))  # from 90, no ramp: a pure step
+    target = protocol.count_to_angle(1, 2733)  # 900 + 2200 * 150 / 180 = 2733.3: the count the servo gets
+    for t in (0.01, 0.05, 0.2):
+        clock.now = 100.0 + t
+        assert bus.angles_deg[0] == pytest.approx(target - (target - 90.0) * np.exp(-t / tau), abs=1e-9)
+    assert bus.angles_deg[1:] == pytest.approx([90, 90, 90, 90, 50])
+
+
+def test_ramped_target_matches_a_numerical_integration():
+    tau, move_time = 0.04, 0.3
+    bus, clock = make_bus(time_constant_s=tau)
+    bus.write(protocol.write_servo(5, 240.0, protocol.move_time_ms(move_time)))
+    # Integrate x' = (r(t) - x) / tau with r ramping 90 -> 240 (counts-quantised) over the move time.
+    target = protocol.count_to_angle(5, protocol.angle_to_count(5, 240.0))
+    dt, x, t = 1e-5, 90.0, 0.0
+    samples = {}
+    checkpoints = (0.1, 0.3, 0.45)
+    while t < checkpoints[-1] - 1e-12:
+        r = 90.0 + (target - 90.0) * min(t / move_time, 1.0)
+        x += dt * (r - x) / tau
+        t += dt
+        for checkpoint in checkpoints:
+            if abs(t - checkpoint) < dt / 2:
+                samples[checkpoint] = x
+    # Reading at intermediate times splits the exact solution into pieces: it must not change it.
+    for checkpoint in checkpoints:
+        clock.now = 100.0 + checkpoint
+        assert bus.angles_deg[4] == pytest.approx(samples[checkpoint], abs=2e-3)
+
+
+def test_read_back_is_quantised_to_counts():
+    bus, clock = make_bus(time_constant_s=0.02)
+    bus.write(protocol.write_servo(2, 45.04, 100))
+    clock.now += 1.0  # 45 time constants: settled
+    count = bus.read_count(2)
+    assert isinstance(count, int)
+    assert count == protocol.angle_to_count(2, 45.04)  # wire 134.96 -> 2549.51 -> 2550
+    assert protocol.count_to_angle(2, count) != pytest.approx(45.04, abs=1e-6)
+    assert protocol.count_to_angle(2, count) == pytest.approx(45.04, abs=0.5 * 180 / 2200)
+
+
+def test_write_all_uses_the_move_time_written_before():
+    bus, clock = make_bus(time_constant_s=0.01)
+    for write in protocol.write_all([0, 180, 0, 180, 270, 170], 200):
+        bus.write(write)
+    clock.now += 0.1  # halfway through the ramp, lagging it by slope * tau * (1 - e^(-t / tau))
+    slope = (np.array([0, 180, 0, 180, 270, 170]) - np.array([90, 90, 90, 90, 90, 50])) / 0.2
+    halfway = np.array([45, 135, 45, 135, 180, 110]) - slope * 0.01 * (1 - np.exp(-10.0))
+    np.testing.assert_allclose(bus.angles_deg, halfway, atol=0.05)  # targets are count-quantised
+    clock.now += 1.0
+    expected = [protocol.count_to_angle(i, protocol.angle_to_count(i, a)) for i, a in zip(range(1, 7), [0, 180, 0, 180, 270, 170])]
+    np.testing.assert_allclose(bus.angles_deg, expected, atol=1e-9)
+    assert [bus.read_count(i) for i in range(1, 7)] == [900, 900, 3100, 900, 3700, 2978]
+
+
+def test_seeded_read_noise():
+    noisy = [make_bus(read_noise_counts=1.0, seed=7)[0] for _ in range(2)]
+    reads = [np.array([bus.read_count(1) for _ in range(2000)]) for bus in noisy]
+    np.testing.assert_array_equal(reads[0], reads[1])
+    assert reads[0].mean() == pytest.approx(2000, abs=0.1)
+    assert reads[0].std() == pytest.approx(np.sqrt(1.0 + 1 / 12), abs=0.1)  # noise plus rounding
+    quiet, _ = make_bus()
+    assert {quiet.read_count(1) for _ in range(10)} == {2000}
+
+
+def test_torque_off_freezes_and_hands_move_the_servos():
+    bus, clock = make_bus()
+    bus.write(protocol.write_servo(3, 10.0, 0))
+    clock.now += 0.01
+    bus.write(protocol.set_torque(False))
+    frozen = bus.angles_deg[2]
+    clock.now += 1.0
+    assert bus.angles_deg[2] == frozen
+    bus.move_by_hand(3, 120.0)
+    assert bus.read_count(3) == protocol.angle_to_count(3, 120.0)
+    bus.write(protocol.set_torque(True))
+    clock.now += 1.0
+    assert bus.angles_deg[2] == pytest.approx(120.0)  # holds where the hand left it
+    with pytest.raises(ValueError, match="servo 3 has torque on"):
+        bus.move_by_hand(3, 100.0)
+
+
+def test_protocol_misuse_is_a_bus_error():
+    bus, _ = make_bus()
+    with pytest.raises(ServoBusError, match="positions written before a move time"):
+        bus.write(protocol.write_all([90] * 6, 100)[1])
+    with pytest.raises(ServoBusError, match="register 0x18 is not simulated"):
+        bus.write(BusWrite(0x18, b"\x01", "set id"))
+    with pytest.raises(ServoBusError, match="register 0x11 takes 4 bytes, got 2"):
+        bus.write(BusWrite(0x11, b"\x07\xd0", "write servo", 1))
+    with pytest.raises(ServoBusError, match=r"count 3200 is outside the position encoding \[900, 3100\]"):
+        bus.write(BusWrite(0x11, bytes.fromhex("0c80 0000"), "write servo", 1))
+    bus.close()
+    with pytest.raises(ServoBusError, match=r"read servo \(servo 1\): the simulated bus is closed"):
+        bus.read_count(1)
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="time_constant_s must be a positive"):
+        SimulatedServoBus(time_constant_s=0.0)
+    with pytest.raises(protocol.ServoCommandError, match="initial angle: servo 5 angle 300.000 deg"):
+        SimulatedServoBus(initial_angles_deg=[90, 90, 90, 90, 300, 50])
