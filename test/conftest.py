@@ -55,3 +55,30 @@ def start_cli():
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+@pytest.fixture
+def start_node():
+    """Start a node module (`python -m pa_bicoop_ros.nodes.NAME --ros-args ...`); killed after the test."""
+    processes = []
+
+    def start(name: str, **parameters) -> subprocess.Popen:
+        arguments = [arg for key, value in parameters.items() for arg in ("-p", f"{key}:={value}")]
+        process = subprocess.Popen(
+            [sys.executable, "-m", f"pa_bicoop_ros.nodes.{name}", "--ros-args", *arguments],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        processes.append(process)
+        return process
+
+    yield start
+    for process in processes:
+        if process.poll() is None:
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()

@@ -16,8 +16,8 @@ nothing then). After any hold the next command is measured from that hold target
 can resume only from where the arms were stopped (the trajectory planner re-plans from there).
 
 Rules, in order: shape, finite values, joint limits (clamped within `limit_tolerance_rad`, refused
-beyond), maximum step per cycle, velocity, acceleration and jerk by finite differences of the
-commanded positions at the control period (limits from the cell plus `dynamics_margin`), both tools
+beyond), maximum step per cycle, velocity, acceleration and jerk by divided differences of the
+distinct commands over their own stamps (limits from the cell plus `dynamics_margin`), both tools
 and all links above the table, both tools inside the workspace, and a minimum distance between the
 two arms' link capsules. Acceleration and jerk are judged over commanded samples only: a
 difference with a measured position would turn one count of servo noise into a jerk of hundreds of
@@ -57,7 +57,7 @@ _MAY_BE_ZERO = ("limit_tolerance_rad", "dynamics_margin", "min_arm_distance_m", 
 
 @dataclass(frozen=True)
 class SafetyParameters:
-    control_period_s: float = 0.02  # one check per cycle; finite differences use this period
+    control_period_s: float = 0.02  # one check per cycle; the first step after a hold is judged over it
     # Per ARM_JOINTS entry, the same for both arms.
     max_step_rad: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05, 0.05, 0.1)
     limit_tolerance_rad: float = 0.02  # beyond a joint limit by less: clamped; by more: refused
@@ -291,6 +291,27 @@ class CellCapsules:
 # --- the layer -------------------------------------------------------------------------------
 
 
+class _Sample(NamedTuple):
+    positions: np.ndarray
+    stamp_s: float
+
+
+def _finite_derivatives(samples: list[_Sample]) -> list[np.ndarray]:
+    """The newest velocity, acceleration and jerk of a few stamped samples (as many as they allow).
+
+    Newton divided differences on the samples' own, possibly uneven, stamps: the k-th difference
+    times k! is the k-th derivative of the polynomial through the last k + 1 samples, exact for any
+    spacing, so a late cycle is not read as a burst of acceleration.
+    """
+    values = [sample.positions for sample in samples]
+    times = [sample.stamp_s for sample in samples]
+    derivatives = []
+    for order in range(1, len(samples)):
+        values = [(b - a) / (times[i + order] - times[i]) for i, (a, b) in enumerate(zip(values, values[1:]))]
+        derivatives.append(values[-1] * math.factorial(order))
+    return derivatives
+
+
 class SafetyLayer:
     """Checks every joint command of both arms; holds and stops them when it must."""
 
@@ -305,7 +326,7 @@ class SafetyLayer:
         self._measured: np.ndarray | None = None
         self._measured_stamp = -math.inf
         self._hold_target: np.ndarray | None = None
-        self._history: list[np.ndarray] = []  # accepted commands since the last hold, newest last
+        self._history: list[_Sample] = []  # distinct accepted commands since the last hold, newest last
         self._estop_reason: str | None = None
 
     # --- inputs ----------------------------------------------------------------------------
@@ -356,7 +377,8 @@ class SafetyLayer:
         if isinstance(outcome, SafetyRefusal):
             return self._hold(VerdictKind.REFUSED, outcome.reason, outcome.message)
         positions, clamped = outcome
-        self._history = (self._history + [positions])[-3:]
+        if not self._history or command.stamp_s > self._history[-1].stamp_s:
+            self._history = (self._history + [_Sample(positions, float(command.stamp_s))])[-3:]
         self._hold_target = None
         message = "accepted"
         if clamped:
@@ -399,7 +421,7 @@ class SafetyLayer:
         clamped_mask = (positions < self.limits.lower) | (positions > self.limits.upper)
         clamped = tuple(self.limits.names[i] for i in np.flatnonzero(clamped_mask))
         positions = np.clip(positions, self.limits.lower, self.limits.upper)
-        refusal = self._check_motion(positions, velocities) or self._check_geometry(positions)
+        refusal = self._check_motion(positions, velocities, float(command.stamp_s)) or self._check_geometry(positions)
         return refusal if refusal is not None else (positions, clamped)
 
     def _check_values(self, label: str, values: np.ndarray) -> SafetyRefusal | None:
@@ -425,31 +447,31 @@ class SafetyLayer:
             f"by {excess[i]:.4f} rad (tolerance {tolerance:g} rad)",
         )
 
-    def _check_motion(self, positions: np.ndarray, velocities: np.ndarray | None) -> SafetyRefusal | None:
-        dt = self.parameters.control_period_s
+    def _check_motion(self, positions: np.ndarray, velocities: np.ndarray | None, stamp_s: float) -> SafetyRefusal | None:
         scale = 1.0 + self.parameters.dynamics_margin
         limits = self.limits
         max_velocity = limits.velocity * scale
         history = self._history
-        step = positions - (history[-1] if history else self._reference_without_history())
-        velocity = step / dt
+        step = positions - (history[-1].positions if history else self._reference_without_history())
         # (reason, values, bound, what the joint would do, unit), checked in this order.
-        checks = [
-            (SafetyReason.STEP_LIMIT, step, self._max_step, "would step in one cycle by", "rad"),
-            (SafetyReason.VELOCITY_LIMIT, velocity, max_velocity, "would move at", "rad/s"),
-        ]
+        checks = [(SafetyReason.STEP_LIMIT, step, self._max_step, "would step in one cycle by", "rad")]
         if velocities is not None:
             checks.append((SafetyReason.VELOCITY_LIMIT, velocities, max_velocity, "is commanded at", "rad/s"))
-        if len(history) >= 2:
-            previous_velocity = (history[-1] - history[-2]) / dt
-            acceleration = (velocity - previous_velocity) / dt
-            bound = limits.acceleration * scale
-            checks.append(
-                (SafetyReason.ACCELERATION_LIMIT, acceleration, bound, "would accelerate at", "rad/s^2")
+        if not history:
+            nominal_velocity = step / self.parameters.control_period_s
+            checks.append((SafetyReason.VELOCITY_LIMIT, nominal_velocity, max_velocity, "would move at", "rad/s"))
+        elif stamp_s > history[-1].stamp_s:
+            # Finite differences over the commands' own stamps: a cycle that runs late, or a
+            # command seen twice by a driver whose cycle is not in step with its producer, does not
+            # read as a burst of acceleration.
+            derivatives = _finite_derivatives(history[-3:] + [_Sample(positions, stamp_s)])
+            named = (
+                (SafetyReason.VELOCITY_LIMIT, max_velocity, "would move at", "rad/s"),
+                (SafetyReason.ACCELERATION_LIMIT, limits.acceleration * scale, "would accelerate at", "rad/s^2"),
+                (SafetyReason.JERK_LIMIT, limits.jerk * scale, "would jerk at", "rad/s^3"),
             )
-            if len(history) >= 3:
-                jerk = (acceleration - (previous_velocity - (history[-2] - history[-3]) / dt) / dt) / dt
-                checks.append((SafetyReason.JERK_LIMIT, jerk, limits.jerk * scale, "would jerk at", "rad/s^3"))
+            for (reason, bound, verb, unit), values in zip(named, derivatives):
+                checks.append((reason, values, bound, verb, unit))
         for reason, values, bound, verb, unit in checks:
             ratio = np.abs(values) / bound
             i = int(np.argmax(ratio))

@@ -162,3 +162,7 @@ def _answer(response, action):
 
 def main(args: Sequence[str] | None = None) -> None:
     run_node(RecorderNode, args, on_exit=RecorderNode.close)
+
+
+if __name__ == "__main__":
+    main()

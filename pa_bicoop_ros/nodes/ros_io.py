@@ -58,6 +58,11 @@ def run_node(
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # A signal can shut the context down while the executor builds its wait set; that is an
+        # orderly exit, anything else is not.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             if on_exit is not None:

@@ -1,0 +1,147 @@
+"""The trajectory node's core: keyframes in, one safe joint command of both arms per control cycle out.
+
+On a keyframe: IK for both arms (KeyframeSolver), one synchronised Ruckig trajectory from the
+present motion state (so a keyframe arriving mid-motion re-plans without a jump), and a check of
+every sample of that trajectory against the safety layer's geometry rules (table, workspace, the
+two arms' distance) before anything moves: a keyframe that would collide on the way is refused
+whole. Each cycle: the trajectory's setpoint at this instant through the full safety check
+(limits, step, velocity, acceleration, jerk, watchdog, e-stop). After arrival the final setpoint
+keeps being commanded, as a trajectory controller holds position.
+
+Status: idle (no keyframe yet), moving, arrived, refused (with the reason; a refusal also ends
+the motion in progress and the safety layer holds the arms where they are), stopped (e-stop
+engaged, until released; then idle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
+from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
+from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlanner, MotionState, TrajectoryError
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+
+
+class ExecutorState(Enum):
+    IDLE = "idle"
+    MOVING = "moving"
+    ARRIVED = "arrived"
+    REFUSED = "refused"
+    STOPPED = "stopped"
+
+
+@dataclass(frozen=True)
+class ExecutorStatus:
+    state: ExecutorState
+    reason: str = ""
+    keyframe_stamp_ns: int = 0  # the keyframe this status is about (0: none)
+
+
+@dataclass(frozen=True, eq=False)
+class CycleOutput:
+    """What one control cycle sends: the verdict's target (None: send nothing) and why."""
+
+    verdict: SafetyVerdict
+    status: ExecutorStatus
+
+
+class KeyframeExecutor:
+    def __init__(self, solver: KeyframeSolver, planner: CellTrajectoryPlanner, safety: SafetyLayer) -> None:
+        self.solver = solver
+        self.planner = planner
+        self.safety = safety
+        self.status = ExecutorStatus(ExecutorState.IDLE)
+        self._trajectory: CellTrajectory | None = None
+        self._trajectory_start_s = 0.0
+        self._setpoint: np.ndarray | None = None  # what is commanded once a trajectory has ended
+        self._measured: np.ndarray | None = None
+
+    @property
+    def trajectory(self) -> CellTrajectory | None:
+        """The trajectory being executed (None when idle, refused or stopped)."""
+        return self._trajectory
+
+    def observe_joint_state(self, positions: np.ndarray, stamp_s: float) -> None:
+        if self.safety.observe_joint_state(positions, stamp_s):
+            self._measured = np.asarray(positions, dtype=np.float64).copy()
+
+    def on_keyframe(self, keyframe: BimanualKeyframe, now_s: float) -> ExecutorStatus:
+        """Plan the keyframe from the present state; refuse it whole if any part cannot be done."""
+        stamp = keyframe.stamp_ns
+        if self.safety.estopped:
+            return self._set(ExecutorState.STOPPED, "e-stop engaged: keyframe ignored", stamp)
+        start = self._motion_state(now_s)
+        if start is None:
+            return self._refuse("no joint state received yet", stamp)
+        try:
+            solution = self.solver.solve(keyframe, start.position)
+            trajectory = self.planner.plan(start, solution.target)
+        except (KeyframeRefused, TrajectoryError) as error:
+            return self._refuse(str(error), stamp)
+        problem = self._first_unsafe_sample(trajectory)
+        if problem is not None:
+            return self._refuse(problem, stamp)
+        self._trajectory, self._trajectory_start_s = trajectory, now_s
+        self._setpoint = None
+        return self._set(ExecutorState.MOVING, "", stamp)
+
+    def step(self, now_s: float) -> CycleOutput:
+        """The command of this control cycle, judged by the safety layer."""
+        command = self._command(now_s)
+        verdict = self.safety.check(command, now_s)
+        if verdict.kind is VerdictKind.STOPPED:
+            self._trajectory, self._setpoint = None, None
+            self._set(ExecutorState.STOPPED, verdict.message, self.status.keyframe_stamp_ns)
+        elif verdict.kind is VerdictKind.REFUSED:
+            self._refuse(f"{verdict.reason.value}: {verdict.message}", self.status.keyframe_stamp_ns)
+        elif self._trajectory is not None and now_s - self._trajectory_start_s >= self._trajectory.duration:
+            self._setpoint = self._trajectory.state_at(self._trajectory.duration).position
+            self._trajectory = None
+            self._set(ExecutorState.ARRIVED, "", self.status.keyframe_stamp_ns)
+        return CycleOutput(verdict, self.status)
+
+    def engage_estop(self, reason: str = "e-stop") -> None:
+        self.safety.engage_estop(reason)
+        self._trajectory, self._setpoint = None, None
+        self._set(ExecutorState.STOPPED, reason, self.status.keyframe_stamp_ns)
+
+    def release_estop(self) -> None:
+        self.safety.release_estop()
+        self._set(ExecutorState.IDLE, "e-stop released", 0)
+
+    def _command(self, now_s: float) -> JointCommand | None:
+        if self._trajectory is not None:
+            elapsed = min(now_s - self._trajectory_start_s, self._trajectory.duration)
+            state = self._trajectory.state_at(elapsed)
+            return JointCommand(state.position, now_s, state.velocity)
+        if self._setpoint is not None:
+            return JointCommand(self._setpoint, now_s, np.zeros_like(self._setpoint))
+        return None  # idle, refused or stopped: the safety layer holds the arms where they are
+
+    def _motion_state(self, now_s: float) -> MotionState | None:
+        if self._trajectory is not None:
+            elapsed = min(now_s - self._trajectory_start_s, self._trajectory.duration)
+            return self._trajectory.state_at(elapsed)
+        if self._setpoint is not None:
+            return MotionState.at_rest(self._setpoint)
+        return None if self._measured is None else MotionState.at_rest(self._measured)
+
+    def _first_unsafe_sample(self, trajectory: CellTrajectory) -> str | None:
+        samples = trajectory.sample(self.safety.parameters.control_period_s)
+        for time_s, positions in zip(samples.times, samples.positions):
+            refusal = self.safety.check_configuration(positions)
+            if refusal is not None:
+                return f"{refusal.reason.value} at t = {time_s:.2f} s of the planned motion: {refusal.message}"
+        return None
+
+    def _refuse(self, reason: str, stamp_ns: int) -> ExecutorStatus:
+        self._trajectory, self._setpoint = None, None
+        return self._set(ExecutorState.REFUSED, reason, stamp_ns)
+
+    def _set(self, state: ExecutorState, reason: str, stamp_ns: int) -> ExecutorStatus:
+        self.status = ExecutorStatus(state, reason, stamp_ns)
+        return self.status

@@ -1,0 +1,148 @@
+"""Both DoFbots behind one safety layer: the dofbot_driver node's core, runnable without ROS.
+
+Each control cycle reads both arms back, feeds the safety layer, forms the command of this
+instant and sends the safety layer's verdict target (accepted, or the hold position) to the
+servos. Commands come either streamed (the trajectory node's joint commands, all twelve joints)
+or as a JointTrajectory per arm, followed here by linear interpolation between its points as a
+JointTrajectoryController would (from where the arm was commanded to be when it arrived; after its
+last point the arm keeps that point). The newest of the two wins for each arm. Send densely
+sampled trajectories (trajectory_node samples at the control period): between coarse points the
+linear interpolation's velocity jumps, and the safety layer refuses such an acceleration.
+
+Servos get a move time of one control period, so each target is reached as the next one arrives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, GRIPPER_INDEX
+from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict
+from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm
+
+_JOINTS = len(ARM_JOINTS)
+
+
+@dataclass(frozen=True, eq=False)
+class FollowedTrajectory:
+    """One arm's positions (k, 6) at knot times (k,) seconds after start_s, linearly interpolated."""
+
+    start_s: float
+    knot_times: np.ndarray
+    knot_positions: np.ndarray
+
+    @classmethod
+    def starting_from(cls, initial: np.ndarray, times: np.ndarray, positions: np.ndarray, start_s: float):
+        """A trajectory whose first point lies in the future starts from `initial` at start_s."""
+        if times[0] > 0:
+            times, positions = np.concatenate([[0.0], times]), np.vstack([initial, positions])
+        return cls(start_s, times, positions)
+
+    def at(self, now_s: float) -> np.ndarray:
+        t = now_s - self.start_s
+        return np.array([np.interp(t, self.knot_times, self.knot_positions[:, j]) for j in range(_JOINTS)])
+
+
+@dataclass(frozen=True)
+class DriverCycle:
+    measured: np.ndarray  # (12,) read back this cycle
+    verdict: SafetyVerdict
+
+
+class BimanualDriver:
+    def __init__(self, arms: dict[str, DofbotArm], safety: SafetyLayer) -> None:
+        if set(arms) != set(ARM_SIDES):
+            raise ValueError(f"the driver needs both arms {ARM_SIDES}, got {sorted(arms)}")
+        self.arms = arms
+        self.safety = safety
+        self.move_time_s = safety.parameters.control_period_s
+        self._streamed: dict[str, tuple[np.ndarray, float]] = {}  # side -> (positions, stamp)
+        self._trajectories: dict[str, FollowedTrajectory] = {}
+        self._measured: np.ndarray | None = None
+        self.teaching = False
+
+    def set_joint_command(self, positions: np.ndarray, stamp_s: float) -> None:
+        """A streamed command of all twelve joints (cell order); it replaces any followed trajectory."""
+        positions = np.asarray(positions, dtype=np.float64)
+        for index, side in enumerate(ARM_SIDES):
+            self._streamed[side] = (positions[index * _JOINTS:(index + 1) * _JOINTS], stamp_s)
+            self._trajectories.pop(side, None)
+
+    def follow_trajectory(self, side: str, times: np.ndarray, positions: np.ndarray, start_s: float) -> None:
+        """Follow one arm's JointTrajectory (times after start_s, positions (n, 6) in ARM_JOINTS order)."""
+        times = np.asarray(times, dtype=np.float64)
+        positions = np.asarray(positions, dtype=np.float64)
+        if times.ndim != 1 or times.size == 0 or positions.shape != (times.size, _JOINTS):
+            raise ValueError(f"{side} trajectory: expected n times and (n, {_JOINTS}) positions, "
+                             f"got {times.shape} and {positions.shape}")
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
+            raise ValueError(f"{side} trajectory: times and positions must be finite")
+        if times[0] < 0 or np.any(np.diff(times) <= 0):
+            raise ValueError(f"{side} trajectory: times must start at or after 0 and strictly increase")
+        initial = self._arm_command(side, start_s)
+        if initial is None:
+            initial = positions[0] if self._measured is None else self._measured_arm(side)
+        self._trajectories[side] = FollowedTrajectory.starting_from(initial, times, positions, start_s)
+        self._streamed.pop(side, None)
+        for other in ARM_SIDES:
+            if self._arm_command(other, start_s) is None and self._measured is not None:
+                # An arm nobody has commanded yet keeps still where it is, so the other can move.
+                here = self._measured_arm(other)
+                self._trajectories[other] = FollowedTrajectory(start_s, np.zeros(1), here[None])
+
+    def read(self, now_s: float) -> np.ndarray:
+        """Both arms' twelve joint positions, read back from the servos (and given to the safety layer)."""
+        measured = np.concatenate([self.arms[side].read_positions() for side in ARM_SIDES])
+        self.safety.observe_joint_state(measured, now_s)
+        self._measured = measured
+        return measured
+
+    def _measured_arm(self, side: str) -> np.ndarray:
+        index = ARM_SIDES.index(side)
+        return self._measured[index * _JOINTS:(index + 1) * _JOINTS].copy()
+
+    def cycle(self, now_s: float) -> DriverCycle:
+        measured = self.read(now_s)
+        if self.teaching:
+            # Hands move the arms: nothing is commanded; the watchdog state stays fresh from the reads.
+            return DriverCycle(measured, self.safety.check(None, now_s))
+        verdict = self.safety.check(self._command(now_s), now_s)
+        if verdict.target is not None:
+            for index, side in enumerate(ARM_SIDES):
+                self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], self.move_time_s)
+        return DriverCycle(measured, verdict)
+
+    def set_teach_mode(self, enabled: bool) -> None:
+        """Torque off on both arms so a person can move them; positions are still read back."""
+        for arm in self.arms.values():
+            arm.set_teach_mode(enabled)
+        self.teaching = enabled
+        self._streamed.clear()
+        self._trajectories.clear()
+
+    def toggle_gripper(self, side: str, open_rad: float, closed_rad: float) -> float:
+        """Open a closed gripper or close an open one (also in teach mode); returns the new target."""
+        current = self.arms[side].read_positions()[GRIPPER_INDEX]
+        target = open_rad if abs(current - closed_rad) < abs(current - open_rad) else closed_rad
+        self.arms[side].command_joint("grip_joint", target, max(self.move_time_s, 0.5))
+        return target
+
+    def _arm_command(self, side: str, now_s: float) -> np.ndarray | None:
+        if side in self._trajectories:
+            return self._trajectories[side].at(now_s)
+        if side in self._streamed:
+            return self._streamed[side][0]
+        return None
+
+    def _command(self, now_s: float) -> JointCommand | None:
+        parts, stamps = [], []
+        for side in ARM_SIDES:
+            positions = self._arm_command(side, now_s)
+            if positions is None:
+                return None  # nothing commanded yet: the safety layer holds both arms where they are
+            parts.append(positions)
+            # A followed trajectory is a deliberate command for as long as it lasts and after it.
+            stamps.append(self._streamed[side][1] if side in self._streamed else now_s)
+        return JointCommand(np.concatenate(parts), min(stamps))

@@ -1,0 +1,168 @@
+"""dofbot_driver: two DoFbots on their servo buses, every command through the safety layer.
+
+Parameters: cell; backend (simulated | i2c | serial); left_bus / right_bus (the I2C bus number,
+e.g. "1", or the serial device, e.g. "/dev/ttyUSB0"); control_rate_hz; gripper_open_rad /
+gripper_closed_rad (for the toggle service); simulated_time_constant_s,
+simulated_read_noise_counts (simulated backend); topic names.
+Subscribes: streamed joint commands (sensor_msgs/JointState, all twelve joints, from
+trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics), the e-stop
+(std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle) and
+diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
+bus errors). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
+~/toggle_right_gripper (Trigger).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from pa_bicoop_ros.cell import ARM_SIDES, CellConfig, load_cell
+from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
+from pa_bicoop_ros.hardware import DofbotArm, I2CBus, SerialBus, ServoBus, ServoBusError, SimulatedServoBus
+from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.messages.joint_state import ArmJointNames, JointStateError, arms_to_joint_state, joint_state_to_arms
+from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
+from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, SENSOR_QOS, declare_cell_parameter, run_node
+
+BACKENDS = ("simulated", "i2c", "serial")
+
+
+def open_bus(backend: str, address: str, simulated_time_constant_s: float, simulated_read_noise_counts: float) -> ServoBus:
+    """One arm's servo bus; the real backends import their optional package (smbus2, pyserial) here."""
+    if backend == "i2c":
+        return I2CBus.open(int(address))
+    if backend == "serial":
+        return SerialBus.open(address)
+    if backend == "simulated":
+        return SimulatedServoBus(time_constant_s=simulated_time_constant_s, read_noise_counts=simulated_read_noise_counts)
+    raise ValueError(f"parameter backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+
+
+class DofbotDriverNode(Node):
+    def __init__(self) -> None:
+        super().__init__("dofbot_driver")
+        cell: CellConfig = load_cell(declare_cell_parameter(self))
+        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        backend = parameter("backend", "simulated")
+        buses = {"left": parameter("left_bus", "1"), "right": parameter("right_bus", "2")}
+        rate_hz = parameter("control_rate_hz", 50.0)
+        self.gripper_positions = (parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
+        safety = SafetyLayer(cell, CellKinematics(cell), SafetyParameters(control_period_s=1.0 / rate_hz))
+        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0))
+        arms = {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
+                for side in ARM_SIDES}
+        self.driver = BimanualDriver(arms, safety)
+        self.names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
+        self.counters = {"dropped_commands": 0, "bus_errors": 0}
+
+        self.create_subscription(JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"),
+                                 self._on_joint_command, COMMAND_QOS)
+        for side in ARM_SIDES:
+            self.create_subscription(
+                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
+                lambda msg, side=side: self._on_trajectory(side, msg), COMMAND_QOS)
+            self.create_service(Trigger, f"~/toggle_{side}_gripper",
+                                lambda request, response, side=side: self._on_toggle(side, response))
+        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
+        self.create_service(SetBool, "~/set_teach_mode", self._on_teach_mode)
+        self.joint_state_publisher = self.create_publisher(
+            JointState, parameter("joint_states_topic", "/joint_states"), SENSOR_QOS)
+        self.diagnostics_publisher = self.create_publisher(
+            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status"), COMMAND_QOS)
+        self._last_problem = ""
+        self.create_timer(1.0 / rate_hz, self._on_cycle)
+
+    def now_s(self) -> float:
+        """ROS time in seconds, the clock the trajectory node stamps its commands with."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_command(self, msg: JointState) -> None:
+        try:
+            state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
+        except JointStateError as error:
+            self.counters["dropped_commands"] += 1
+            self._report(DiagnosticStatus.WARN, f"joint command dropped: {error}")
+            return
+        # The producer's stamp: the safety layer differences commands over the times they were sampled.
+        stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else self.now_s()
+        self.driver.set_joint_command(np.concatenate([state.left.position, state.right.position]), stamp_s)
+
+    def _on_trajectory(self, side: str, msg: JointTrajectory) -> None:
+        try:
+            times, positions = joint_trajectory_to_arrays(msg, self.names[side])[:2]
+            self.driver.follow_trajectory(side, times, positions, self.now_s())
+        except ValueError as error:
+            self.counters["dropped_commands"] += 1
+            self._report(DiagnosticStatus.WARN, f"{side} trajectory dropped: {error}")
+
+    def _on_estop(self, msg: Bool) -> None:
+        if msg.data:
+            self.driver.safety.engage_estop("e-stop topic")
+        else:
+            self.driver.safety.release_estop()
+
+    def _on_teach_mode(self, request, response):
+        try:
+            self.driver.set_teach_mode(request.data)
+            response.success, response.message = True, f"teach mode {'on' if request.data else 'off'}"
+        except ServoBusError as error:
+            response.success, response.message = False, str(error)
+            self._bus_error(error)
+        return response
+
+    def _on_toggle(self, side: str, response):
+        try:
+            target = self.driver.toggle_gripper(side, *self.gripper_positions)
+            response.success, response.message = True, f"{side} gripper -> {target:.3f} rad"
+        except ServoBusError as error:
+            response.success, response.message = False, str(error)
+            self._bus_error(error)
+        return response
+
+    def _on_cycle(self) -> None:
+        try:
+            cycle = self.driver.cycle(self.now_s())
+        except ServoBusError as error:
+            self._bus_error(error)  # no joint state this cycle: downstream watchdogs see it age
+            return
+        measured = cycle.measured
+        self.joint_state_publisher.publish(arms_to_joint_state(
+            measured[:6], measured[6:], self.names["left"], self.names["right"], stamp=self.get_clock().now().to_msg()))
+        verdict = cycle.verdict
+        if not verdict.accepted and not self.driver.teaching:
+            level = DiagnosticStatus.ERROR if verdict.kind.value == "stopped" else DiagnosticStatus.WARN
+            self._report(level, f"{verdict.kind.value} ({verdict.reason.value}): {verdict.message}")
+        elif self._last_problem:
+            self._report(DiagnosticStatus.OK, "accepted")
+
+    def _bus_error(self, error: ServoBusError) -> None:
+        self.counters["bus_errors"] += 1
+        self._report(DiagnosticStatus.ERROR, f"bus error: {error}")
+
+    def _report(self, level: int, message: str) -> None:
+        """Publish a diagnostic when the problem changes (not every cycle), and log it."""
+        if message == self._last_problem:
+            return
+        self._last_problem = "" if level == DiagnosticStatus.OK else message
+        if level != DiagnosticStatus.OK:
+            self.get_logger().warn(message)
+        self.diagnostics_publisher.publish(DiagnosticStatus(
+            level=level, name="dofbot_driver", message=message,
+            values=[KeyValue(key=key, value=str(value)) for key, value in self.counters.items()]))
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    run_node(DofbotDriverNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""trajectory_node: keyframes -> safe, synchronised joint motion of both arms (control.keyframe_executor).
+
+Subscribes: the keyframe (trajectory_msgs/JointTrajectory in the keyframe layout of
+messages/keyframe.py), /joint_states, the e-stop (std_msgs/Bool: true engages, false releases).
+Publishes: joint commands for the driver at the control rate (sensor_msgs/JointState: position +
+velocity of all twelve joints), each arm's whole planned trajectory on JointTrajectoryController
+topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
+message = idle | moving | arrived | refused | stopped, values: reason, keyframe_stamp_ns).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.control.keyframe_executor import ExecutorState, ExecutorStatus, KeyframeExecutor
+from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeSolver
+from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
+from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.messages.joint_state import ArmJointNames, JointStateError, arms_to_joint_state, joint_state_to_arms
+from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
+from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
+from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
+
+_STATUS_LEVEL = {
+    ExecutorState.IDLE: DiagnosticStatus.OK,
+    ExecutorState.MOVING: DiagnosticStatus.OK,
+    ExecutorState.ARRIVED: DiagnosticStatus.OK,
+    ExecutorState.REFUSED: DiagnosticStatus.WARN,
+    ExecutorState.STOPPED: DiagnosticStatus.ERROR,
+}
+
+
+class TrajectoryNode(Node):
+    def __init__(self) -> None:
+        super().__init__("trajectory_node")
+        cell = load_cell(declare_cell_parameter(self))
+        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        rate_hz = parameter("control_rate_hz", 50.0)
+        grippers = GripperPositions(parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
+        safety = SafetyParameters(
+            control_period_s=1.0 / rate_hz,
+            joint_state_timeout_s=parameter("joint_state_timeout_s", 0.25),
+        )
+        kinematics = CellKinematics(cell)
+        self.motion = KeyframeExecutor(
+            KeyframeSolver(cell, kinematics, grippers),
+            CellTrajectoryPlanner(cell),
+            SafetyLayer(cell, kinematics, safety),
+        )
+        self.names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")}
+        self.dropped = {"keyframe": 0, "joint_states": 0}
+
+        self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"),
+                                 self._on_keyframe, COMMAND_QOS)
+        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states"),
+                                 self._on_joint_state, SENSOR_QOS)
+        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
+        self.command_publisher = self.create_publisher(
+            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), COMMAND_QOS)
+        self.controller_publishers = {
+            side: self.create_publisher(
+                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
+                COMMAND_QOS)
+            for side in ("left", "right")
+        }
+        self.status_publisher = self.create_publisher(
+            DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
+        self.sample_period_s = 1.0 / rate_hz
+        self._published_status: ExecutorStatus | None = None
+        self._publish_status(self.motion.status)
+        self.create_timer(self.sample_period_s, self._on_cycle)
+
+    def now_s(self) -> float:
+        """ROS time in seconds: commands are stamped with it, so the driver's checks see real sample times."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
+        except JointStateError as error:
+            self.dropped["joint_states"] += 1
+            self.get_logger().warn(f"joint state dropped ({self.dropped['joint_states']} so far): {error}",
+                                   throttle_duration_sec=2.0)
+            return
+        self.motion.observe_joint_state(np.concatenate([state.left.position, state.right.position]), self.now_s())
+
+    def _on_keyframe(self, msg: JointTrajectory) -> None:
+        try:
+            keyframe = keyframe_from_message(msg)
+        except KeyframeMessageError as error:
+            self.dropped["keyframe"] += 1
+            self.get_logger().error(f"keyframe dropped ({self.dropped['keyframe']} so far): {error}")
+            return
+        status = self.motion.on_keyframe(keyframe, self.now_s())
+        if status.state is ExecutorState.REFUSED:
+            self.get_logger().warn(f"keyframe refused: {status.reason}")
+        elif self.motion.trajectory is not None:
+            samples = self.motion.trajectory.sample(self.sample_period_s)
+            trajectories = arm_joint_trajectories(
+                samples.times, samples.positions, samples.velocities, samples.accelerations,
+                (self.names["left"], self.names["right"]), stamp=self.get_clock().now().to_msg(),
+            )
+            for side, trajectory in zip(("left", "right"), trajectories):
+                self.controller_publishers[side].publish(trajectory)
+        self._publish_status(status)
+
+    def _on_estop(self, msg: Bool) -> None:
+        if msg.data:
+            self.motion.engage_estop("e-stop topic")
+        else:
+            self.motion.release_estop()
+        self._publish_status(self.motion.status)
+
+    def _on_cycle(self) -> None:
+        now = self.get_clock().now()
+        output = self.motion.step(now.nanoseconds * 1e-9)
+        target = output.verdict.target
+        if target is not None:
+            self.command_publisher.publish(arms_to_joint_state(
+                target[:6], target[6:], self.names["left"], self.names["right"], stamp=now.to_msg()))
+        self._publish_status(output.status)
+
+    def _publish_status(self, status: ExecutorStatus) -> None:
+        if status == self._published_status:
+            return
+        self._published_status = status
+        self.status_publisher.publish(DiagnosticStatus(
+            level=_STATUS_LEVEL[status.state],
+            name="trajectory_node",
+            message=status.state.value,
+            values=[KeyValue(key="reason", value=status.reason),
+                    KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns))],
+        ))
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    run_node(TrajectoryNode, args)
+
+
+if __name__ == "__main__":
+    main()

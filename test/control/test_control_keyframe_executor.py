@@ -1,0 +1,145 @@
+"""The trajectory node's core: keyframes become safe synchronised motion, or are refused whole."""
+
+import numpy as np
+import pytest
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
+from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeSolver
+from pa_bicoop_ros.control.safety import SafetyLayer, VerdictKind
+from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
+from pa_bicoop_ros.geometry.se3 import pose_from_transform
+from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+
+PERIOD = 0.02
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def kinematics(cell):
+    return CellKinematics(cell)
+
+
+@pytest.fixture
+def executor(cell, kinematics):
+    return KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics))
+
+
+def target_from_joints(kinematics, side_q, gripper_closed=False):
+    """An ArmTarget that FK of a known configuration reaches: solvable by construction."""
+    poses = kinematics.tool_poses(side_q["left"], side_q["right"])
+    targets = {}
+    for side, pose in poses.items():
+        position, quaternion = pose_from_transform(pose)
+        targets[side] = ArmTarget(position, quaternion, gripper_closed, False)
+    return targets
+
+
+def keyframe(targets, stamp=1):
+    return BimanualKeyframe(targets["left"], targets["right"], "left", 0.9, stamp, "cell")
+
+
+def run(executor, home, start_s, end_s):
+    """Step the executor at the control period, the measured state following the commands exactly."""
+    outputs = []
+    t = start_s
+    while t < end_s:
+        output = executor.step(t)
+        outputs.append((t, output))
+        if output.verdict.target is not None:
+            executor.observe_joint_state(output.verdict.target, t)
+        t += PERIOD
+    return outputs
+
+
+REACH_LEFT = np.radians([-20.0, 40.0, 50.0, 60.0, 10.0, 0.0])
+REACH_RIGHT = np.radians([20.0, 45.0, 40.0, 65.0, -10.0, 0.0])
+
+
+def test_keyframe_is_executed_synchronised_and_arrives(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
+    status = executor.on_keyframe(keyframe(targets), 0.0)
+    assert status.state is ExecutorState.MOVING, status.reason
+    duration = executor.trajectory.duration
+    outputs = run(executor, cell.home, 0.0, duration + 0.2)
+    assert all(output.verdict.kind is VerdictKind.ACCEPTED for _, output in outputs), [
+        o.verdict.message for _, o in outputs if not o.verdict.accepted][:1]
+    assert outputs[-1][1].status.state is ExecutorState.ARRIVED
+    final = outputs[-1][1].verdict.target
+    np.testing.assert_allclose(final[:5], REACH_LEFT[:5], atol=1e-6)
+    np.testing.assert_allclose(final[6:11], REACH_RIGHT[:5], atol=1e-6)
+    # Both arms start and stop together: every joint that moves is still moving until the end.
+    moving = np.array([o.verdict.target for _, o in outputs])
+    last_change = [np.flatnonzero(np.abs(np.diff(moving[:, j])) > 1e-9).max() for j in (0, 1, 6, 7)]
+    assert max(last_change) - min(last_change) <= 1
+
+
+def test_closing_gripper_closes_after_arrival(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT}, gripper_closed=True)
+    executor.on_keyframe(keyframe(targets), 0.0)
+    outputs = run(executor, cell.home, 0.0, executor.trajectory.duration + 0.2)
+    positions = np.array([o.verdict.target for _, o in outputs])
+    arm_done = np.flatnonzero(np.abs(np.diff(positions[:, 1])) > 1e-9).max()
+    gripper_starts = np.flatnonzero(np.abs(np.diff(positions[:, 5])) > 1e-9).min()
+    assert gripper_starts >= arm_done
+    assert positions[-1, 5] == pytest.approx(GripperPositions().closed_rad)
+
+
+def test_unreachable_keyframe_is_refused_whole_and_nothing_moves(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
+    far = ArmTarget(np.array([0.9, -0.16, 0.1]), targets["right"].quaternion_xyzw, False, False)
+    status = executor.on_keyframe(keyframe({"left": targets["left"], "right": far}), 0.0)
+    assert status.state is ExecutorState.REFUSED
+    assert status.reason.startswith("right arm:")
+    assert executor.trajectory is None
+    verdict = executor.step(0.02).verdict
+    assert verdict.kind is VerdictKind.HOLD and np.allclose(verdict.target, np.concatenate([cell.home, cell.home]))
+
+
+def test_colliding_motion_is_refused_before_it_starts(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    # Each arm turned towards the other and reaching across the middle: reachable, but crossing.
+    left = np.radians([-80.0, 45.0, 30.0, 0.0, 0.0, 0.0])
+    right = left * [-1, 1, 1, 1, 1, 1]
+    status = executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": left, "right": right})), 0.0)
+    assert status.state is ExecutorState.REFUSED
+    assert status.reason.startswith("arm_distance at t = "), status.reason
+    assert executor.trajectory is None
+
+
+def test_replanning_mid_motion_is_continuous(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    first = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
+    executor.on_keyframe(keyframe(first, stamp=1), 0.0)
+    before = run(executor, cell.home, 0.0, 1.0)
+    second = target_from_joints(kinematics, {"left": REACH_RIGHT * [-1, 1, 1, 1, -1, 1], "right": REACH_LEFT * [-1, 1, 1, 1, -1, 1]})
+    switch = before[-1][0] + PERIOD
+    assert executor.on_keyframe(keyframe(second, stamp=2), switch).state is ExecutorState.MOVING
+    after = run(executor, cell.home, switch, switch + 0.5)
+    positions = np.array([o.verdict.target for _, o in before + after])
+    steps = np.abs(np.diff(positions, axis=0))
+    # No jump at the switch: the step there is no larger than the largest step before it (+ margin).
+    assert steps[len(before) - 1].max() <= steps[: len(before) - 1].max() * 1.2 + 1e-9
+    assert all(o.verdict.accepted for _, o in after)
+
+
+def test_estop_stops_both_arms_within_one_cycle(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
+    outputs = run(executor, cell.home, 0.0, 0.6)
+    last = outputs[-1][1].verdict.target
+    executor.engage_estop()
+    stopped = executor.step(0.6 + PERIOD)
+    assert stopped.verdict.kind is VerdictKind.STOPPED
+    np.testing.assert_allclose(stopped.verdict.target, last)
+    assert executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.7).state is ExecutorState.STOPPED
+    executor.release_estop()
+    assert executor.status.state is ExecutorState.IDLE

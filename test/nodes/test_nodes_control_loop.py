@@ -1,0 +1,103 @@
+"""trajectory_node + dofbot_driver (simulated servos) as real processes on real DDS.
+
+A keyframe goes in; the driver's /joint_states must arrive at the IK solution of that keyframe,
+both arms together, the status must report moving then arrived, and the e-stop must stop the arms.
+"""
+
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.geometry.se3 import pose_from_transform
+from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.messages.joint_state import ArmJointNames, joint_state_to_arms
+from pa_bicoop_ros.messages.keyframe import keyframe_to_message
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Observer:
+    def __init__(self, node):
+        self.lock = threading.Lock()
+        self.joints = None
+        self.statuses = []
+        self.reasons = []
+        names = (ArmJointNames.with_prefix("left_"), ArmJointNames.with_prefix("right_"))
+        node.create_subscription(JointState, "/joint_states", lambda m: self._joints(m, names), qos_profile_sensor_data)
+        node.create_subscription(DiagnosticStatus, "/pa_bicoop/trajectory_status", self._status, LATCHED)
+
+    def _joints(self, msg, names):
+        state = joint_state_to_arms(msg, *names)
+        with self.lock:
+            self.joints = np.concatenate([state.left.position, state.right.position])
+
+    def _status(self, msg):
+        with self.lock:
+            self.statuses.append(msg.message)
+            self.reasons.append({value.key: value.value for value in msg.values}["reason"])
+
+    def wait(self, condition, timeout_s, what):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                if condition(self):
+                    return
+            time.sleep(0.05)
+        raise AssertionError(f"timed out waiting for {what}; statuses {list(zip(self.statuses, self.reasons))}, "
+                             f"joints {self.joints}")
+
+
+def make_keyframe(kinematics, q_left, q_right, stamp):
+    targets = {}
+    for side, pose in kinematics.tool_poses(q_left, q_right).items():
+        position, quaternion = pose_from_transform(pose)
+        targets[side] = ArmTarget(position, quaternion, False, False)
+    return BimanualKeyframe(targets["left"], targets["right"], "left", 1.0, stamp, "cell")
+
+
+def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
+    cell = load_cell()
+    kinematics = CellKinematics(cell)
+    driver = start_node("dofbot_driver", backend="simulated")
+    start_node("trajectory_node")
+    observer = Observer(ros_node)
+    keyframes = ros_node.create_publisher(JointTrajectory, "/pa_bicoop/keyframe", RELIABLE)
+    estop = ros_node.create_publisher(Bool, "/pa_bicoop/estop", RELIABLE)
+    observer.wait(lambda o: o.joints is not None and "idle" in o.statuses, 30, "the driver's joint states and the idle status")
+    deadline = time.monotonic() + 20
+    while keyframes.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+    q_left = np.radians([-20.0, 35.0, 40.0, 55.0, 10.0, 0.0])
+    q_right = np.radians([20.0, 40.0, 35.0, 60.0, -10.0, 0.0])
+    keyframes.publish(keyframe_to_message(make_keyframe(kinematics, q_left, q_right, 1)))
+    observer.wait(lambda o: "moving" in o.statuses, 10, "moving")
+    observer.wait(lambda o: o.statuses[-1] == "arrived", 30, "arrived")
+    time.sleep(0.3)  # the servos settle over their move time
+    with observer.lock:
+        joints = observer.joints.copy()
+    np.testing.assert_allclose(joints[:5], q_left[:5], atol=np.radians(1.0))
+    np.testing.assert_allclose(joints[6:11], q_right[:5], atol=np.radians(1.0))
+
+    # Back towards home, then the e-stop mid-motion: the arms stop and stay stopped.
+    keyframes.publish(keyframe_to_message(make_keyframe(kinematics, cell.home, cell.home, 2)))
+    observer.wait(lambda o: o.statuses[-1] == "moving", 10, "moving again")
+    time.sleep(0.8)
+    estop.publish(Bool(data=True))
+    observer.wait(lambda o: o.statuses[-1] == "stopped", 5, "stopped")
+    time.sleep(0.3)
+    with observer.lock:
+        stopped_at = observer.joints.copy()
+    time.sleep(1.0)
+    with observer.lock:
+        assert np.max(np.abs(observer.joints - stopped_at)) < np.radians(1.0)
+    assert np.max(np.abs(stopped_at[:5] - q_left[:5])) > np.radians(3.0), driver.communicate(timeout=1)
