@@ -4,7 +4,8 @@ IK: 1000 targets, each the FK pose of a random in-limit configuration of a rando
 from another random configuration (seeded, so every run measures the same targets). Trajectories:
 `CellTrajectoryPlanner.plan` from rest at a random configuration to another, grippers unchanged,
 so each plan is exactly one 12-DoF Ruckig problem (the time includes input checks and the
-position-limit check of the result).
+position-limit check of the result). Safety: `SafetyLayer.check` on every 50 Hz sample of planned
+trajectories, fed as a driver would (joint state, then the command of that cycle).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_SIDES, load_cell
 from pa_bicoop_ros.control.gripper import GRIPPER_DOFS
+from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner, MotionState
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.kinematics.ik import ArmIK
@@ -56,6 +58,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         plan_seconds.append(time.perf_counter() - started)
         durations.append(trajectory.duration)
 
+    safety_seconds = _safety_check_seconds(cell, kinematics, planner, rng)
     return {
         "ik_targets": IK_TARGETS,
         "ik_success_rate": successes / IK_TARGETS,
@@ -66,7 +69,29 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "trajectories": TRAJECTORIES,
         "ruckig_us_median": float(np.median(plan_seconds) * 1e6),
         "trajectory_duration_s_median": float(np.median(durations)),
+        "safety_checks": len(safety_seconds),
+        "safety_check_us_median": float(np.median(safety_seconds) * 1e6),
+        "safety_check_us_p99": float(np.percentile(safety_seconds, 99) * 1e6),
     }
+
+
+def _safety_check_seconds(cell, kinematics, planner, rng, trajectories: int = 5) -> list[float]:
+    """Time every check of a few planned motions between mirrored, collision-free configurations."""
+    safety = SafetyLayer(cell, kinematics)
+    period = safety.parameters.control_period_s
+    mirror = np.array([-1, 1, 1, 1, 1, 1])  # the right arm turns opposite to the left: they stay apart
+    seconds = []
+    for _ in range(trajectories):
+        left = rng.uniform(cell.lower_limits, cell.upper_limits) * [0.5, 0.6, 0.6, 0.6, 1, 1]
+        start, target = np.concatenate([cell.home, cell.home]), np.concatenate([left, left * mirror])
+        samples = planner.plan(MotionState.at_rest(start), target).sample(period)
+        for time_s, positions in zip(samples.times, samples.positions):
+            safety.observe_joint_state(positions, time_s)
+            started = time.perf_counter()
+            safety.check(JointCommand(positions, time_s), time_s)
+            seconds.append(time.perf_counter() - started)
+        safety = SafetyLayer(cell, kinematics)  # a fresh history for the next motion
+    return seconds
 
 
 def _p99(values: list[float]) -> float:
