@@ -14,8 +14,10 @@ import json
 # target -> "module:function" returning a flat dict of figures.
 BENCHMARKS: dict[str, str] = {
     "control": "pa_bicoop_ros.control.benchmark:run",
+    "dataset": "pa_bicoop_ros.data.dataset_benchmark:dataset_benchmark",
     "record": "pa_bicoop_ros.data.benchmark:record_benchmark",
     "render": "pa_bicoop_ros.perception.benchmark:render_benchmark",
+    "sim": "pa_bicoop_ros.sim.benchmark:sim_benchmark",
 }
 
 

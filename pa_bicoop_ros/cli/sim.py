@@ -1,0 +1,103 @@
+"""`pa-bicoop sim ...`: the MuJoCo twin of the cell.
+
+    sim tasks                                   the task names, one a line
+    sim expert --task T --episodes N --seed S   run the scripted expert on N seeded episodes, print
+                                                each episode and the success rate
+    sim snapshots --out DIR --seed S            first and last frame PNGs of each task's expert episode
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.cli.cell import add_cell_argument
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("sim", help="the simulated cell: tasks, scripted experts, snapshots")
+    actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    tasks = actions.add_parser("tasks", help="list the simulated tasks, one a line")
+    tasks.set_defaults(handler=run_tasks)
+
+    expert = actions.add_parser("expert", help="run the scripted expert and report its success rate")
+    add_cell_argument(expert)
+    expert.add_argument("--task", required=True, help="task name (see `sim tasks`), or 'all'")
+    expert.add_argument("--episodes", type=_positive_int, default=10, help="episodes per task (default 10)")
+    expert.add_argument("--seed", type=int, default=0, help="seed of the first episode; the others follow it")
+    expert.add_argument("--json", action="store_true", help="print one JSON object per task instead of text")
+    expert.set_defaults(handler=run_expert)
+
+    snapshots = actions.add_parser("snapshots", help="write first/last frame PNGs of each task's expert episode")
+    add_cell_argument(snapshots)
+    snapshots.add_argument("--out", type=Path, default=Path("docs/sim"), help="output folder (default docs/sim)")
+    snapshots.add_argument("--seed", type=int, default=0)
+    snapshots.set_defaults(handler=run_snapshots)
+
+
+def run_tasks(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.sim.tasks import TASKS
+
+    print("\n".join(TASKS))
+    return 0
+
+
+def run_expert(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+    from pa_bicoop_ros.sim.controller import KeyframeController
+    from pa_bicoop_ros.sim.episode import run_episode
+    from pa_bicoop_ros.sim.experts import make_expert
+    from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
+    from pa_bicoop_ros.sim.tasks import TASKS, make_task
+
+    cell = load_cell(args.cell)
+    kinematics = CellKinematics(cell)
+    controller = KeyframeController(cell, kinematics)
+    tasks = [make_task(name) for name in (TASKS if args.task == "all" else [args.task])]
+    for task in tasks:
+        name = task.name
+        sim = CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
+        successes, failures, started = 0, [], time.perf_counter()
+        for seed in range(args.seed, args.seed + args.episodes):
+            result = run_episode(task, sim, controller, seed, lambda s: make_expert(task, s, kinematics))
+            successes += result.success
+            if not result.success:
+                failures.append({"seed": seed, "failure": result.failure or "success condition not met"})
+            if not args.json:
+                status = "success" if result.success else f"FAILED: {result.failure or 'success condition not met'}"
+                print(f"{name} seed {seed}: {status} ({len(result.keyframes)} keyframes, {result.duration_s:.1f} s simulated)")
+        summary = {
+            "task": name,
+            "episodes": args.episodes,
+            "successes": successes,
+            "success_rate": successes / args.episodes,
+            "wall_s": round(time.perf_counter() - started, 2),
+            "failures": failures,
+        }
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            print(f"{name}: {successes}/{args.episodes} = {summary['success_rate']:.0%} expert success")
+    return 0
+
+
+def run_snapshots(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.sim.snapshots import write_snapshots
+    from pa_bicoop_ros.sim.tasks import TASKS
+
+    cell = load_cell(args.cell)
+    for name in TASKS:
+        result, paths = write_snapshots(cell, name, args.seed, args.out)
+        status = "success" if result.success else f"FAILED: {result.failure}"
+        print(f"{name} seed {args.seed}: {status}; wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value

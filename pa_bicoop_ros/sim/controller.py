@@ -1,0 +1,83 @@
+"""The keyframe controller the episode runner calls once per control step.
+
+It is the trajectory node's core, `control.keyframe_executor.KeyframeExecutor`, with no ROS
+around it: a keyframe's two tool poses through the project's closed-form IK (`KeyframeSolver`),
+both arms' joint targets as ONE synchronised Ruckig trajectory with the gripper sequencing rule
+(`CellTrajectoryPlanner`), every sample checked against the safety layer's geometry before
+anything moves and every command through the full safety check (`SafetyLayer`). So an expert's
+or a policy's keyframes move the simulated arms exactly as they would move the real ones.
+
+What the episode runner adds is when to ask for the next keyframe: a keyframe has arrived when
+the executor's trajectory is over and the measured arm joints have settled within
+`SETTLE_TOLERANCE_RAD` of its final setpoint (grippers are not waited for: one closed on an
+object stalls short of its setpoint), or `SETTLE_TIMEOUT_S` after the trajectory ended.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pa_bicoop_ros.cell.config import CellConfig
+from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS
+from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
+from pa_bicoop_ros.control.keyframe_solver import KeyframeSolver
+from pa_bicoop_ros.control.safety import SafetyLayer, SafetyVerdict
+from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+
+SETTLE_TOLERANCE_RAD = 0.01
+SETTLE_TIMEOUT_S = 0.5
+
+
+class KeyframeRefused(RuntimeError):
+    """The executor refused a keyframe (IK, trajectory or a collision on the way); the message says why."""
+
+
+class KeyframeController:
+    """One `KeyframeExecutor` per episode, stepped by the simulation's clock."""
+
+    def __init__(self, cell: CellConfig, kinematics: CellKinematics | None = None) -> None:
+        self.cell = cell
+        self.kinematics = kinematics or CellKinematics(cell)
+        self._solver = KeyframeSolver(cell, self.kinematics)
+        self._planner = CellTrajectoryPlanner(cell)
+        self.executor = self._new_executor()
+        self._final_setpoint: np.ndarray | None = None
+        self._arrived_at: float | None = None
+
+    def reset(self, q_measured: np.ndarray, now: float) -> None:
+        """A fresh executor and safety layer (no command history) for a new episode, at rest."""
+        self.executor = self._new_executor()
+        self.executor.observe_joint_state(q_measured, now)
+        self._final_setpoint = None
+        self._arrived_at = None
+
+    def execute(self, keyframe: BimanualKeyframe, now: float) -> None:
+        """Plan the motion to a keyframe from the present motion state; it starts at `now`."""
+        status = self.executor.on_keyframe(keyframe, now)
+        if status.state is not ExecutorState.MOVING:
+            raise KeyframeRefused(f"{status.state.value}: {status.reason}")
+        trajectory = self.executor.trajectory
+        self._final_setpoint = trajectory.state_at(trajectory.duration).position
+        self._arrived_at = None
+
+    def step(self, now: float, q_measured: np.ndarray) -> SafetyVerdict:
+        """This control step's verdict; its `target` (if any) is what the servos get."""
+        self.executor.observe_joint_state(q_measured, now)
+        output = self.executor.step(now)
+        if output.status.state is ExecutorState.ARRIVED and self._arrived_at is None:
+            self._arrived_at = now
+        return output.verdict
+
+    def arrived(self, now: float, q_measured: np.ndarray) -> bool:
+        """The current keyframe's motion is over and the arms have settled (see the module docstring)."""
+        if self._final_setpoint is None:
+            return True
+        if self._arrived_at is None:
+            return False
+        error = np.abs(np.asarray(q_measured) - self._final_setpoint)[ARM_JOINT_DOFS]
+        return bool(error.max() <= SETTLE_TOLERANCE_RAD or now - self._arrived_at >= SETTLE_TIMEOUT_S)
+
+    def _new_executor(self) -> KeyframeExecutor:
+        return KeyframeExecutor(self._solver, self._planner, SafetyLayer(self.cell, self.kinematics))

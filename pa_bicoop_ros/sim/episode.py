@@ -1,0 +1,104 @@
+"""Running one episode: a task's seeded scene, a keyframe policy, the controller, the success test.
+
+The loop is the one a closed-loop evaluation runs: whenever the controller reports the current
+keyframe arrived (or before the first), the task's success is checked and the policy is asked
+for its next keyframe; every control step the controller's command (after the safety layer) goes
+to the servos and physics advances one control period. The episode ends on success, when the
+policy has no more keyframes, at the task's time limit, or on a refused keyframe or command
+(the reason is kept). A policy is anything with `next_keyframe(sim) -> BimanualKeyframe | None`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.sim.controller import KeyframeController, KeyframeRefused
+from pa_bicoop_ros.sim.simulation import CellSimulation
+from pa_bicoop_ros.sim.tasks.base import Task
+
+
+class PolicyGaveUp(RuntimeError):
+    """A policy that cannot go on (a scripted expert finding no reachable step); ends the episode."""
+
+
+class KeyframePolicy(Protocol):
+    def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None: ...
+
+
+class DoNothing:
+    """The baseline policy: never moves."""
+
+    def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None:
+        return None
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    seed: int
+    instruction: str
+    success: bool
+    duration_s: float
+    keyframes: list[BimanualKeyframe] = field(default_factory=list)
+    failure: str | None = None  # why the episode stopped early, if it did
+
+
+def start_episode(task: Task, sim: CellSimulation, seed: int) -> str:
+    """Reset the simulation to the seed's scene; returns the seed's instruction."""
+    rng = np.random.default_rng(seed)
+    sim.reset()
+    task.randomise(sim, rng)
+    return str(task.instructions[int(rng.integers(len(task.instructions)))])
+
+
+def run_episode(
+    task: Task,
+    sim: CellSimulation,
+    controller: KeyframeController,
+    seed: int,
+    make_policy: Callable[[CellSimulation], KeyframePolicy],
+    on_step: Callable[[CellSimulation], None] | None = None,
+) -> EpisodeResult:
+    """One episode of `task` from `seed`, the policy made after the scene is set up."""
+    instruction = start_episode(task, sim, seed)
+    controller.reset(sim.joint_positions(), sim.time)
+    policy = make_policy(sim)
+    result = EpisodeResult(task.name, seed, instruction, success=False, duration_s=0.0)
+    if on_step is not None:
+        on_step(sim)
+    while sim.time < task.time_limit_s:
+        if controller.arrived(sim.time, sim.joint_positions()):
+            if task.success(sim):
+                break
+            try:
+                keyframe = policy.next_keyframe(sim)
+            except PolicyGaveUp as error:
+                result.failure = f"policy gave up: {error}"
+                break
+            if keyframe is None:
+                break
+            try:
+                controller.execute(keyframe, sim.time)
+            except KeyframeRefused as error:
+                result.failure = f"keyframe {len(result.keyframes)} refused: {error}"
+                break
+            result.keyframes.append(keyframe)
+        verdict = controller.step(sim.time, sim.joint_positions())
+        if verdict.target is not None:
+            sim.command(verdict.target)
+        if not verdict.accepted:
+            result.failure = f"safety {verdict.kind.value} ({verdict.reason.value}): {verdict.message}"
+            break
+        sim.step()
+        if on_step is not None:
+            on_step(sim)
+    else:
+        result.failure = f"time limit {task.time_limit_s:g} s reached"
+    result.success = task.success(sim)
+    result.duration_s = sim.time
+    return result

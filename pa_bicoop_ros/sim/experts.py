@@ -1,0 +1,263 @@
+"""Scripted experts: keyframe sequences that solve each task, with the ground-truth primary arm.
+
+An expert reads the simulator's ground truth (object poses, as RLBench's waypoints do) when it
+is asked for its next keyframe, so later keyframes follow what physics actually did (where the
+handed-over bar really is). Each keyframe gives both arms' tool poses in the cell frame, the
+gripper states and the collision flag; an arm with nothing to do keeps its previous target.
+The keyframes are executed by the same controller a policy's keyframes go through.
+
+Primary arm (the role label xi): the arm that performs the keyframe's task-relevant action (the
+one that moves to grasp, carries, releases). Symmetric keyframes, where both arms do the same
+thing at once (lift_tray, push_box), label the left arm primary.
+
+Orientations: the DoFbot controls the tool's approach pitch and roll, never its yaw out of the
+arm's plane (kinematics.ik). So a grasp is requested as an approach axis inside the arm's
+vertical plane, tilted from straight down by the smallest of `TILTS_DEG` at which the IK reaches
+the waypoint (one tilt shared by all waypoints of a rigid move such as a lift, so a carried object
+does not turn), with the fingers closing along a requested direction
+(projected across the approach axis) or across the arm's plane.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
+from pa_bicoop_ros.geometry.se3 import make_transform, pose_from_transform
+from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.kinematics.ik import ArmIK
+from pa_bicoop_ros.sim.episode import PolicyGaveUp
+from pa_bicoop_ros.sim.mjcf import FingerGeometry
+from pa_bicoop_ros.sim.simulation import CellSimulation
+from pa_bicoop_ros.sim.tasks import handover_item, lift_tray, push_box, put_item_in_bin
+from pa_bicoop_ros.sim.tasks.base import Task
+
+# Forward tilts of the approach axis from straight down, smallest first; a negative tilt leans the
+# approach back towards the base, which is how the arm reaches low targets close to itself.
+TILTS_DEG = tuple(sorted(range(-45, 91, 5), key=lambda tilt: (abs(tilt), -tilt)))
+CELL_FRAME = "cell"
+UP = np.array([0.0, 0.0, 1.0])
+
+
+class ExpertFailure(PolicyGaveUp):
+    """The expert found no reachable way to do its next step (the message says which)."""
+
+
+@dataclass(frozen=True, eq=False)
+class ArmGoal:
+    pose: np.ndarray  # 4x4 tool pose in the cell frame
+    gripper_closed: bool
+    ignore_collisions: bool = False
+
+
+class ScriptedExpert(ABC):
+    """Base of the experts: per-arm goals, reachable grasp orientations, keyframe assembly."""
+
+    def __init__(self, task: Task, sim: CellSimulation, kinematics: CellKinematics) -> None:
+        self.task = task
+        self.sim = sim
+        self.cell: CellConfig = sim.cell
+        self.kinematics = kinematics
+        self.ik = {side: ArmIK(kinematics, side) for side in ARM_SIDES}
+        home = kinematics.home_tool_poses()
+        self.goals = {side: ArmGoal(home[side], gripper_closed=False) for side in ARM_SIDES}
+        self._plan = self.plan()
+
+    # The episode passes the simulation each time; the expert keeps the one it was made for.
+    @abstractmethod
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        """The task's keyframes; resumed once per keyframe, so it may read the simulator between them."""
+
+    def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None:
+        return next(self._plan, None)
+
+    def keyframe(self, primary: str, **goals: ArmGoal) -> BimanualKeyframe:
+        """Both arms' targets: the given goals, the other arm's previous one."""
+        self.goals.update(goals)
+        targets = {}
+        for side in ARM_SIDES:
+            goal = self.goals[side]
+            position, quaternion = pose_from_transform(goal.pose)
+            targets[side] = ArmTarget(position, quaternion, goal.gripper_closed, goal.ignore_collisions)
+        return BimanualKeyframe(
+            left=targets["left"], right=targets["right"], primary_arm=primary, primary_probability=1.0,
+            stamp_ns=int(self.sim.time * 1e9), frame_id=CELL_FRAME,
+        )
+
+    def reachable_poses(self, side: str, positions: list[np.ndarray], closing: np.ndarray | None = None) -> list[np.ndarray]:
+        """Tool poses at `positions` sharing the smallest tilt at which the IK reaches them all."""
+        for tilt in TILTS_DEG:
+            for flip in (1.0, -1.0):  # the wrist roll's range is under a turn: one finger order may be out
+                poses = [make_transform(self._grasp_rotation(side, p, tilt, closing, flip), p) for p in positions]
+                if all(self.ik[side].solve(pose, self.cell.home).success for pose in poses):
+                    return poses
+        raise ExpertFailure(f"{self.task.name}: the {side} arm reaches no tilt for {np.round(positions, 3).tolist()}")
+
+    def reachable_pose(self, side: str, position: np.ndarray, closing: np.ndarray | None = None) -> np.ndarray:
+        return self.reachable_poses(side, [position], closing)[0]
+
+    def _grasp_rotation(self, side: str, position: np.ndarray, tilt_deg: float, closing: np.ndarray | None, flip: float) -> np.ndarray:
+        base = self.cell.arms[side].base_pose[:3, 3]
+        azimuth = math.atan2(position[1] - base[1], position[0] - base[0])
+        forward = np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
+        across = np.array([-math.sin(azimuth), math.cos(azimuth), 0.0])
+        tilt = math.radians(tilt_deg)
+        approach = math.sin(tilt) * forward - math.cos(tilt) * UP
+        fingers = across
+        if closing is not None:
+            projected = closing - (closing @ approach) * approach
+            if np.linalg.norm(projected) > 1e-6:
+                fingers = projected / np.linalg.norm(projected)
+        fingers = flip * fingers
+        return np.column_stack([np.cross(fingers, approach), fingers, approach])
+
+    def raised(self, side: str, pose: np.ndarray, height: float) -> np.ndarray:
+        """A reachable pose `height` above a tool pose (a retreat)."""
+        return self.reachable_pose(side, lifted(pose[:3, 3], height), pose[:3, 1])
+
+
+def lifted(position: np.ndarray, height: float) -> np.ndarray:
+    return position + height * UP
+
+
+def both_arms(poses: dict[str, list[np.ndarray]], index: int, closed: bool, ignore_collisions: bool = False) -> dict[str, ArmGoal]:
+    """The same step of a symmetric move for both arms: waypoint `index` of each arm's list."""
+    return {side: ArmGoal(poses[side][index], closed, ignore_collisions) for side in ARM_SIDES}
+
+
+class LiftTrayExpert(ScriptedExpert):
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        tray = self.sim.body_pose(lift_tray.TRAY)
+        across_handle = tray[:3, 0]
+        poses = {}
+        for side in ARM_SIDES:
+            handle = self.sim.site_position(lift_tray.HANDLE_SITES[side])
+            waypoints = [lifted(handle, 0.05), handle, lifted(handle, lift_tray.LIFT_HEIGHT / 2), lifted(handle, lift_tray.LIFT_HEIGHT)]
+            poses[side] = self.reachable_poses(side, waypoints, across_handle)
+        yield self.keyframe("left", **both_arms(poses, 0, closed=False))
+        yield self.keyframe("left", **both_arms(poses, 1, closed=False, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, 1, closed=True, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, 2, closed=True, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, 3, closed=True, ignore_collisions=True))
+
+
+class PushBoxExpert(ScriptedExpert):
+    TOOL_HEIGHT = 0.022
+    # From the box's back face to the tool point: half a finger's width (the fingers close along
+    # the box, so they meet it side by side) and a gap.
+    CLEARANCE = 0.02
+
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        box = self.sim.body_pose(push_box.BOX)
+        target = self.task.target_position(self.sim)
+        push_axis, length_axis = box[:3, 0], box[:3, 1]
+        # The fingers start a gap behind the box: push that much further.
+        gap = self.CLEARANCE - FingerGeometry().half_size[0]
+        distance = float((target - box[:3, 3])[:2] @ push_axis[:2]) + gap
+        steps = (1.0 / 3.0, 2.0 / 3.0, 1.0)
+        poses = {}
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            contact = box[:3, 3] + sign * push_box.PUSH_Y * length_axis - (push_box.BOX_HALF[0] + self.CLEARANCE) * push_axis
+            contact[2] = self.TOOL_HEIGHT
+            waypoints = [lifted(contact, 0.03), contact] + [contact + fraction * distance * push_axis for fraction in steps]
+            waypoints.append(lifted(waypoints[-1], 0.05))
+            poses[side] = [self.reachable_pose(side, waypoint, length_axis) for waypoint in waypoints]
+        # The grippers close on the way down and push closed, side by side along the box.
+        yield self.keyframe("left", **both_arms(poses, 0, closed=True))
+        for index in range(1, 2 + len(steps)):
+            yield self.keyframe("left", **both_arms(poses, index, closed=True, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, len(poses["left"]) - 1, closed=True))
+
+
+class HandoverItemExpert(ScriptedExpert):
+    HANDOVER_POINT = np.array([0.13, -0.06, 0.04])  # where the right arm presents its end of the bar
+    PLACE_CLEARANCE = 0.004  # the bar is let go this far above the table
+
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        sim = self.sim
+        bar = sim.body_pose(handover_item.BAR)
+        right_end = sim.site_position(handover_item.END_SITES["right"])
+        across_bar = bar[:3, 1]
+        above, at = (self.reachable_pose("right", p, across_bar) for p in (lifted(right_end, 0.04), right_end))
+        yield self.keyframe("right", right=ArmGoal(above, False))
+        yield self.keyframe("right", right=ArmGoal(at, False, True))
+        yield self.keyframe("right", right=ArmGoal(at, True, True))
+        presented = self.reachable_pose("right", self.HANDOVER_POINT, across_bar)
+        yield self.keyframe("right", right=ArmGoal(presented, True))
+
+        # Take the bar where it really is now, fingers across it.
+        bar = sim.body_pose(handover_item.BAR)
+        left_end = sim.site_position(handover_item.END_SITES["left"])
+        before, grasp = (self.reachable_pose("left", p, bar[:3, 1]) for p in (lifted(left_end, 0.04), left_end))
+        yield self.keyframe("left", left=ArmGoal(before, False))
+        yield self.keyframe("left", left=ArmGoal(grasp, False, True))
+        yield self.keyframe("left", left=ArmGoal(grasp, True, True))
+        yield self.keyframe("right", right=ArmGoal(presented, False, True))
+        retreat = self.raised("right", presented, 0.04)
+        yield self.keyframe("right", right=ArmGoal(retreat, False))
+
+        # Place: the bar's centre over the target, at its resting height.
+        bar = sim.body_pose(handover_item.BAR)
+        tool_to_centre = bar[:3, 3] - sim.tool_pose("left")[:3, 3]
+        target = self.task.target_position(sim)
+        centre = np.array([target[0], target[1], handover_item.BAR_HALF[2] + self.PLACE_CLEARANCE])
+        place_tool_position = centre - tool_to_centre
+        above_place, place = (self.reachable_pose("left", p, bar[:3, 1]) for p in (lifted(place_tool_position, 0.04), place_tool_position))
+        yield self.keyframe("left", left=ArmGoal(above_place, True))
+        yield self.keyframe("left", left=ArmGoal(place, True, True))
+        yield self.keyframe("left", left=ArmGoal(place, False, True))
+        yield self.keyframe("left", left=ArmGoal(self.raised("left", place, 0.04), False))
+
+
+class PutItemInBinExpert(ScriptedExpert):
+    DROP_HEIGHT = 0.075  # above the rim
+    DROP_OFFSET_Y = -0.035  # towards the right arm, away from the left gripper on the wall
+
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        sim = self.sim
+        wall = sim.site_position(put_item_in_bin.BIN_HANDLE_SITE)
+        bin_pose = sim.body_pose(put_item_in_bin.BIN)
+        across_wall = bin_pose[:3, 1]
+        above_wall, at_wall, wall_lifted = (
+            self.reachable_pose("left", p, across_wall) for p in (lifted(wall, 0.04), wall, lifted(wall, put_item_in_bin.BIN_LIFT))
+        )
+        item = sim.site_position(put_item_in_bin.ITEM_SITE)
+        item_pose = sim.body_pose(put_item_in_bin.ITEM)
+        above_item, at_item, item_lifted = (
+            self.reachable_pose("right", p, item_pose[:3, 0]) for p in (lifted(item, 0.04), item, lifted(item, 0.08))
+        )
+
+        yield self.keyframe("left", left=ArmGoal(above_wall, False))
+        yield self.keyframe("left", left=ArmGoal(at_wall, False, True))
+        yield self.keyframe("left", left=ArmGoal(at_wall, True, True))
+        yield self.keyframe("left", left=ArmGoal(wall_lifted, True, True), right=ArmGoal(above_item, False))
+        yield self.keyframe("right", right=ArmGoal(at_item, False, True))
+        yield self.keyframe("right", right=ArmGoal(at_item, True, True))
+        yield self.keyframe("right", right=ArmGoal(item_lifted, True))
+
+        bin_pose = sim.body_pose(put_item_in_bin.BIN)
+        drop = bin_pose[:3, 3] + np.array([0.0, self.DROP_OFFSET_Y, put_item_in_bin.BIN_HALF[2] + self.DROP_HEIGHT])
+        (over_bin,) = self.reachable_poses("right", [drop])
+        yield self.keyframe("right", right=ArmGoal(over_bin, True))
+        yield self.keyframe("right", right=ArmGoal(over_bin, False))
+        yield self.keyframe("left", left=ArmGoal(at_wall, True, True), right=ArmGoal(self.raised("right", over_bin, 0.03), False))
+        yield self.keyframe("left", left=ArmGoal(at_wall, False, True))
+        yield self.keyframe("left", left=ArmGoal(above_wall, False))
+
+
+EXPERTS: dict[str, type[ScriptedExpert]] = {
+    lift_tray.LiftTray.name: LiftTrayExpert,
+    push_box.PushBox.name: PushBoxExpert,
+    handover_item.HandoverItem.name: HandoverItemExpert,
+    put_item_in_bin.PutItemInBin.name: PutItemInBinExpert,
+}
+
+
+def make_expert(task: Task, sim: CellSimulation, kinematics: CellKinematics) -> ScriptedExpert:
+    return EXPERTS[task.name](task, sim, kinematics)

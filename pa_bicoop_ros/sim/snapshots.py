@@ -1,0 +1,51 @@
+"""First and last camera frames of each task's expert episode, as small PNGs (docs/sim/).
+
+The cell's cameras are resized (same pose and field of view) to the snapshot size, the expert
+episode of one seed is run, and the frames before the first and after the last control step are
+written as `<task>_first.png` and `<task>_last.png`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pa_bicoop_ros.cell.config import CellConfig
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.sim.controller import KeyframeController
+from pa_bicoop_ros.sim.episode import EpisodeResult, run_episode
+from pa_bicoop_ros.sim.experts import make_expert
+from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
+from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
+from pa_bicoop_ros.sim.tasks import make_task
+
+SNAPSHOT_SIZE = (320, 180)
+
+
+def write_snapshots(cell: CellConfig, task_name: str, seed: int, out: Path, camera: str | None = None) -> tuple[EpisodeResult, list[Path]]:
+    """Run the task's expert for `seed` and write its first and last frames under `out`."""
+    source = cell.cameras[camera] if camera is not None else next(iter(cell.cameras.values()))
+    preview_cell = with_cameras(cell, [resized_camera(source, *SNAPSHOT_SIZE)])
+    task = make_task(task_name)
+    kinematics = CellKinematics(cell)
+    sim = CellSimulation(preview_cell, compile_cell_model(preview_cell, task), task.graspables)
+    frames: list[np.ndarray] = []
+    with CameraRenderer(sim.model, preview_cell.cameras[source.name]) as renderer:
+        def keep_first_and_latest(running: CellSimulation) -> None:
+            frame = renderer.render(running.data).rgb
+            if len(frames) < 2:
+                frames.append(frame)
+            else:
+                frames[1] = frame
+
+        result = run_episode(
+            task, sim, KeyframeController(cell, kinematics), seed, lambda s: make_expert(task, s, kinematics), keep_first_and_latest
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{task_name}_first.png", out / f"{task_name}_last.png"]
+    for path, frame in zip(paths, (frames[0], frames[-1])):
+        if not cv2.imwrite(str(path), frame[..., ::-1]):  # OpenCV writes BGR
+            raise OSError(f"could not write {path}")
+    return result, paths

@@ -1,0 +1,83 @@
+"""Every task: seeded randomisation inside its region, a success condition that the expert meets and
+doing nothing does not, keyframes labelled with the primary arm."""
+
+import numpy as np
+import pytest
+
+import pa_bicoop_ros.sim  # noqa: F401  (sets the MUJOCO_GL default before mujoco is imported)
+
+from pa_bicoop_ros.cell import ARM_SIDES, load_cell
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.sim.controller import KeyframeController
+from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
+from pa_bicoop_ros.sim.experts import make_expert
+from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
+from pa_bicoop_ros.sim.tasks import TASKS, make_task
+from pa_bicoop_ros.sim.tasks.base import Region
+
+# The body whose start pose each task randomises, and the region it is drawn from.
+RANDOMISED = {
+    "lift_tray": ("tray", "region"),
+    "push_box": ("push_box", "region"),
+    "handover_item": ("handover_bar", "region"),
+    "put_item_in_bin": ("bin", "bin_region"),
+}
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def kinematics(cell):
+    return CellKinematics(cell)
+
+
+@pytest.fixture(scope="module", params=sorted(TASKS))
+def scene(request, cell):
+    task = make_task(request.param)
+    return task, CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
+
+
+def test_the_four_rlbench2_style_tasks_are_there():
+    assert set(TASKS) == {"lift_tray", "push_box", "handover_item", "put_item_in_bin"}
+    with pytest.raises(InputError, match="unknown task 'fold_towel'.*lift_tray"):
+        make_task("fold_towel")
+
+
+def test_randomisation_is_seeded_and_inside_its_region(scene):
+    task, sim = scene
+    body, region_name = RANDOMISED[task.name]
+    region: Region = getattr(task, region_name)
+    positions = []
+    for seed in (0, 1, 0):
+        instruction = start_episode(task, sim, seed)
+        assert instruction in task.instructions
+        positions.append(sim.body_pose(body)[:3, 3])
+    np.testing.assert_array_equal(positions[0], positions[2])
+    assert not np.allclose(positions[0], positions[1])
+    for position in positions:
+        assert region.x[0] <= position[0] <= region.x[1] and region.y[0] <= position[1] <= region.y[1]
+    assert not task.success(sim)  # a fresh scene is never already solved
+
+
+def test_doing_nothing_does_not_succeed(scene, cell, kinematics):
+    task, sim = scene
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 3, lambda s: DoNothing())
+    assert not result.success and result.keyframes == [] and result.failure is None
+
+
+def test_the_scripted_expert_succeeds_through_ik_ruckig_and_safety(scene, cell, kinematics):
+    task, sim = scene
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 11, lambda s: make_expert(task, s, kinematics))
+    assert result.failure is None
+    assert result.success
+    assert result.duration_s < task.time_limit_s
+    primaries = [keyframe.primary_arm for keyframe in result.keyframes]
+    assert set(primaries) <= set(ARM_SIDES) and len(primaries) >= 4
+    if task.name in ("handover_item", "put_item_in_bin"):  # asymmetric: the roles switch
+        assert set(primaries) == set(ARM_SIDES)
+        switches = sum(a != b for a, b in zip(primaries, primaries[1:]))
+        assert switches >= 2
