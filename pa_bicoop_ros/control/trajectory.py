@@ -166,7 +166,9 @@ class CellTrajectoryPlanner:
             self._check_position_extrema(trajectory, goal.name, lower, upper)
             segments.append(TrajectorySegment(goal.name, time, trajectory))
             time += trajectory.duration
-            state = MotionState(*(np.array(values) for values in trajectory.at_time(trajectory.duration)))
+            # Every phase ends at rest; its sampled end carries ~1e-16 velocities that Ruckig can
+            # refuse as the next phase's start, so the next phase starts exactly at rest.
+            state = MotionState.at_rest(np.array(trajectory.at_time(trajectory.duration)[0]))
         return CellTrajectory(segments)
 
     def _solve(self, state: MotionState, goal: PhaseGoal) -> Trajectory:
