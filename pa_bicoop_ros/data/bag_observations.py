@@ -28,12 +28,12 @@ from pathlib import Path
 import numpy as np
 from rclpy.serialization import deserialize_message
 
-from pa_bicoop_ros.cell.config import ARM_SIDES, CameraConfig, CameraTopics, CellConfig
+from pa_bicoop_ros.cell.config import ARM_SIDES, CameraTopics, CellConfig
 from pa_bicoop_ros.data.player import BagError, open_bag
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics
 from pa_bicoop_ros.messages.camera_info import intrinsics_from_camera_info
-from pa_bicoop_ros.messages.image import image_to_depth_m, image_to_rgb
+from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
 from pa_bicoop_ros.messages.joint_state import ArmJointNames, joint_state_to_arms
 from pa_bicoop_ros.messages.types import message_class
 from pa_bicoop_ros.perception.point_cloud import CameraFrame
@@ -165,31 +165,21 @@ def read_camera_frames(
             for kind in ("color", "depth"):
                 topic = getattr(topics.cameras[camera], kind)
                 wanted.setdefault((topic, getattr(refs, kind)), []).append((slot, camera, kind))
-    pixels: list[dict[str, dict[str, np.ndarray]]] = [{camera: {} for camera in topics.cameras} for _ in frames]
+    pixels: list[dict[str, dict[str, object]]] = [{camera: {} for camera in topics.cameras} for _ in frames]
     image_topics = {topic for topic, _ in wanted}
     with open_bag(timeline.bag) as reader:
         connections = [c for c in reader.connections if c.topic in image_topics]
         for topic, number, message in _messages(reader, timeline.bag, connections, only=wanted.keys()):
             for slot, camera, kind in wanted[(topic, number)]:
-                try:
-                    # Copies: the conversions may return read-only views of the message, which torch warns about.
-                    image = image_to_rgb(message) if kind == "color" else image_to_depth_m(message)
-                    pixels[slot][camera][kind] = np.array(image)
-                except ValueError as error:
-                    raise EpisodeError(f"{timeline.bag}: {topic} message {number}: {error}") from None
+                pixels[slot][camera][kind] = message
     result = []
     for slot, frame in enumerate(frames):
         cameras = []
         for name, refs in timeline.images[frame].items():
-            camera: CameraConfig = cell.cameras[name]
-            images = pixels[slot][name]
+            messages = pixels[slot][name]
             try:
-                cameras.append(
-                    CameraFrame(
-                        images["color"], images["depth"], timeline.intrinsics[name][refs.camera_info],
-                        camera.pose_in_cell, camera.depth_range,
-                    )
-                )
+                intrinsics = timeline.intrinsics[name][refs.camera_info]
+                cameras.append(camera_frame_from_messages(messages["color"], messages["depth"], intrinsics, cell.cameras[name]))
             except (KeyError, ValueError) as error:
                 raise EpisodeError(f"{timeline.bag}: camera {name} at frame {frame}: {error}") from None
         result.append(cameras)

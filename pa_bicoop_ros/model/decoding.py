@@ -1,0 +1,152 @@
+"""From raw network outputs to one keyframe per sample, per physical arm, in the cell frame C_bc.
+
+Primary: the translation from the multi-view heatmaps (the renderer's heatmaps_to_points: the
+voxel the views' softmax heatmaps agree on best), the rotation from the argmax bins.
+Auxiliary, auxiliary_frame primary (the paper's coordinate transformation):
+R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, where V_P are the 2D points of the decoded primary translation in every
+view (so the auxiliary is placed relative to where the primary arm will actually go).
+auxiliary_frame base: the auxiliary's own 2D points and angles, no transform. primary_primary:
+the second decoder is decoded like the primary. Finally xi (or the fixed role) says which
+physical arm is the primary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_base, points_from_offsets
+from pa_bicoop_ros.geometry.rotations import bins_to_euler, euler_to_quaternion, wrap_degrees
+from pa_bicoop_ros.model.config import ModelConfig
+from pa_bicoop_ros.model.outputs import (
+    ARM_SIDES,
+    GRIPPER_CLOSED,
+    IGNORE_COLLISIONS,
+    LEFT_PRIMARY,
+    AuxiliaryPrediction,
+    NetworkOutput,
+    PrimaryPrediction,
+    fixed_role_class,
+)
+from pa_bicoop_ros.model.view_projection import ViewProjection
+
+
+@dataclass(frozen=True, eq=False)
+class ArmKeyframe:
+    position: np.ndarray  # (3,) metres in C_bc
+    quaternion_xyzw: np.ndarray  # (4,)
+    euler_deg: np.ndarray  # (3,) the same rotation in the project's Euler convention
+    gripper_closed: bool
+    gripper_closed_probability: float
+    ignore_collisions: bool
+
+
+@dataclass(frozen=True, eq=False)
+class BimanualKeyframe:
+    left: ArmKeyframe
+    right: ArmKeyframe
+    primary_arm: str  # "left" or "right"
+    primary_probability: float  # the role module's confidence; 1.0 for a fixed role
+    heatmaps: np.ndarray  # (V, S, S) the primary decoder's per-view softmax, for visualisation
+
+    def arm(self, side: str) -> ArmKeyframe:
+        if side not in ARM_SIDES:
+            raise ValueError(f"arm side must be one of {ARM_SIDES}, got {side!r}")
+        return self.left if side == "left" else self.right
+
+
+@dataclass
+class _BatchPose:
+    position: torch.Tensor  # (B, 3)
+    euler_deg: torch.Tensor  # (B, 3)
+    gripper_probability: torch.Tensor  # (B,)
+    collision_probability: torch.Tensor  # (B,)
+
+
+def _binary_probabilities(
+    prediction: PrimaryPrediction | AuxiliaryPrediction,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    return (
+        torch.softmax(prediction.gripper_logits, -1)[:, GRIPPER_CLOSED],
+        torch.softmax(prediction.collision_logits, -1)[:, IGNORE_COLLISIONS],
+    )
+
+
+def _primary_pose(
+    prediction: PrimaryPrediction, projection: ViewProjection, config: ModelConfig
+) -> _BatchPose:
+    position = projection.heatmaps_to_points(prediction.heatmap_logits)
+    euler = bins_to_euler(prediction.rotation_logits.argmax(-1), config.rotation_resolution_deg)
+    return _BatchPose(position, euler, *_binary_probabilities(prediction))
+
+
+def _auxiliary_pose(
+    prediction: AuxiliaryPrediction,
+    primary: _BatchPose,
+    projection: ViewProjection,
+    config: ModelConfig,
+) -> _BatchPose:
+    pixels = prediction.points * config.image_size
+    if config.auxiliary_frame == "primary":
+        pixels = points_from_offsets(projection.points_to_pixels(primary.position), pixels)
+        euler = auxiliary_euler_to_base(primary.euler_deg, prediction.euler_deg)
+    else:
+        euler = wrap_degrees(prediction.euler_deg)
+    position = projection.pixels_to_points(pixels)
+    return _BatchPose(position, euler, *_binary_probabilities(prediction))
+
+
+def _arm(pose: _BatchPose, quaternions: np.ndarray, row: int) -> ArmKeyframe:
+    gripper = float(pose.gripper_probability[row])
+    return ArmKeyframe(
+        position=pose.position[row].numpy().astype(np.float64),
+        quaternion_xyzw=quaternions[row],
+        euler_deg=pose.euler_deg[row].numpy().astype(np.float64),
+        gripper_closed=gripper > 0.5,
+        gripper_closed_probability=gripper,
+        ignore_collisions=bool(pose.collision_probability[row] > 0.5),
+    )
+
+
+@torch.no_grad()
+def decode_keyframes(
+    output: NetworkOutput, projection: ViewProjection, config: ModelConfig
+) -> list[BimanualKeyframe]:
+    primary = _primary_pose(output.primary, projection, config)
+    if isinstance(output.auxiliary, AuxiliaryPrediction):
+        auxiliary = _auxiliary_pose(output.auxiliary, primary, projection, config)
+    else:
+        auxiliary = _primary_pose(output.auxiliary, projection, config)
+    batch = primary.position.shape[0]
+    if output.role_logits is not None:
+        role_probabilities = torch.softmax(output.role_logits, -1)
+        roles = role_probabilities.argmax(-1)
+        confidence = role_probabilities.gather(1, roles[:, None])[:, 0]
+    else:
+        roles = torch.full((batch,), fixed_role_class(config.role), dtype=torch.long)
+        confidence = torch.ones(batch)
+    primary, auxiliary = (
+        _BatchPose(*(tensor.detach().float().cpu() for tensor in vars(pose).values()))
+        for pose in (primary, auxiliary)
+    )
+    primary_quaternions = euler_to_quaternion(primary.euler_deg.double()).numpy()
+    auxiliary_quaternions = euler_to_quaternion(auxiliary.euler_deg.double()).numpy()
+    logits = output.primary.heatmap_logits
+    heatmaps = torch.softmax(logits.flatten(2), -1).reshape(logits.shape).float().cpu().numpy()
+    keyframes = []
+    for row in range(batch):
+        primary_arm = _arm(primary, primary_quaternions, row)
+        auxiliary_arm = _arm(auxiliary, auxiliary_quaternions, row)
+        left_is_primary = int(roles[row]) == LEFT_PRIMARY
+        keyframes.append(
+            BimanualKeyframe(
+                left=primary_arm if left_is_primary else auxiliary_arm,
+                right=auxiliary_arm if left_is_primary else primary_arm,
+                primary_arm=ARM_SIDES[int(roles[row])],
+                primary_probability=float(confidence[row]),
+                heatmaps=heatmaps[row],
+            )
+        )
+    return keyframes

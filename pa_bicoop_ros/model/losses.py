@@ -1,0 +1,81 @@
+"""The paper's training loss: L = L_P + lambda_A L_A + lambda_xi L_xi, returned with its parts.
+
+Reductions (batch means throughout):
+* L_P = CE(heatmaps) + CE(rotation bins) + CE(gripper) + CE(collision). The heatmap term is the
+  cross-entropy between each view's softmax and its Gaussian target, averaged over views; the
+  rotation term sums the three Euler axes' CEs (as RVT does).
+* L_A = MSE(2D points, in pixels / S, averaged over views and u, v) + CE(gripper) + CE(collision)
+  + kappa * circular MSE(Euler angles), the circular term averaged over the three angles.
+  With decoders primary_primary the second decoder is a primary decoder and L_A is its L_P
+  (both arms get primary losses; lambda_A still weights it).
+* L_xi = CE(role logits, primary-arm class); 0 when the role is fixed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch.nn import functional
+
+from pa_bicoop_ros.geometry.rotations import circular_distance_deg
+from pa_bicoop_ros.model.config import ModelConfig
+from pa_bicoop_ros.model.outputs import AuxiliaryPrediction, NetworkOutput, PrimaryPrediction
+from pa_bicoop_ros.model.targets import ArmTargets, LossTargets
+
+
+@dataclass
+class LossBreakdown:
+    total: torch.Tensor
+    primary: torch.Tensor  # L_P
+    auxiliary: torch.Tensor  # L_A, before lambda_A
+    role: torch.Tensor  # L_xi, before lambda_xi
+
+    def as_floats(self) -> dict[str, float]:
+        names = ("total", "primary", "auxiliary", "role")
+        return {name: float(getattr(self, name).detach()) for name in names}
+
+
+def circular_squared_error(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tensor:
+    """Element-wise min(|d|, 360 - |d|)^2 of angles in degrees (unwrapped inputs allowed).
+
+    45 vs 270 gives 135^2 (not the 225^2 of a plain squared error).
+    """
+    return circular_distance_deg(predicted_deg, target_deg) ** 2
+
+
+def primary_loss(prediction: PrimaryPrediction, targets: ArmTargets) -> torch.Tensor:
+    log_heatmaps = torch.log_softmax(prediction.heatmap_logits.flatten(2), dim=-1)
+    heatmap = -(targets.heatmaps.flatten(2) * log_heatmaps).sum(-1).mean()
+    rotation = functional.cross_entropy(
+        prediction.rotation_logits.flatten(0, 1), targets.rotation_bins.flatten(), reduction="none"
+    ).reshape(targets.rotation_bins.shape).sum(-1).mean()
+    gripper = functional.cross_entropy(prediction.gripper_logits, targets.gripper)
+    collision = functional.cross_entropy(prediction.collision_logits, targets.collision)
+    return heatmap + rotation + gripper + collision
+
+
+def auxiliary_loss(
+    prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float
+) -> torch.Tensor:
+    points = functional.mse_loss(prediction.points, targets.auxiliary_points)
+    rotation = circular_squared_error(prediction.euler_deg, targets.auxiliary_euler_deg).mean()
+    gripper = functional.cross_entropy(prediction.gripper_logits, targets.auxiliary.gripper)
+    collision = functional.cross_entropy(prediction.collision_logits, targets.auxiliary.collision)
+    return points + gripper + collision + kappa * rotation
+
+
+def pabicoop_loss(
+    output: NetworkOutput, targets: LossTargets, config: ModelConfig
+) -> LossBreakdown:
+    primary = primary_loss(output.primary, targets.primary)
+    if isinstance(output.auxiliary, AuxiliaryPrediction):
+        auxiliary = auxiliary_loss(output.auxiliary, targets, config.kappa)
+    else:
+        auxiliary = primary_loss(output.auxiliary, targets.auxiliary)
+    if output.role_logits is not None:
+        role = functional.cross_entropy(output.role_logits, targets.primary_arm)
+    else:
+        role = torch.zeros((), device=primary.device)
+    total = primary + config.lambda_auxiliary * auxiliary + config.lambda_role * role
+    return LossBreakdown(total=total, primary=primary, auxiliary=auxiliary, role=role)

@@ -1,0 +1,71 @@
+"""`pa-bicoop bench model --config NAME`: the network's size and speed, from raw RGB-D to keyframe.
+
+End to end is what inference costs per camera frame: a 1280x720 RGB-D pair as numpy arrays (the
+default cell's camera, a synthetic table scene with boxes on it) -> point cloud -> virtual views
+-> network -> decoded keyframe, batch 1, on this machine's CPU (or CUDA with --device cuda).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+import torch
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.model.config import load_model_config
+from pa_bicoop_ros.perception.point_cloud import CameraFrame
+from pa_bicoop_ros.perception.synthetic_depth import plane_depth_image
+from pa_bicoop_ros.policy import Observation, Policy
+
+_WARMUP = 3
+_RUNS = 30
+
+
+def model_benchmark(args: argparse.Namespace) -> dict:
+    config = load_model_config(args.config or "cpu")
+    device = getattr(args, "device", None) or "cpu"
+    cell = load_cell()
+    policy = Policy.untrained(config, cell, device)
+    observation = synthetic_observation(cell)
+    for _ in range(_WARMUP):
+        policy.predict(observation)
+    totals, stages = [], []
+    for _ in range(_RUNS):
+        started = time.perf_counter()
+        policy.predict(observation)
+        if policy.device.type == "cuda":
+            torch.cuda.synchronize()
+        totals.append((time.perf_counter() - started) * 1e3)
+        stages.append(policy.last_timings)
+    return {
+        "config": config.name,
+        "params": sum(p.numel() for p in policy.network.parameters()),
+        "cloud_ms_median": float(np.median([s.cloud_ms for s in stages])),
+        "render_ms_median": float(np.median([s.render_ms for s in stages])),
+        "forward_ms_median": float(np.median([s.forward_ms for s in stages])),
+        "decode_ms_median": float(np.median([s.decode_ms for s in stages])),
+        "e2e_ms_median": float(np.median(totals)),
+        "e2e_ms_p90": float(np.percentile(totals, 90)),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "device": str(policy.device),
+        "threads": torch.get_num_threads(),
+    }
+
+
+def synthetic_observation(cell, seed: int = 0) -> Observation:
+    """The default camera looking at the table with a few coloured boxes on it, at full resolution."""
+    camera = next(iter(cell.cameras.values()))
+    k = camera.intrinsics
+    depth = plane_depth_image(k, camera.pose_in_cell, 0.0)
+    rng = np.random.default_rng(seed)
+    rgb = np.full((k.height, k.width, 3), 150, dtype=np.uint8)
+    for _ in range(4):  # boxes: nearer patches of the image, coloured
+        row, column = rng.integers(k.height // 3, k.height - 80), rng.integers(100, k.width - 180)
+        depth[row:row + 60, column:column + 80] -= 0.04
+        rgb[row:row + 60, column:column + 80] = rng.integers(0, 255, 3)
+    frame = CameraFrame(rgb, depth, k, camera.pose_in_cell, camera.depth_range)
+    joints = np.concatenate([cell.home, cell.home])
+    return Observation(frames=[frame], instruction="hand the cube to the other arm", joint_positions=joints)

@@ -1,0 +1,57 @@
+"""Model configs: the shipped ones load with the paper's structure; bad keys name themselves."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pa_bicoop_ros.configuration import ConfigError
+from pa_bicoop_ros.model.config import load_model_config, model_config_file, model_config_from_dict
+
+
+@pytest.mark.parametrize("name", ["tiny", "cpu", "paper"])
+def test_shipped_configs_load_and_round_trip_through_a_dict(name):
+    config = load_model_config(name)
+    assert config.rotation_bins == 72
+    assert config.kappa == pytest.approx(1 / 360)
+    assert (config.decoders, config.auxiliary_frame, config.role) == ("primary_auxiliary", "primary", "learned")
+    assert model_config_from_dict(config.to_dict()) == config
+
+
+def test_paper_config_is_rvt_sized_with_the_paper_decoder_depths():
+    config = load_model_config("paper")
+    assert config.view_count == 5 and config.image_size == 220 and config.width == 512
+    assert config.within_view_layers + config.joint_layers == 8
+    assert config.primary_layers == 8
+    assert (config.auxiliary_cross_layers, config.auxiliary_self_layers) == (1, 6)
+    assert (config.role_context_layers, config.role_action_layers) == (1, 6)
+
+
+def _write_variant(tmp_path: Path, change) -> Path:
+    data = yaml.safe_load(model_config_file("tiny").read_text())
+    change(data)
+    path = tmp_path / "variant.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize(
+    "change, key, message",
+    [
+        (lambda d: d["ablation"].update(decoders="two_heads"), "ablation.decoders", "expected one of"),
+        (lambda d: d["ablation"].update(role="random"), "ablation.role", "expected one of"),
+        (lambda d: d["ablation"].update(decoders="primary_primary"), "ablation.auxiliary_frame", "set it to base"),
+        (lambda d: d.update(patch_size=5), "patch_size", "does not divide"),
+        (lambda d: d.update(rotation_resolution_deg=7), "rotation_resolution_deg", "does not divide 360"),
+        (lambda d: d.update(views=["top", "below"]), "views", "expected distinct names"),
+        (lambda d: d["loss"].update(lamda_role=1.0), "loss", "unknown key(s): lamda_role"),
+        (lambda d: d["text_encoder"].update(name="clip"), "text_encoder.name", "unknown text encoder"),
+        (lambda d: d.pop("width"), "width", "required key is missing"),
+    ],
+)
+def test_a_bad_key_is_refused_by_name(tmp_path, change, key, message):
+    path = _write_variant(tmp_path, change)
+    with pytest.raises(ConfigError) as error:
+        load_model_config(path)
+    assert error.value.key == key
+    assert message in str(error.value) and str(path) in str(error.value)

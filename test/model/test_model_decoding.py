@@ -1,0 +1,87 @@
+"""Decoding: outputs that equal the targets decode back to the ground-truth keyframe of each arm."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from conftest import make_views, perfect_output
+
+from pa_bicoop_ros.geometry.rotations import euler_to_quaternion, quaternion_to_matrix
+from pa_bicoop_ros.model.decoding import decode_keyframes
+from pa_bicoop_ros.model.targets import KeyframeLabels, build_targets
+
+# Positions on voxel centres (1 cm voxels, centres at 0.5 cm), which the renderer's heatmap
+# decoding reproduces exactly; rotations on bin centres for the primary.
+POSITIONS = torch.tensor(
+    [[[-0.055, 0.025, 0.105], [0.035, -0.085, 0.155]], [[0.005, 0.005, 0.205], [-0.105, 0.065, 0.045]]]
+)
+EULER = torch.tensor(
+    [[[10.0, 20.0, 30.0], [33.0, 12.0, 301.0]], [[72.0, 8.0, 181.0], [180.0, 15.0, 45.0]]]
+)
+
+
+def _labels():
+    return KeyframeLabels(
+        positions=POSITIONS,
+        quaternions=euler_to_quaternion(EULER),
+        gripper_closed=torch.tensor([[1, 0], [0, 1]]),
+        ignore_collisions=torch.tensor([[0, 1], [1, 0]]),
+        primary_arm=torch.tensor([0, 1]),  # sample 0: left primary; sample 1: right primary
+    )
+
+
+def _rotation_error_deg(quaternion: np.ndarray, euler: torch.Tensor) -> float:
+    a = quaternion_to_matrix(np.asarray(quaternion))
+    b = quaternion_to_matrix(euler_to_quaternion(euler.double().numpy()))
+    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1, 1))))
+
+
+@pytest.mark.parametrize(
+    "decoders, frame", [("primary_auxiliary", "primary"), ("primary_auxiliary", "base"), ("primary_primary", "base")]
+)
+def test_perfect_outputs_decode_to_the_ground_truth_of_each_physical_arm(tiny_config, decoders, frame):
+    config = replace(tiny_config, decoders=decoders, auxiliary_frame=frame)
+    views = make_views(config)
+    labels = _labels()
+    output = perfect_output(build_targets(labels, views, config), config)
+    keyframes = decode_keyframes(output, views, config)
+    assert [k.primary_arm for k in keyframes] == ["left", "right"]
+    assert all(k.primary_probability > 0.99 for k in keyframes)
+    for row, keyframe in enumerate(keyframes):
+        for index, side in enumerate(("left", "right")):
+            arm = keyframe.arm(side)
+            np.testing.assert_allclose(arm.position, POSITIONS[row, index].numpy(), atol=1e-5)
+            assert arm.gripper_closed == bool(labels.gripper_closed[row, index])
+            assert arm.ignore_collisions == bool(labels.ignore_collisions[row, index])
+            is_primary = index == int(labels.primary_arm[row])
+            # The primary's rotation is its 5-degree bin; the auxiliary's is continuous in C_bc,
+            # and binned too when a primary decoder predicts it (primary_primary).
+            exact = not is_primary and decoders == "primary_auxiliary"
+            tolerance = 1e-3 if exact else 2.5 * np.sqrt(3) + 1e-3
+            assert _rotation_error_deg(arm.quaternion_xyzw, EULER[row, index]) < tolerance
+
+
+def test_auxiliary_in_the_primary_frame_follows_the_decoded_primary(tiny_config):
+    """R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A with the decoded primary."""
+    views = make_views(tiny_config)
+    targets = build_targets(_labels(), views, tiny_config)
+    output = perfect_output(targets, tiny_config)
+    output.auxiliary.euler_deg = torch.zeros(2, 3)  # the same rotation as the primary
+    output.auxiliary.points = torch.zeros(2, 3, 2)  # at the primary's point in every view
+    keyframe = decode_keyframes(output, views, tiny_config)[0]
+    np.testing.assert_allclose(keyframe.right.position, keyframe.left.position, atol=1e-6)
+    np.testing.assert_allclose(keyframe.right.quaternion_xyzw, keyframe.left.quaternion_xyzw, atol=1e-6)
+    # One pixel (1 cm) along u of the side view (+x) and along v of the top view (+x) moves x by
+    # 1 cm (the renderer's view axes).
+    output.auxiliary.points[0, 2, 0] = output.auxiliary.points[0, 0, 1] = 1 / 32
+    keyframe = decode_keyframes(output, views, tiny_config)[0]
+    np.testing.assert_allclose(keyframe.right.position - keyframe.left.position, [0.01, 0.0, 0.0], atol=1e-6)
+
+
+def test_arm_lookup_refuses_an_unknown_side(tiny_config):
+    views = make_views(tiny_config)
+    output = perfect_output(build_targets(_labels(), views, tiny_config), tiny_config)
+    keyframe = decode_keyframes(output, views, tiny_config)[0]
+    with pytest.raises(ValueError, match="arm side must be one of"):
+        keyframe.arm("middle")

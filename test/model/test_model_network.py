@@ -1,0 +1,149 @@
+"""The assembled network: shapes, the ablation switches, gradient paths, input checks."""
+
+from dataclasses import replace
+
+import pytest
+import torch
+from conftest import make_views, synthetic_images
+
+from pa_bicoop_ros.model.decoding import decode_keyframes
+from pa_bicoop_ros.model.losses import auxiliary_loss
+from pa_bicoop_ros.model.network import PABiCoopNetwork
+from pa_bicoop_ros.model.outputs import PrimaryPrediction
+from pa_bicoop_ros.model.targets import KeyframeLabels, build_targets
+
+
+def _inputs(network, batch=2, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+    images = synthetic_images(network.config, batch, generator)
+    proprioception = torch.rand(batch, 12, generator=generator) - 0.5
+    ids, padding = network.tokenize(["lift the tray", "hand over the ball"][:batch] * (batch // 2 or 1))
+    return images, proprioception, ids[:batch], padding[:batch]
+
+
+def _network(config, seed=0):
+    torch.manual_seed(seed)
+    return PABiCoopNetwork(config, make_views(config))
+
+
+def _tensor(array):
+    return torch.as_tensor(array, dtype=torch.float32)
+
+
+def _module_names(network):
+    return {name.split(".")[0] for name, _ in network.named_parameters()}
+
+
+@pytest.mark.parametrize("views", [("top", "front", "side"), ("top", "front", "back", "left", "right")])
+def test_output_shapes_for_three_and_five_views(tiny_config, views):
+    config = replace(tiny_config, views=views)
+    network = _network(config)
+    output = network(*_inputs(network, batch=2))
+    count = len(views)
+    assert output.primary.heatmap_logits.shape == (2, count, 32, 32)
+    assert output.primary.rotation_logits.shape == (2, 3, 72)
+    assert output.primary.gripper_logits.shape == output.primary.collision_logits.shape == (2, 2)
+    assert output.auxiliary.points.shape == (2, count, 2) and output.auxiliary.euler_deg.shape == (2, 3)
+    assert output.role_logits.shape == (2, 2)
+    keyframes = decode_keyframes(output, network.projection, config)
+    assert len(keyframes) == 2 and keyframes[0].heatmaps.shape == (count, 32, 32)
+    for keyframe in keyframes:
+        for arm in (keyframe.left, keyframe.right):
+            assert arm.position.shape == (3,) and abs(float((arm.quaternion_xyzw**2).sum()) - 1) < 1e-6
+
+
+def test_primary_primary_has_two_primary_decoders_and_no_auxiliary_decoder(tiny_config):
+    paper = _network(tiny_config)
+    ablated = _network(replace(tiny_config, decoders="primary_primary", auxiliary_frame="base"))
+    assert "auxiliary_decoder" in _module_names(paper)
+    assert "second_primary_decoder" not in _module_names(paper)
+    assert "auxiliary_decoder" not in _module_names(ablated)
+    assert {"primary_decoder", "second_primary_decoder", "role_module"} <= _module_names(ablated)
+    output = ablated(*_inputs(ablated))
+    assert isinstance(output.auxiliary, PrimaryPrediction)
+    assert output.auxiliary.heatmap_logits.shape == (2, 3, 32, 32)
+    # The second decoder is independent of the first: different weights, different heatmaps.
+    assert not torch.allclose(output.primary.heatmap_logits, output.auxiliary.heatmap_logits)
+
+
+@pytest.mark.parametrize("role, side", [("fixed_left", "left"), ("fixed_right", "right")])
+def test_fixed_roles_have_no_role_module_and_always_the_configured_primary(tiny_config, role, side):
+    config = replace(tiny_config, role=role)
+    network = _network(config)
+    assert "role_module" not in _module_names(network)
+    output = network(*_inputs(network))
+    assert output.role_logits is None
+    keyframes = decode_keyframes(output, network.projection, config)
+    assert [k.primary_arm for k in keyframes] == [side, side]
+    assert all(k.primary_probability == 1.0 for k in keyframes)
+    # The configured arm carries the primary decoder's heatmap translation.
+    expected = network.projection.heatmaps_to_points(output.primary.heatmap_logits)
+    assert torch.allclose(_tensor(keyframes[0].arm(side).position), expected[0])
+
+
+def test_auxiliary_frame_base_skips_the_transform_on_identical_weights(tiny_config):
+    network = _network(tiny_config)
+    base_config = replace(tiny_config, auxiliary_frame="base")
+    base = PABiCoopNetwork(base_config, network.projection)
+    base.load_state_dict(network.state_dict())  # same parameter set, different computation
+    inputs = _inputs(network)
+    with torch.no_grad():
+        output = network(*inputs)
+        base_output = base(*inputs)
+    assert torch.allclose(output.auxiliary.points, base_output.auxiliary.points)
+    in_primary = decode_keyframes(output, network.projection, tiny_config)[0]
+    in_base = decode_keyframes(base_output, base.projection, base_config)[0]
+    auxiliary_side = "right" if in_primary.primary_arm == "left" else "left"
+    raw = output.auxiliary
+    # Base mode: the raw prediction is the pose (points -> 3D, angles wrapped), no transform.
+    expected_position = base.projection.pixels_to_points(raw.points[:1] * 32)[0]
+    base_arm, primary_frame_arm = in_base.arm(auxiliary_side), in_primary.arm(auxiliary_side)
+    assert torch.allclose(_tensor(base_arm.position), expected_position, atol=1e-6)
+    assert torch.allclose(_tensor(base_arm.euler_deg), torch.remainder(raw.euler_deg[0], 360), atol=1e-4)
+    assert not torch.allclose(_tensor(primary_frame_arm.position), _tensor(base_arm.position))
+
+
+def test_auxiliary_loss_reaches_the_primary_heatmaps(tiny_config):
+    network = _network(tiny_config)
+    output = network(*_inputs(network))
+    output.primary.heatmap_logits.retain_grad()
+    labels = KeyframeLabels(
+        positions=torch.tensor([[[0.0, 0.0, 0.1], [0.05, 0.02, 0.1]]] * 2),
+        quaternions=torch.tensor([[[0.0, 0.0, 0.0, 1.0]] * 2] * 2),
+        gripper_closed=torch.zeros(2, 2, dtype=torch.long),
+        ignore_collisions=torch.zeros(2, 2, dtype=torch.long),
+        primary_arm=torch.tensor([0, 1]),
+    )
+    targets = build_targets(labels, network.projection, tiny_config)
+    auxiliary_loss(output.auxiliary, targets, tiny_config.kappa).backward()
+    gradient = output.primary.heatmap_logits.grad
+    assert gradient is not None and float(gradient.abs().sum()) > 0
+    assert network.primary_decoder.heatmap_projection.weight.grad.abs().sum() > 0
+
+
+def test_role_module_reads_the_auxiliary_action_tokens(tiny_config):
+    network = _network(tiny_config)
+    output = network(*_inputs(network))
+    output.role_logits.sum().backward()
+    assert network.auxiliary_decoder.query.grad.abs().sum() > 0  # xi depends on the action tokens
+
+
+def test_proprioception_is_normalised_by_the_joint_limits_when_given(tiny_config):
+    lower = torch.full((12,), -1.5)
+    upper = torch.full((12,), 0.5)
+    network = PABiCoopNetwork(tiny_config, make_views(tiny_config), lower, upper)
+    assert torch.allclose(network.encoder.proprioception_centre, torch.full((12,), -0.5))
+    assert torch.allclose(network.encoder.proprioception_half_range, torch.ones(12))
+    with pytest.raises(ValueError, match="upper joint limit"):
+        PABiCoopNetwork(tiny_config, make_views(tiny_config), upper, lower)
+
+
+def test_mismatched_renderer_and_inputs_are_refused(tiny_config):
+    with pytest.raises(ValueError, match="expects"):
+        PABiCoopNetwork(tiny_config, make_views(replace(tiny_config, image_size=64)))
+    network = _network(tiny_config)
+    images, proprioception, ids, padding = _inputs(network)
+    with pytest.raises(ValueError, match="images must have shape"):
+        network(images[:, :2], proprioception, ids, padding)
+    with pytest.raises(ValueError, match="proprioception must have shape"):
+        network(images, proprioception[:, :6], ids, padding)

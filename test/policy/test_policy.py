@@ -1,0 +1,37 @@
+"""The Policy wrapper: raw RGB-D + instruction + joints -> a well-formed keyframe for both arms."""
+
+import numpy as np
+import pytest
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.model.config import load_model_config
+from pa_bicoop_ros.policy import Policy, prediction_to_keyframe
+from pa_bicoop_ros.policy_benchmark import synthetic_observation
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+def test_untrained_policy_predicts_a_keyframe_inside_the_workspace(cell):
+    config = load_model_config("tiny")
+    policy = Policy.untrained(config, cell)
+    observation = synthetic_observation(cell)
+    prediction = policy.predict(observation)
+    # The primary's translation is a voxel of the views, so inside the workspace even untrained;
+    # the auxiliary's offsets are unbounded until trained (the trajectory node refuses such a target).
+    assert cell.workspace.contains(prediction.arm(prediction.primary_arm).position)
+    for arm in (prediction.left, prediction.right):
+        assert np.all(np.isfinite(arm.position))
+        assert np.linalg.norm(arm.quaternion_xyzw) == pytest.approx(1.0)
+    assert prediction.primary_arm in ("left", "right")
+    assert 0.0 <= prediction.primary_probability <= 1.0
+    assert prediction.heatmaps.shape == (len(config.views), config.image_size, config.image_size)
+    assert policy.last_timings.total_ms > 0
+    # No state between calls: the same observation gives the same keyframe.
+    again = policy.predict(observation)
+    np.testing.assert_array_equal(again.left.position, prediction.left.position)
+    keyframe = prediction_to_keyframe(prediction, stamp_ns=5, frame_id="cell")
+    assert keyframe.primary_arm == prediction.primary_arm
+    np.testing.assert_allclose(keyframe.right.position, prediction.right.position)
