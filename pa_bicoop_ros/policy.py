@@ -22,11 +22,17 @@ from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.decoding import BimanualKeyframe as KeyframePrediction
 from pa_bicoop_ros.model.decoding import decode_keyframes
 from pa_bicoop_ros.model.network import PABiCoopNetwork
+from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.perception.point_cloud import CameraFrame, batch_point_clouds, fuse_point_cloud, lifting_stride
+from pa_bicoop_ros.perception.synthetic_depth import plane_depth_image
 from pa_bicoop_ros.perception.virtual_views import VirtualViews
 
 # Enough points to fill the views of the shipped configs; more only costs rendering time.
 DEFAULT_MAX_POINTS = 20_000
+
+
+class ObservationError(InputError):
+    """An observation the policy cannot act on (e.g. no depth inside the workspace)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +104,8 @@ class Policy:
             observation.frames, self.cell.workspace, self.max_points, stride=self._stride(observation.frames),
             seed=self.seed,
         )
+        if len(cloud[0]) == 0:
+            raise ObservationError("no depth reading inside the workspace: check the cameras, their depth and extrinsics")
         points, colors, valid = batch_point_clouds([cloud], self.device)
         checkpoint_1 = time.perf_counter()
         images = self.views.render(points, colors, valid)
@@ -142,3 +150,20 @@ def prediction_to_keyframe(prediction: KeyframePrediction, stamp_ns: int, frame_
         stamp_ns=stamp_ns,
         frame_id=frame_id,
     )
+
+
+def synthetic_observation(cell: CellConfig, seed: int = 0) -> Observation:
+    """The cell's first camera looking at the table with a few coloured boxes on it, at full
+    resolution: for warming a policy up and for benchmarks."""
+    camera = next(iter(cell.cameras.values()))
+    k = camera.intrinsics
+    depth = plane_depth_image(k, camera.pose_in_cell, 0.0)
+    rng = np.random.default_rng(seed)
+    rgb = np.full((k.height, k.width, 3), 150, dtype=np.uint8)
+    for _ in range(4):  # boxes: nearer patches of the image, coloured
+        row, column = rng.integers(k.height // 3, k.height - 80), rng.integers(100, k.width - 180)
+        depth[row:row + 60, column:column + 80] -= 0.04
+        rgb[row:row + 60, column:column + 80] = rng.integers(0, 255, 3)
+    frame = CameraFrame(rgb, depth, k, camera.pose_in_cell, camera.depth_range)
+    joints = np.concatenate([cell.home, cell.home])
+    return Observation(frames=[frame], instruction="hand the cube to the other arm", joint_positions=joints)

@@ -16,9 +16,7 @@ import torch
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.model.config import load_model_config
-from pa_bicoop_ros.perception.point_cloud import CameraFrame
-from pa_bicoop_ros.perception.synthetic_depth import plane_depth_image
-from pa_bicoop_ros.policy import Observation, Policy
+from pa_bicoop_ros.policy import Policy, synthetic_observation
 
 _WARMUP = 3
 _RUNS = 30
@@ -53,19 +51,3 @@ def model_benchmark(args: argparse.Namespace) -> dict:
         "device": str(policy.device),
         "threads": torch.get_num_threads(),
     }
-
-
-def synthetic_observation(cell, seed: int = 0) -> Observation:
-    """The default camera looking at the table with a few coloured boxes on it, at full resolution."""
-    camera = next(iter(cell.cameras.values()))
-    k = camera.intrinsics
-    depth = plane_depth_image(k, camera.pose_in_cell, 0.0)
-    rng = np.random.default_rng(seed)
-    rgb = np.full((k.height, k.width, 3), 150, dtype=np.uint8)
-    for _ in range(4):  # boxes: nearer patches of the image, coloured
-        row, column = rng.integers(k.height // 3, k.height - 80), rng.integers(100, k.width - 180)
-        depth[row:row + 60, column:column + 80] -= 0.04
-        rgb[row:row + 60, column:column + 80] = rng.integers(0, 255, 3)
-    frame = CameraFrame(rgb, depth, k, camera.pose_in_cell, camera.depth_range)
-    joints = np.concatenate([cell.home, cell.home])
-    return Observation(frames=[frame], instruction="hand the cube to the other arm", joint_positions=joints)

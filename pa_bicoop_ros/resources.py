@@ -42,3 +42,8 @@ def default_cell_file() -> Path:
 def fastdds_profile_file() -> Path:
     """The FastDDS profile (shared memory + loopback UDP) for image-heavy processes on one host."""
     return share_directory() / "config" / "fastdds.xml"
+
+
+def default_checkpoint_file() -> Path:
+    """The shipped PA-BiCoop checkpoint for the default cell (see its model card beside it)."""
+    return share_directory() / "models" / "pa_bicoop_cpu.pt"

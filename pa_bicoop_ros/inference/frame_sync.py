@@ -1,0 +1,73 @@
+"""Approximate-time pairing of one camera's colour, depth and camera info; the latest frame only.
+
+Colour and depth drivers publish separately; a frame is the newest colour image together with the
+depth image nearest to it in stamp (within a tolerance) and the newest camera info. Taking a frame
+discards everything older: the policy always sees the present, and every image that was never
+used is counted as dropped.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+from sensor_msgs.msg import CameraInfo, Image
+
+_NS = 1_000_000_000
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+
+
+@dataclass(frozen=True)
+class SyncedFrame:
+    color: Image
+    depth: Image
+    camera_info: CameraInfo
+    stamp_ns: int  # the colour image's
+
+
+class RGBDSynchroniser:
+    def __init__(self, tolerance_ns: int = 30_000_000, queue_length: int = 8) -> None:
+        self.tolerance_ns = tolerance_ns
+        self._colors: deque[Image] = deque(maxlen=queue_length)
+        self._depths: deque[Image] = deque(maxlen=queue_length)
+        self._info: CameraInfo | None = None
+        self.dropped = 0  # images superseded or unmatched, never used
+        self._received = 0
+
+    def add_color(self, msg: Image) -> None:
+        self._add(self._colors, msg)
+
+    def add_depth(self, msg: Image) -> None:
+        self._add(self._depths, msg)
+
+    def add_camera_info(self, msg: CameraInfo) -> None:
+        self._info = msg
+
+    def _add(self, queue: deque, msg: Image) -> None:
+        if len(queue) == queue.maxlen:
+            self.dropped += 1  # the oldest falls out unused
+        queue.append(msg)
+
+    def take_latest(self) -> SyncedFrame | None:
+        """The newest matched frame (consumed with everything older), or None if none matches yet."""
+        if self._info is None:
+            return None
+        for color in reversed(self._colors):
+            color_stamp = stamp_ns(color)
+            depth = min(self._depths, key=lambda d: abs(stamp_ns(d) - color_stamp), default=None)
+            if depth is not None and abs(stamp_ns(depth) - color_stamp) <= self.tolerance_ns:
+                self._discard_through(self._colors, color)
+                self._discard_through(self._depths, depth)
+                return SyncedFrame(color, depth, self._info, color_stamp)
+        return None
+
+    def _discard_through(self, queue: deque, used: Image) -> None:
+        """Remove `used` and everything before it; all but `used` count as dropped."""
+        while queue:
+            msg = queue.popleft()
+            if msg is used:
+                return
+            self.dropped += 1

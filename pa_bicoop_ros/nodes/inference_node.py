@@ -1,0 +1,143 @@
+"""inference_node: RGB-D + instruction + joint states -> the PA-BiCoop keyframe of both arms.
+
+Parameters: cell, checkpoint (default: the shipped models/pa_bicoop_cpu.pt), device (cpu, cuda),
+threads (torch intra-op threads; 0 keeps torch's default), trigger ("arrived": one keyframe each
+time trajectory_node reports idle or arrived, closed-loop keyframe stepping; "rate": at rate_hz),
+rate_hz, joint_state_timeout_s, topic names.
+Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
+(std_msgs/String, latched), /joint_states, trajectory_node's status.
+Publishes: the keyframe (messages/keyframe.py layout; it carries the primary arm and its
+probability), the heatmap overlay (sensor_msgs/Image rgb8) and diagnostics
+(diagnostic_msgs/DiagnosticStatus: latency of each stage, drops by reason, the last refusal).
+A checkpoint made for another cell or camera set is refused at start with a clear diagnostic;
+the node then stays up and publishes no keyframe.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.inference.engine import InferenceEngine
+from pa_bicoop_ros.inference.heatmap_overlay import heatmap_overlay
+from pa_bicoop_ros.messages.image import numpy_to_image
+from pa_bicoop_ros.messages.keyframe import keyframe_to_message
+from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
+from pa_bicoop_ros.policy import Policy, synthetic_observation
+from pa_bicoop_ros.resources import default_checkpoint_file
+
+TRIGGERS = ("arrived", "rate")
+_READY_STATES = ("idle", "arrived")
+
+
+class InferenceNode(Node):
+    def __init__(self) -> None:
+        super().__init__("inference_node")
+        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        cell = load_cell(declare_cell_parameter(self))
+        checkpoint = parameter("checkpoint", "") or str(default_checkpoint_file())
+        device = parameter("device", "cpu")
+        threads = parameter("threads", 0)
+        self.trigger = parameter("trigger", "arrived")
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"parameter trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
+        if threads > 0:
+            torch.set_num_threads(threads)
+        self.keyframe_publisher = self.create_publisher(
+            JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"), COMMAND_QOS)
+        self.overlay_publisher = self.create_publisher(
+            Image, parameter("overlay_topic", "/pa_bicoop/heatmaps"), SENSOR_QOS)
+        self.diagnostics_publisher = self.create_publisher(
+            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/inference_status"), LATCHED_QOS)
+        self.engine: InferenceEngine | None = None
+        self._last_diagnostic = ""
+        try:
+            policy = Policy.from_checkpoint(checkpoint, cell, device)
+        except InputError as error:
+            self._diagnose(DiagnosticStatus.ERROR, f"checkpoint refused, no keyframes will be published: {error}")
+            return
+        policy.predict(synthetic_observation(cell))  # warm-up: the first real frame is not the slow one
+        self.engine = InferenceEngine(policy, cell, parameter("joint_state_timeout_s", 0.5))
+        self._pending = self.trigger == "rate"
+        for name, camera in cell.cameras.items():
+            self.create_subscription(Image, camera.topics.color,
+                                     lambda msg, name=name: self.engine.on_color(name, msg), SENSOR_QOS)
+            self.create_subscription(Image, camera.topics.depth,
+                                     lambda msg, name=name: self.engine.on_depth(name, msg), SENSOR_QOS)
+            self.create_subscription(CameraInfo, camera.topics.camera_info,
+                                     lambda msg, name=name: self.engine.on_camera_info(name, msg), SENSOR_QOS)
+        self.create_subscription(String, parameter("instruction_topic", "/instruction"), self._on_instruction, LATCHED_QOS)
+        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states"),
+                                 self._on_joint_state, SENSOR_QOS)
+        self.create_subscription(DiagnosticStatus, parameter("trajectory_status_topic", "/pa_bicoop/trajectory_status"),
+                                 self._on_trajectory_status, LATCHED_QOS)
+        period = 1.0 / parameter("rate_hz", 2.0) if self.trigger == "rate" else 0.02
+        self.create_timer(period, self._on_timer)
+        self._diagnose(DiagnosticStatus.OK, f"ready: {checkpoint} on {device}")
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_instruction(self, msg: String) -> None:
+        problem = self.engine.on_instruction(msg.data)
+        if problem:
+            self._diagnose(DiagnosticStatus.WARN, problem)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        problem = self.engine.on_joint_state(msg, self.now_s())
+        if problem:
+            self.get_logger().warn(problem, throttle_duration_sec=2.0)
+
+    def _on_trajectory_status(self, msg: DiagnosticStatus) -> None:
+        if self.trigger == "arrived" and msg.message in _READY_STATES:
+            self._pending = True  # the arms finished the last keyframe: predict the next one
+
+    def _on_timer(self) -> None:
+        if self.trigger == "rate":
+            self._pending = True
+        if not self._pending:
+            return
+        outcome = self.engine.infer(self.now_s())
+        if outcome.keyframe is None:
+            # Not ready (no frame yet, no instruction...): try again next tick, report once.
+            if outcome.problem != self._last_diagnostic:
+                self._diagnose(DiagnosticStatus.WARN, outcome.problem)
+            return
+        self._pending = False
+        self.keyframe_publisher.publish(keyframe_to_message(outcome.keyframe))
+        self.overlay_publisher.publish(numpy_to_image(heatmap_overlay(outcome.prediction.heatmaps), "rgb8",
+                                                      stamp=self.get_clock().now().to_msg(), frame_id="heatmaps"))
+        timings = outcome.timings
+        self._diagnose(DiagnosticStatus.OK, f"keyframe published, primary {outcome.keyframe.primary_arm}", {
+            "cloud_ms": timings.cloud_ms, "render_ms": timings.render_ms, "forward_ms": timings.forward_ms,
+            "decode_ms": timings.decode_ms, "total_ms": timings.total_ms,
+            "primary_probability": outcome.keyframe.primary_probability,
+        })
+
+    def _diagnose(self, level: int, message: str, figures: dict | None = None) -> None:
+        self._last_diagnostic = message
+        values = {key: f"{value:.2f}" for key, value in (figures or {}).items()}
+        if self.engine is not None:
+            values.update({f"dropped_{kind}": str(count) for kind, count in self.engine.dropped.items()})
+            values["frames_dropped"] = str(self.engine.frames_dropped)
+        if level != DiagnosticStatus.OK:
+            self.get_logger().warn(message)
+        self.diagnostics_publisher.publish(DiagnosticStatus(
+            level=level, name="inference_node", message=message,
+            values=[KeyValue(key=key, value=value) for key, value in values.items()]))
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    run_node(InferenceNode, args)
+
+
+if __name__ == "__main__":
+    main()
