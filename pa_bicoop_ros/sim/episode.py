@@ -61,13 +61,14 @@ def run_episode(
     sim: CellSimulation,
     controller: KeyframeController,
     seed: int,
-    make_policy: Callable[[CellSimulation], KeyframePolicy],
+    make_policy: Callable[[CellSimulation, str], KeyframePolicy],
     on_step: Callable[[CellSimulation], None] | None = None,
 ) -> EpisodeResult:
-    """One episode of `task` from `seed`, the policy made after the scene is set up."""
+    """One episode of `task` from `seed`; the policy is made (from the scene and the episode's
+    instruction) after the scene is set up."""
     instruction = start_episode(task, sim, seed)
     controller.reset(sim.joint_positions(), sim.time)
-    policy = make_policy(sim)
+    policy = make_policy(sim, instruction)
     result = EpisodeResult(task.name, seed, instruction, success=False, duration_s=0.0)
     if on_step is not None:
         on_step(sim)

@@ -41,7 +41,7 @@ def write_snapshots(cell: CellConfig, task_name: str, seed: int, out: Path, came
                 frames[1] = frame
 
         result = run_episode(
-            task, sim, KeyframeController(cell, kinematics), seed, lambda s: make_expert(task, s, kinematics), keep_first_and_latest
+            task, sim, KeyframeController(cell, kinematics), seed, lambda s, _: make_expert(task, s, kinematics), keep_first_and_latest
         )
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{task_name}_first.png", out / f"{task_name}_last.png"]

@@ -65,13 +65,13 @@ def test_randomisation_is_seeded_and_inside_its_region(scene):
 
 def test_doing_nothing_does_not_succeed(scene, cell, kinematics):
     task, sim = scene
-    result = run_episode(task, sim, KeyframeController(cell, kinematics), 3, lambda s: DoNothing())
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 3, lambda s, _: DoNothing())
     assert not result.success and result.keyframes == [] and result.failure is None
 
 
 def test_the_scripted_expert_succeeds_through_ik_ruckig_and_safety(scene, cell, kinematics):
     task, sim = scene
-    result = run_episode(task, sim, KeyframeController(cell, kinematics), 11, lambda s: make_expert(task, s, kinematics))
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 11, lambda s, _: make_expert(task, s, kinematics))
     assert result.failure is None
     assert result.success
     assert result.duration_s < task.time_limit_s

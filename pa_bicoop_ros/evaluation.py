@@ -1,0 +1,129 @@
+"""Closed-loop evaluation of a policy in the simulated cell: success rate per task with a 95 % interval.
+
+Each episode is the same loop the nodes run (sim/episode.py: render the cameras, predict a
+keyframe, IK + one synchronised trajectory through the safety layer, physics), from a seed that
+fixes the scene and the instruction. Evaluation seeds must not be seeds the policy was trained
+on: `check_disjoint_seeds` refuses any overlap it can see.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from pa_bicoop_ros.cell.config import CellConfig
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.policy import Policy
+from pa_bicoop_ros.sim.controller import KeyframeController
+from pa_bicoop_ros.sim.episode import EpisodeResult, run_episode
+from pa_bicoop_ros.sim.learned_policy import LearnedPolicy
+from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
+from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
+from pa_bicoop_ros.sim.tasks import make_task
+
+
+class SeedOverlapError(InputError):
+    """Evaluation seeds that the policy was trained on."""
+
+
+@dataclass
+class TaskScore:
+    task: str
+    results: list[EpisodeResult] = field(default_factory=list)
+
+    @property
+    def successes(self) -> int:
+        return sum(result.success for result in self.results)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / len(self.results) if self.results else float("nan")
+
+    def summary(self) -> dict:
+        low, high = wilson_interval(self.successes, len(self.results))
+        failures: dict[str, int] = {}
+        for result in self.results:
+            if not result.success:
+                reason = (result.failure or "ended without success").split(":")[0]
+                failures[reason] = failures.get(reason, 0) + 1
+        return {
+            "success_rate": self.success_rate,
+            "episodes": len(self.results),
+            "ci95": [low, high],
+            "seeds": [result.seed for result in self.results],
+            "failures": failures,
+        }
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (sensible at 0 % and 100 %, unlike the normal one)."""
+    if trials == 0:
+        return (float("nan"), float("nan"))
+    rate = successes / trials
+    centre = (rate + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def check_disjoint_seeds(evaluation: dict[str, list[int]], training: dict[str, Iterable[int]]) -> None:
+    for task, seeds in evaluation.items():
+        overlap = sorted(set(seeds) & set(training.get(task, ())))
+        if overlap:
+            raise SeedOverlapError(
+                f"task {task}: evaluation seeds {overlap[:10]}{' ...' if len(overlap) > 10 else ''} were "
+                "training seeds of this checkpoint; choose another --seed-base"
+            )
+
+
+def evaluate(
+    policy: Policy,
+    cell: CellConfig,
+    tasks: list[str],
+    episodes: int,
+    seed_base: int,
+    camera_size: tuple[int, int],
+    on_episode: Callable[[EpisodeResult, float], None] | None = None,
+) -> dict[str, TaskScore]:
+    """`episodes` closed-loop episodes per task from seeds seed_base, seed_base + 1, ..."""
+    cameras = [resized_camera(camera, *camera_size) for camera in cell.cameras.values()]
+    render_cell = with_cameras(cell, cameras)
+    kinematics = CellKinematics(cell)
+    scores = {}
+    for name in tasks:
+        task = make_task(name)
+        model = compile_cell_model(render_cell, task)
+        sim = CellSimulation(render_cell, model, task.graspables)
+        renderers = [CameraRenderer(model, camera) for camera in cameras]
+        score = TaskScore(name)
+        try:
+            for seed in range(seed_base, seed_base + episodes):
+                started = time.perf_counter()
+                result = run_episode(
+                    task, sim, KeyframeController(cell, kinematics), seed,
+                    lambda sim_, instruction: LearnedPolicy(policy, renderers, instruction),
+                )
+                score.results.append(result)
+                if on_episode is not None:
+                    on_episode(result, time.perf_counter() - started)
+        finally:
+            for renderer in renderers:
+                renderer.close()
+        scores[name] = score
+    return scores
+
+
+def evaluation_report(scores: dict[str, TaskScore], checkpoint: str | Path, seed_base: int) -> dict:
+    tasks = {name: score.summary() for name, score in scores.items()}
+    rates = [summary["success_rate"] for summary in tasks.values()]
+    return {
+        "tasks": tasks,
+        "average_success": float(np.mean(rates)) if rates else float("nan"),
+        "checkpoint": str(checkpoint),
+        "seed_base": seed_base,
+    }
