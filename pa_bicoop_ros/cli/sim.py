@@ -4,12 +4,16 @@
     sim expert --task T --episodes N --seed S   run the scripted expert on N seeded episodes, print
                                                 each episode and the success rate
     sim snapshots --out DIR --seed S            first and last frame PNGs of each task's expert episode
+    sim record --task T --episodes N --seed S --out DIR [--camera-width W --camera-height H]
+                                                expert demonstrations through sim_node, trajectory_node
+                                                and the recorder, one rosbag2 per episode
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -37,6 +41,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     snapshots.add_argument("--seed", type=int, default=0)
     snapshots.set_defaults(handler=run_snapshots)
 
+    record = actions.add_parser("record", help="record expert episodes through the ROS stack, one rosbag2 each")
+    add_cell_argument(record)
+    record.add_argument("--task", required=True, help="task name (see `sim tasks`)")
+    record.add_argument("--episodes", type=_positive_int, default=1)
+    record.add_argument("--seed", type=int, default=0, help="seed of the first episode; the others follow it")
+    record.add_argument("--out", type=Path, required=True, help="folder of the episodes (numbering resumes)")
+    record.add_argument("--camera-width", type=_positive_int, default=640)
+    record.add_argument("--camera-height", type=_positive_int, default=360)
+    record.add_argument("--camera-rate", type=float, default=10.0, metavar="HZ")
+    record.add_argument("--rate-factor", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    record.set_defaults(handler=run_record)
+
 
 def run_tasks(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.tasks import TASKS
@@ -62,7 +78,7 @@ def run_expert(args: argparse.Namespace) -> int:
         sim = CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
         successes, failures, started = 0, [], time.perf_counter()
         for seed in range(args.seed, args.seed + args.episodes):
-            result = run_episode(task, sim, controller, seed, lambda s: make_expert(task, s, kinematics))
+            result = run_episode(task, sim, controller, seed, lambda s, _: make_expert(task, s, kinematics))
             successes += result.success
             if not result.success:
                 failures.append({"seed": seed, "failure": result.failure or "success condition not met"})
@@ -93,6 +109,29 @@ def run_snapshots(args: argparse.Namespace) -> int:
         result, paths = write_snapshots(cell, name, args.seed, args.out)
         status = "success" if result.success else f"FAILED: {result.failure}"
         print(f"{name} seed {args.seed}: {status}; wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.sim.recording import RecordingFailed, RecordSettings, record_expert_episodes
+    from pa_bicoop_ros.sim.tasks import make_task
+
+    make_task(args.task)  # an unknown task fails here, before any process starts
+    settings = RecordSettings(
+        task=args.task, episodes=args.episodes, seed=args.seed, out=args.out, camera_width=args.camera_width,
+        camera_height=args.camera_height, camera_rate_hz=args.camera_rate, rate_factor=args.rate_factor,
+        cell=args.cell or "",
+    )
+    started = time.perf_counter()
+    try:
+        episodes = record_expert_episodes(settings)
+    except RecordingFailed as error:
+        print(f"sim record: {error}", file=sys.stderr)
+        return 1
+    successes = sum(episode.success for episode in episodes)
+    megabytes = sum(episode.bag_bytes for episode in episodes) / 1e6
+    print(f"{args.task}: {successes}/{len(episodes)} successful episodes, {megabytes:.1f} MB in {args.out}, "
+          f"{time.perf_counter() - started:.1f} s")
     return 0
 
 
