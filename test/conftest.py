@@ -13,6 +13,20 @@ import threading
 
 import pytest
 
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+
+
+@pytest.fixture(scope="session")
+def cell():
+    """The shipped default cell (treat it as read-only: it is shared by every test)."""
+    return load_cell()
+
+
+@pytest.fixture(scope="session")
+def kinematics(cell):
+    return CellKinematics(cell)
+
 
 @pytest.fixture
 def ros_node():
@@ -34,51 +48,49 @@ def ros_node():
     thread.join(timeout=5)
 
 
-@pytest.fixture
-def start_cli():
-    """Start `pa-bicoop ARGS` as its own process (environment and ROS settings pass through);
-    any still running after the test is killed."""
-    processes = []
+class ProcessGroup:
+    """Processes a test starts (environment and ROS settings pass through); stopped after the test."""
 
-    def start(*args: str) -> subprocess.Popen:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "pa_bicoop_ros.cli.main", *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        processes.append(process)
+    def __init__(self) -> None:
+        self.processes: list[subprocess.Popen] = []
+
+    def start(self, command: list[str], **popen) -> subprocess.Popen:
+        process = subprocess.Popen(command, text=True, **popen)
+        self.processes.append(process)
         return process
 
-    yield start
-    for process in processes:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+    def stop_all(self) -> None:
+        for process in self.processes:
+            if process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
 
 
 @pytest.fixture
-def start_node():
-    """Start a node module (`python -m pa_bicoop_ros.nodes.NAME --ros-args ...`); killed after the test."""
-    processes = []
+def start_cli():
+    """Start `pa-bicoop ARGS` as its own process, stdout and stderr piped."""
+    group = ProcessGroup()
+    yield lambda *args: group.start(
+        [sys.executable, "-m", "pa_bicoop_ros.cli.main", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    group.stop_all()
+
+
+@pytest.fixture
+def start_node(tmp_path):
+    """Start a node module (`python -m pa_bicoop_ros.nodes.NAME --ros-args -p key:=value ...`); its
+    output goes to tmp_path/NAME.log (a pipe nobody reads could fill up and stall the node)."""
+    group = ProcessGroup()
 
     def start(name: str, **parameters) -> subprocess.Popen:
         arguments = [arg for key, value in parameters.items() for arg in ("-p", f"{key}:={value}")]
-        process = subprocess.Popen(
-            [sys.executable, "-m", f"pa_bicoop_ros.nodes.{name}", "--ros-args", *arguments],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        processes.append(process)
-        return process
+        command = [sys.executable, "-m", f"pa_bicoop_ros.nodes.{name}", "--ros-args", *arguments]
+        log = open(tmp_path / f"{name}.log", "w")
+        return group.start(command, stdout=log, stderr=subprocess.STDOUT)
 
     yield start
-    for process in processes:
-        if process.poll() is None:
-            process.terminate()
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+    group.stop_all()

@@ -17,16 +17,6 @@ ARM = len(IK_JOINTS)
 
 
 @pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
-def kinematics(cell):
-    return CellKinematics(cell)
-
-
-@pytest.fixture(scope="module")
 def solvers(kinematics):
     return {side: ArmIK(kinematics, side) for side in ARM_SIDES}
 

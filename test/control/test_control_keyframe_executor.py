@@ -15,16 +15,6 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 PERIOD = 0.02
 
 
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
-def kinematics(cell):
-    return CellKinematics(cell)
-
-
 @pytest.fixture
 def executor(cell, kinematics):
     return KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics))

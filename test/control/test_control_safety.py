@@ -23,16 +23,6 @@ DT = SafetyParameters().control_period_s
 HALF_PI = 1.5707  # the cell's upper limit of arm joints 1-4
 
 
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
-def kinematics(cell):
-    return CellKinematics(cell)
-
-
 @pytest.fixture()
 def layer(cell, kinematics):
     return SafetyLayer(cell, kinematics)

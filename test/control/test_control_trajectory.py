@@ -16,11 +16,6 @@ LEFT_GRIP, RIGHT_GRIP = GRIPPER_DOFS
 
 
 @pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
 def planner(cell):
     return CellTrajectoryPlanner(cell)
 

@@ -43,11 +43,6 @@ def demo_positions(right_first: bool = False) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
 def demos(tmp_path_factory, cell):
     """Two episodes: the left arm leads in the first (success), the right in the second (not judged)."""
     folder = tmp_path_factory.mktemp("demos")

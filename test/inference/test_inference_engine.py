@@ -20,11 +20,6 @@ SCALE = 0.25  # 320x180 frames keep the test fast; the camera info says so
 
 
 @pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
 def policy(cell):
     return Policy.untrained(load_model_config("tiny"), cell)
 

@@ -67,7 +67,7 @@ def make_keyframe(kinematics, q_left, q_right, stamp):
 def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
     cell = load_cell()
     kinematics = CellKinematics(cell)
-    driver = start_node("dofbot_driver", backend="simulated")
+    start_node("dofbot_driver", backend="simulated")
     start_node("trajectory_node")
     observer = Observer(ros_node)
     keyframes = ros_node.create_publisher(JointTrajectory, "/pa_bicoop/keyframe", RELIABLE)
@@ -100,4 +100,4 @@ def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
     time.sleep(1.0)
     with observer.lock:
         assert np.max(np.abs(observer.joints - stopped_at)) < np.radians(1.0)
-    assert np.max(np.abs(stopped_at[:5] - q_left[:5])) > np.radians(3.0), driver.communicate(timeout=1)
+    assert np.max(np.abs(stopped_at[:5] - q_left[:5])) > np.radians(3.0)  # it had left the first keyframe

@@ -9,11 +9,6 @@ from pa_bicoop_ros.policy import Policy, prediction_to_keyframe
 from pa_bicoop_ros.policy_benchmark import synthetic_observation
 
 
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
 def test_untrained_policy_predicts_a_keyframe_inside_the_workspace(cell):
     config = load_model_config("tiny")
     policy = Policy.untrained(config, cell)

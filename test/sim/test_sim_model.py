@@ -14,11 +14,6 @@ from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
 
 
 @pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
 def model(cell):
     return compile_cell_model(cell)
 

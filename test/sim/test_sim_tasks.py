@@ -25,16 +25,6 @@ RANDOMISED = {
 }
 
 
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
-def kinematics(cell):
-    return CellKinematics(cell)
-
-
 @pytest.fixture(scope="module", params=sorted(TASKS))
 def scene(request, cell):
     task = make_task(request.param)
