@@ -77,7 +77,7 @@ def write_synthetic_episode(
         rows, columns = np.mgrid[0 : intrinsics.height, 0 : intrinsics.width]
         rgb = np.stack([columns * 4 % 256, rows * 4 % 256, np.full_like(rows, 128)], -1).astype(np.uint8)
         cameras.append((topics.cameras[name], intrinsics, rgb, depth_mm))
-    bag = recorder.start(metadata)
+    recorder.start(metadata)
     recorder.on_message(topics.instruction, serialize_message(String(data=metadata.instruction)), start_ns)
     joints = len(positions[0]) // 2
     for frame, q in enumerate(np.asarray(positions, dtype=np.float64)):

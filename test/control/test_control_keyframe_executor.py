@@ -3,14 +3,12 @@
 import numpy as np
 import pytest
 
-from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
 from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, VerdictKind
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.geometry.se3 import pose_from_transform
 from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
 PERIOD = 0.02
 

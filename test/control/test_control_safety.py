@@ -6,7 +6,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.control.safety import (
     JointCommand,
     SafetyLayer,
@@ -17,7 +16,6 @@ from pa_bicoop_ros.control.safety import (
     segment_distances,
 )
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner, MotionState
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
 DT = SafetyParameters().control_period_s
 HALF_PI = 1.5707  # the cell's upper limit of arm joints 1-4

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 
-from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES, load_cell
+from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES
 from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS, GRASP, GRIPPER_DOFS, MOVE, RELEASE
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner, MotionState, TrajectoryError
 from pa_bicoop_ros.messages.joint_state import ArmJointNames

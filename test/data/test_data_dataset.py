@@ -7,7 +7,6 @@ import shutil
 import numpy as np
 import pytest
 
-from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cli.main import main
 from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.data.bag_observations import AlignmentSettings, EpisodeError, ObservationTopics, read_timeline

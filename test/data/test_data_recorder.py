@@ -1,6 +1,5 @@
 """The recorder core: bytes in, the same bytes in the bag; numbering, metadata, discard, drops."""
 
-import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader

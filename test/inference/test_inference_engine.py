@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 
-from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics
 from pa_bicoop_ros.inference.engine import InferenceEngine
 from pa_bicoop_ros.inference.heatmap_overlay import heatmap_overlay

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.model.config import load_model_config
 from pa_bicoop_ros.policy import Policy, prediction_to_keyframe
 from pa_bicoop_ros.policy_benchmark import synthetic_observation

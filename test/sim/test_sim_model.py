@@ -6,7 +6,7 @@ import pytest
 import pa_bicoop_ros.sim  # noqa: F401  (sets the MUJOCO_GL default before mujoco is imported)
 import mujoco
 
-from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES, load_cell
+from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.sim.mjcf import FingerGeometry, finger_joint_name
 from pa_bicoop_ros.sim.rendering import CameraRenderer, RenderingUnavailable

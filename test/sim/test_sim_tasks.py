@@ -6,9 +6,8 @@ import pytest
 
 import pa_bicoop_ros.sim  # noqa: F401  (sets the MUJOCO_GL default before mujoco is imported)
 
-from pa_bicoop_ros.cell import ARM_SIDES, load_cell
+from pa_bicoop_ros.cell import ARM_SIDES
 from pa_bicoop_ros.errors import InputError
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
 from pa_bicoop_ros.sim.experts import make_expert
