@@ -85,11 +85,7 @@ class Policy:
         from pa_bicoop_ros.model.checkpoint import load_checkpoint
 
         checkpoint = load_checkpoint(path, expected_cell=cell)
-        config = checkpoint.model_config
-        views = VirtualViews.from_workspace(cell.workspace, config.views, config.image_size)
-        network = PABiCoopNetwork(config, views, *joint_limit_tensors(cell))
-        network.load_state_dict(checkpoint.weights)
-        return cls._on_device(network, views, cell, device)
+        return cls._on_device(checkpoint.network, checkpoint.renderer, cell, device)
 
     @classmethod
     def _on_device(cls, network: PABiCoopNetwork, views: VirtualViews, cell: CellConfig, device: str) -> "Policy":

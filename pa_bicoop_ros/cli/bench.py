@@ -15,9 +15,11 @@ import json
 BENCHMARKS: dict[str, str] = {
     "control": "pa_bicoop_ros.control.benchmark:run",
     "dataset": "pa_bicoop_ros.data.dataset_benchmark:dataset_benchmark",
+    "model": "pa_bicoop_ros.policy_benchmark:model_benchmark",
     "record": "pa_bicoop_ros.data.benchmark:record_benchmark",
     "render": "pa_bicoop_ros.perception.benchmark:render_benchmark",
     "sim": "pa_bicoop_ros.sim.benchmark:sim_benchmark",
+    "train": "pa_bicoop_ros.training.benchmark:train_benchmark",
 }
 
 
@@ -27,6 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--config", help="configuration name, for targets that take one")
     parser.add_argument("--duration", type=float, metavar="S", help="measurement time, for targets that take one")
+    parser.add_argument("--device", help="cpu or cuda, for targets that run the network")
     parser.set_defaults(handler=run_bench)
 
 

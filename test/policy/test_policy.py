@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from pa_bicoop_ros.model.config import load_model_config
-from pa_bicoop_ros.policy import Policy, prediction_to_keyframe
-from pa_bicoop_ros.policy_benchmark import synthetic_observation
+from pa_bicoop_ros.policy import Policy, prediction_to_keyframe, synthetic_observation
 
 
 def test_untrained_policy_predicts_a_keyframe_inside_the_workspace(cell):
@@ -29,3 +28,24 @@ def test_untrained_policy_predicts_a_keyframe_inside_the_workspace(cell):
     keyframe = prediction_to_keyframe(prediction, stamp_ns=5, frame_id="cell")
     assert keyframe.primary_arm == prediction.primary_arm
     np.testing.assert_allclose(keyframe.right.position, prediction.right.position)
+
+
+def test_checkpoint_round_trip_gives_the_same_keyframe_and_other_cells_are_refused(cell, tmp_path):
+    import dataclasses
+
+    from pa_bicoop_ros.model.checkpoint import CheckpointError, SceneSpec, load_checkpoint, save_checkpoint
+    from pa_bicoop_ros.cell import WorkspaceBounds
+
+    policy = Policy.untrained(load_model_config("tiny"), cell, seed=3)
+    path = tmp_path / "policy.pt"
+    provenance = {"data": "somewhere", "episode_seeds": {"lift_tray": [0, 1, 2]}}
+    save_checkpoint(path, policy.network, SceneSpec.from_cell(cell, tuple(cell.cameras)), provenance=provenance)
+    loaded = Policy.from_checkpoint(path, cell)
+    observation = synthetic_observation(cell)
+    before, after = policy.predict(observation), loaded.predict(observation)
+    np.testing.assert_array_equal(before.left.position, after.left.position)
+    np.testing.assert_array_equal(before.heatmaps, after.heatmaps)
+    assert load_checkpoint(path).provenance == provenance
+    moved = dataclasses.replace(cell, workspace=WorkspaceBounds(cell.workspace.minimum + 0.1, cell.workspace.maximum))
+    with pytest.raises(CheckpointError, match="workspace"):
+        Policy.from_checkpoint(path, moved)

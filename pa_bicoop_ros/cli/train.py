@@ -1,0 +1,65 @@
+"""`pa-bicoop train --config C --data DIR --out RUN [--resume] [--device cpu|cuda]`: train PA-BiCoop.
+
+Under torchrun (`torchrun --nproc_per_node N -m pa_bicoop_ros.cli.main train ...`) every process
+runs this command; training.distributed makes them one DistributedDataParallel run.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.errors import InputError
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "train",
+        help="train the policy on a keyframe dataset",
+        description="Train PA-BiCoop (LAMB, warm-up + cosine schedule, SE(3) augmentation) on a dataset built "
+        "by `pa-bicoop dataset build`. Writes RUN/log.jsonl, RUN/curves.png and RUN/checkpoints/{last,best}.pt.",
+    )
+    parser.add_argument("--config", required=True, help="training config: a name under config/train (tiny, cpu, paper) or a YAML path")
+    parser.add_argument("--data", required=True, metavar="DIR", help="the dataset folder")
+    parser.add_argument("--out", required=True, metavar="RUN", help="the run folder (new or empty, or the run to resume)")
+    parser.add_argument("--resume", action="store_true", help="continue RUN from RUN/checkpoints/last.pt")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="training device (default cpu)")
+    parser.add_argument("--cell", help="cell file (default: the shipped config/cell.yaml)")
+    parser.add_argument("--stop-after", type=int, metavar="N",
+                        help="stop with a checkpoint once N iterations are done (resume later with --resume)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.set_defaults(handler=run_train)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    # Imported here: torch is heavy and only training needs it.
+    from pa_bicoop_ros.data.dataset import load_dataset
+    from pa_bicoop_ros.training.config import load_training_config
+    from pa_bicoop_ros.training.trainer import train
+
+    if args.stop_after is not None and args.stop_after < 1:
+        raise InputError(f"--stop-after must be >= 1, got {args.stop_after}")
+    config = load_training_config(args.config)
+    cell = load_cell(args.cell)
+    dataset = load_dataset(args.data)
+    joint_order = dataset.manifest.get("joint_order")
+    if joint_order != list(cell.joint_names):
+        raise InputError(f"{args.data}: built for joint order {joint_order}, cell {cell.name!r} has {list(cell.joint_names)}")
+    if len(dataset) == 0:
+        raise InputError(f"{args.data}: the dataset holds no samples")
+    result = train(
+        config, dataset, cell, args.out,
+        cameras=tuple(dataset.manifest.get("cameras", ())),
+        device=args.device, resume=args.resume, stop_after=args.stop_after,
+        show_progress=not args.no_progress, data_source=str(args.data),
+    )
+    if result.rank != 0:
+        return 0  # rank 0 reports for all processes
+    final = f"iteration  {result.iteration}/{config.iterations}"
+    if result.validation:
+        figures = result.validation
+        final += (f"\nvalidation loss {figures['loss']:.4g}, translation {figures['translation_error_cm']:.2f} cm, "
+                  f"rotation {figures['rotation_error_deg']:.1f} deg, gripper {figures['gripper_accuracy']:.2f}, "
+                  f"xi {figures['xi_accuracy']:.2f}")
+    print(final)
+    return 0

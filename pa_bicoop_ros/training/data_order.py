@@ -1,0 +1,74 @@
+"""Which samples go where: the train / validation split by episode, and the order of the batches.
+
+Both are pure functions of the seed (and the iteration), never of state carried from step to step:
+a resumed run at iteration i draws exactly the batches an uninterrupted run draws there.
+
+Batches: every epoch is a seeded permutation of the training samples; under DDP it is padded (by
+repeating its first samples) to a multiple of the world size and rank r takes every world-size-th
+sample from r, as torch's DistributedSampler does. Each rank reads its own stream of samples,
+batch_size at a time; a batch may straddle two epochs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pa_bicoop_ros.errors import InputError
+
+
+@dataclass(frozen=True)
+class EpisodeSplit:
+    train: tuple[int, ...]  # sample indices
+    validation: tuple[int, ...]
+    validation_episodes: tuple[str, ...]
+
+
+def split_by_episode(episodes: Sequence[str], fraction: float, seed: int) -> EpisodeSplit:
+    """Hold out round(fraction * episodes) whole episodes (at least 1 when fraction > 0, never all)."""
+    names = sorted(set(episodes))
+    held_out = 0
+    if fraction > 0:
+        if len(names) < 2:
+            raise InputError(
+                f"a validation split needs at least 2 episodes, the data has {len(names)}: "
+                "record more or set validation.fraction to 0"
+            )
+        held_out = min(max(1, round(fraction * len(names))), len(names) - 1)
+    order = np.random.default_rng([seed, 0x5B117]).permutation(len(names))
+    validation_episodes = {names[i] for i in order[:held_out]}
+    train = tuple(i for i, episode in enumerate(episodes) if episode not in validation_episodes)
+    validation = tuple(i for i, episode in enumerate(episodes) if episode in validation_episodes)
+    return EpisodeSplit(train, validation, tuple(sorted(validation_episodes)))
+
+
+class BatchOrder:
+    def __init__(self, count: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1) -> None:
+        if count < 1:
+            raise InputError("there are no training samples")
+        self.count = count
+        self.batch_size = batch_size
+        self.seed = seed
+        self.rank = rank
+        self.world_size = world_size
+        self.per_rank = math.ceil(count / world_size)  # samples of one epoch that each rank reads
+
+    def _epoch(self, epoch: int) -> np.ndarray:
+        order = np.random.default_rng([self.seed, epoch]).permutation(self.count)
+        padded = np.resize(order, self.per_rank * self.world_size)  # repeats the start when short
+        return padded[self.rank :: self.world_size]
+
+    def batch(self, iteration: int) -> list[int]:
+        """Positions (into the training samples) of this rank's batch at `iteration`."""
+        positions = range(iteration * self.batch_size, (iteration + 1) * self.batch_size)
+        epochs: dict[int, np.ndarray] = {}
+        chosen = []
+        for position in positions:
+            epoch, offset = divmod(position, self.per_rank)
+            if epoch not in epochs:
+                epochs[epoch] = self._epoch(epoch)
+            chosen.append(int(epochs[epoch][offset]))
+        return chosen

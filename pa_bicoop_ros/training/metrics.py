@@ -1,0 +1,64 @@
+"""Validation metrics of decoded keyframes against the labels, per physical arm (left, right).
+
+translation_error_cm: |predicted - true position| of each arm, from the decoded heatmaps, in cm;
+rotation_error_deg: geodesic angle between predicted (from the rotation bins / continuous angles)
+and true orientation, 2 acos |<q_pred, q_true>|; gripper_accuracy: both arms' open/closed;
+xi_accuracy: the predicted primary arm. Arms are compared as the decoding assigns them (through the
+predicted xi), so a wrong role shows in the pose errors too, as it would on the robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pa_bicoop_ros.model.decoding import BimanualKeyframe
+from pa_bicoop_ros.model.outputs import ARM_SIDES
+from pa_bicoop_ros.model.targets import KeyframeLabels
+
+
+class ValidationMetrics:
+    """Accumulates decoded keyframes over batches; `summary()` gives the means."""
+
+    def __init__(self) -> None:
+        self._translation_cm: list[np.ndarray] = []  # (2,) per sample
+        self._rotation_deg: list[np.ndarray] = []
+        self._gripper_correct: list[np.ndarray] = []
+        self._xi_correct: list[bool] = []
+
+    def add(self, keyframes: list[BimanualKeyframe], labels: KeyframeLabels) -> None:
+        positions = labels.positions.detach().cpu().double().numpy()
+        quaternions = labels.quaternions.detach().cpu().double().numpy()
+        grippers = labels.gripper_closed.detach().cpu().numpy().astype(bool)
+        primary = labels.primary_arm.detach().cpu().numpy()
+        for row, keyframe in enumerate(keyframes):
+            arms = [keyframe.arm(side) for side in ARM_SIDES]
+            self._translation_cm.append(
+                np.array([np.linalg.norm(arm.position - positions[row, i]) * 100 for i, arm in enumerate(arms)])
+            )
+            self._rotation_deg.append(
+                np.array([geodesic_deg(arm.quaternion_xyzw, quaternions[row, i]) for i, arm in enumerate(arms)])
+            )
+            self._gripper_correct.append(np.array([arm.gripper_closed for arm in arms]) == grippers[row])
+            self._xi_correct.append(keyframe.primary_arm == ARM_SIDES[int(primary[row])])
+
+    def summary(self) -> dict[str, float]:
+        if not self._xi_correct:
+            raise ValueError("no validation samples were added")
+        translation = np.stack(self._translation_cm)
+        rotation = np.stack(self._rotation_deg)
+        return {
+            "translation_error_cm": float(translation.mean()),
+            "translation_error_cm_left": float(translation[:, 0].mean()),
+            "translation_error_cm_right": float(translation[:, 1].mean()),
+            "rotation_error_deg": float(rotation.mean()),
+            "gripper_accuracy": float(np.stack(self._gripper_correct).mean()),
+            "xi_accuracy": float(np.mean(self._xi_correct)),
+            "samples": len(self._xi_correct),
+        }
+
+
+def geodesic_deg(quaternion_a: np.ndarray, quaternion_b: np.ndarray) -> float:
+    """Angle in degrees of the rotation between two unit quaternions (either sign of each)."""
+    dot = abs(float(np.dot(quaternion_a, quaternion_b)))
+    dot /= float(np.linalg.norm(quaternion_a) * np.linalg.norm(quaternion_b))
+    return float(np.degrees(2 * np.arccos(min(1.0, dot))))

@@ -1,0 +1,349 @@
+"""The training loop behind `pa-bicoop train`: data -> views -> network -> loss -> LAMB, with
+validation, checkpoints, exact resume, logs and curves.
+
+RUN folder::
+
+    run.json               the recipe (training config with its model config), data, split, world size
+    log.jsonl              one object per logged iteration ({"kind": "train", ...}) and per
+                           validation ({"kind": "validation", ...})
+    curves.png             training and validation loss (training.curves), redrawn at each validation
+    checkpoints/last.pt    every checkpoint_interval iterations and at the end, with training state
+    checkpoints/best.pt    the weights of the lowest validation loss so far (no training state)
+
+Exact resume: the batches and their augmentation are functions of (seed, iteration, rank) alone
+(training.data_order, and a generator seeded per iteration), and last.pt restores the weights,
+LAMB's moments, the schedule, the iteration, the global RNG states and the AMP scaler; so a run
+stopped at iteration k and resumed gives the same losses after k as an uninterrupted one (bit for
+bit on the CPU with the same thread count). A resume refuses a changed recipe.
+AMP: only on CUDA, bf16 autocast where the GPU supports it, else fp16 with a GradScaler; the
+renderer and the targets stay float32.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn.parallel import DistributedDataParallel
+
+from pa_bicoop_ros.cell.config import CellConfig
+from pa_bicoop_ros.data.dataset import KeyframeSample
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.model.checkpoint import SceneSpec, load_checkpoint, save_checkpoint
+from pa_bicoop_ros.model.decoding import decode_keyframes
+from pa_bicoop_ros.model.losses import LossBreakdown, pabicoop_loss
+from pa_bicoop_ros.model.network import PABiCoopNetwork
+from pa_bicoop_ros.model.targets import build_targets
+from pa_bicoop_ros.perception.virtual_views import VirtualViews
+from pa_bicoop_ros.training.augmentation import augment_sample
+from pa_bicoop_ros.training.batching import SampleBatch, collate_samples, network_inputs
+from pa_bicoop_ros.training.config import TrainingConfig
+from pa_bicoop_ros.training.curves import draw_loss_curves, read_log
+from pa_bicoop_ros.training.data_order import BatchOrder, EpisodeSplit, split_by_episode
+from pa_bicoop_ros.training.distributed import (
+    ProcessContext,
+    barrier,
+    mean_across_processes,
+    start_processes,
+    stop_processes,
+)
+from pa_bicoop_ros.training.lamb import Lamb, lamb_parameter_groups
+from pa_bicoop_ros.training.metrics import ValidationMetrics
+from pa_bicoop_ros.training.progress import ProgressBar
+from pa_bicoop_ros.training.rng_state import capture_rng_states, restore_rng_states
+from pa_bicoop_ros.training.schedule import WarmupCosine
+
+LOG_NAME = "log.jsonl"
+CURVES_NAME = "curves.png"
+RUN_NAME = "run.json"
+_AUGMENTATION_STREAM = 0xA06  # keeps the augmentation generator apart from other seeded streams
+
+
+@dataclass
+class TrainingResult:
+    iteration: int  # iterations done in total (resumed ones included)
+    losses: list[float]  # total loss of every iteration this call ran (this rank's batch)
+    step_seconds: list[float]  # wall time of each of those iterations, batch loading included
+    validation: dict[str, float] | None  # the last validation's figures
+    best_validation_loss: float | None
+    rank: int  # of this process (0 without torchrun)
+
+
+class TrainingBatches(torch.utils.data.Dataset):
+    """Item k = the collated, augmented batch of iteration start + k (for a DataLoader whose
+    workers then build batches ahead, in order)."""
+
+    def __init__(self, samples, split: EpisodeSplit, order: BatchOrder, config: TrainingConfig,
+                 cell: CellConfig, start: int, stop: int) -> None:
+        self.samples = samples
+        self.train = split.train
+        self.order = order
+        self.config = config
+        self.workspace = cell.workspace
+        self.start = start
+        self.stop = stop
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+    def __getitem__(self, k: int) -> SampleBatch:
+        iteration = self.start + k
+        generator = np.random.default_rng([self.config.seed, _AUGMENTATION_STREAM, iteration, self.order.rank])
+        chosen = [self.samples[self.train[position]] for position in self.order.batch(iteration)]
+        return collate_samples(
+            [augment_sample(sample, self.config.augmentation, self.workspace, generator) for sample in chosen]
+        )
+
+
+def _unbatched(batch: SampleBatch) -> SampleBatch:
+    return batch
+
+
+def train(
+    config: TrainingConfig,
+    samples: Sequence[KeyframeSample],
+    cell: CellConfig,
+    out: str | Path,
+    *,
+    cameras: tuple[str, ...] | None = None,
+    device: str = "cpu",
+    resume: bool = False,
+    stop_after: int | None = None,
+    show_progress: bool = True,
+    data_source: str = "",
+) -> TrainingResult:
+    """Train on `samples` (a KeyframeDataset or any sequence of KeyframeSample) for the cell
+    `cell`, writing the RUN folder `out`. stop_after: stop (with a checkpoint) once that many
+    iterations are done, to be resumed later; the schedule still spans config.iterations."""
+    context = start_processes(device)
+    try:
+        return _Trainer(config, samples, cell, Path(out), cameras, context, data_source).run(
+            resume, stop_after, show_progress
+        )
+    finally:
+        stop_processes(context)
+
+
+class _Trainer:
+    def __init__(self, config, samples, cell, out, cameras, context: ProcessContext, data_source: str) -> None:
+        self.config = config
+        self.model_config = config.model_config
+        self.samples = samples
+        self.cell = cell
+        self.out = out
+        self.context = context
+        self.data_source = data_source
+        self.scene = SceneSpec.from_cell(cell, cameras)
+        self.renderer: VirtualViews = self.scene.renderer(self.model_config)
+        episodes = [sample.episode for sample in samples]
+        self.split = split_by_episode(episodes, config.validation_fraction, config.seed)
+        self.provenance = training_provenance(samples, data_source)
+        self.log_path = out / LOG_NAME
+        self.checkpoints = out / "checkpoints"
+
+    # ------------------------------------------------------------------ set-up
+    def _build(self) -> None:
+        config, device = self.config, self.context.device
+        random.seed(config.seed)
+        np.random.seed(config.seed)
+        torch.manual_seed(config.seed)
+        limits = (np.tile(self.cell.lower_limits, 2), np.tile(self.cell.upper_limits, 2))
+        self.network = PABiCoopNetwork(
+            self.model_config, self.renderer, torch.as_tensor(limits[0]), torch.as_tensor(limits[1])
+        ).to(device)
+        settings = config.optimizer
+        self.optimizer = Lamb(
+            lamb_parameter_groups(self.network, settings.weight_decay),
+            lr=settings.lr, betas=settings.betas, eps=settings.eps, max_trust_norm=settings.max_trust_norm,
+        )
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(
+            self.optimizer, WarmupCosine(config.iterations, config.warmup_iterations, config.final_lr_fraction)
+        )
+        self.amp_dtype = None
+        if device.type == "cuda":
+            self.amp_dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp_dtype == torch.float16)
+        self.model = self.network
+        if self.context.distributed:
+            ids = [device.index] if device.type == "cuda" else None
+            self.model = DistributedDataParallel(self.network, device_ids=ids)
+
+    def _prepare_out(self, resume: bool) -> tuple[int, float | None]:
+        """The iteration to start from and the best validation loss so far."""
+        if not resume:
+            if self.out.exists() and (not self.out.is_dir() or any(self.out.iterdir())):
+                raise InputError(f"{self.out} must be a new or empty folder (use --resume to continue a run)")
+            barrier(self.context)  # every rank checked before rank 0 starts writing
+            if self.context.is_main:
+                self.checkpoints.mkdir(parents=True, exist_ok=True)
+                self._write_run_file()
+            return 0, None
+        last = self.checkpoints / "last.pt"
+        if not last.exists():
+            raise InputError(f"--resume: {last} does not exist: nothing to resume")
+        checkpoint = load_checkpoint(last, expected_cell=self.cell)
+        state = checkpoint.training
+        if state is None:
+            raise InputError(f"--resume: {last} holds no training state")
+        if state["recipe"] != self.config.recipe():
+            changed = sorted(key for key in state["recipe"] if state["recipe"][key] != self.config.recipe().get(key))
+            raise InputError(f"--resume: the training config differs from the run's in {', '.join(changed)}")
+        if tuple(state["validation_episodes"]) != self.split.validation_episodes:
+            raise InputError("--resume: the data gives another train / validation split than the run's")
+        if state["world_size"] != self.context.world_size:
+            raise InputError(
+                f"--resume: the run used {state['world_size']} process(es), this one {self.context.world_size}: "
+                "the batches would differ"
+            )
+        self.network.load_state_dict(checkpoint.network.state_dict())
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        if state["scaler"]:
+            self.scaler.load_state_dict(state["scaler"])
+        restore_rng_states(state["rng"])
+        iteration = int(state["iteration"])
+        if self.context.is_main:  # lines logged after the checkpoint belong to the lost part of the run
+            kept = [entry for entry in read_log(self.log_path) if entry["iteration"] <= iteration]
+            self.log_path.write_text("".join(json.dumps(entry) + "\n" for entry in kept))
+        barrier(self.context)
+        return iteration, state["best_validation_loss"]
+
+    def _write_run_file(self) -> None:
+        content = {
+            "recipe": self.config.recipe(),
+            "config_file": self.config.source,
+            "data": self.data_source,
+            "samples": {"train": len(self.split.train), "validation": len(self.split.validation)},
+            "validation_episodes": list(self.split.validation_episodes),
+            "world_size": self.context.world_size,
+            "scene": {"cell": self.scene.cell_name, "cameras": list(self.scene.cameras)},
+        }
+        (self.out / RUN_NAME).write_text(json.dumps(content, indent=2))
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, resume: bool, stop_after: int | None, show_progress: bool) -> TrainingResult:
+        self._build()
+        start, best = self._prepare_out(resume)
+        config = self.config
+        stop = config.iterations if stop_after is None else min(config.iterations, stop_after)
+        order = BatchOrder(len(self.split.train), config.batch_size, config.seed, self.context.rank,
+                           self.context.world_size)
+        loader = torch.utils.data.DataLoader(
+            TrainingBatches(self.samples, self.split, order, config, self.cell, start, stop),
+            batch_size=None, shuffle=False, num_workers=config.num_workers, collate_fn=_unbatched,
+            # Its own generator: the loader draws a worker seed from it on every start, which must not
+            # advance the global torch RNG (restored on resume) differently from an uninterrupted run.
+            generator=torch.Generator().manual_seed(config.seed),
+        )
+        main = self.context.is_main
+        progress = ProgressBar(config.iterations, start) if show_progress and main else None
+        losses: list[float] = []
+        step_seconds: list[float] = []
+        validation: dict[str, float] | None = None
+        started = time.perf_counter()
+        step_started = started
+        self.network.train()
+        for iteration, batch in enumerate(loader, start=start):
+            lr = self.optimizer.param_groups[0]["lr"]
+            breakdown = self._step(batch.to(self.context.device))
+            done = iteration + 1
+            losses.append(float(breakdown.total.detach()))  # also waits for the GPU
+            step_seconds.append(time.perf_counter() - step_started)
+            if done % config.log_interval == 0 or done == stop:
+                parts = {name: mean_across_processes(value, self.context) for name, value in breakdown.as_floats().items()}
+                elapsed = time.perf_counter() - started
+                self._log({
+                    "kind": "train", "iteration": done, "loss": parts.pop("total"), **parts, "lr": lr,
+                    "samples_per_s": (done - start) * config.batch_size * self.context.world_size / elapsed,
+                })
+            if self.split.validation and (done % config.validation_interval == 0 or done == stop):
+                validation = self._validate(done) if main else None
+                if main and (best is None or validation["loss"] < best):
+                    best = validation["loss"]
+                    save_checkpoint(self.checkpoints / "best.pt", self.network, self.scene, provenance=self.provenance)
+            if done % config.checkpoint_interval == 0 or done == stop:
+                if main:
+                    self._save_last(done, best)
+            if progress is not None:
+                progress.update(done, f"loss {losses[-1]:.4g}")
+            step_started = time.perf_counter()
+        if progress is not None:
+            progress.update(stop, f"loss {losses[-1]:.4g}" if losses else "", force=True)
+            progress.close()
+        barrier(self.context)
+        return TrainingResult(max(stop, start), losses, step_seconds, validation, best, self.context.rank)
+
+    def _step(self, batch: SampleBatch) -> LossBreakdown:
+        config = self.model_config
+        images, proprioception, token_ids, padding = network_inputs(batch, self.renderer, self.network.tokenize)
+        with torch.no_grad():
+            targets = build_targets(batch.labels, self.renderer, config)
+        with torch.autocast("cuda", dtype=self.amp_dtype, enabled=self.amp_dtype is not None):
+            output = self.model(images, proprioception, token_ids, padding)
+            breakdown = pabicoop_loss(output, targets, config)
+        self.optimizer.zero_grad(set_to_none=True)
+        self.scaler.scale(breakdown.total).backward()
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        self.scheduler.step()
+        return breakdown
+
+    @torch.no_grad()
+    def _validate(self, iteration: int) -> dict[str, float]:
+        self.network.eval()
+        metrics = ValidationMetrics()
+        total, count = 0.0, 0
+        size = self.config.validation_batch_size
+        indices = self.split.validation
+        for first in range(0, len(indices), size):
+            batch = collate_samples([self.samples[i] for i in indices[first : first + size]]).to(self.context.device)
+            images, proprioception, token_ids, padding = network_inputs(batch, self.renderer, self.network.tokenize)
+            with torch.autocast("cuda", dtype=self.amp_dtype, enabled=self.amp_dtype is not None):
+                output = self.network(images, proprioception, token_ids, padding)
+                loss = pabicoop_loss(output, build_targets(batch.labels, self.renderer, self.model_config), self.model_config)
+            total += float(loss.total) * len(batch)
+            count += len(batch)
+            metrics.add(decode_keyframes(output, self.renderer, self.model_config), batch.labels)
+        self.network.train()
+        figures = {"loss": total / count, **metrics.summary()}
+        self._log({"kind": "validation", "iteration": iteration, **figures})
+        draw_loss_curves(read_log(self.log_path), self.out / CURVES_NAME)
+        return figures
+
+    def _save_last(self, iteration: int, best: float | None) -> None:
+        state: dict[str, Any] = {
+            "iteration": iteration,
+            "recipe": self.config.recipe(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "scaler": self.scaler.state_dict() if self.scaler.is_enabled() else {},
+            "rng": capture_rng_states(),
+            "best_validation_loss": best,
+            "validation_episodes": list(self.split.validation_episodes),
+            "world_size": self.context.world_size,
+        }
+        save_checkpoint(self.checkpoints / "last.pt", self.network, self.scene, training=state,
+                        provenance=self.provenance)
+        draw_loss_curves(read_log(self.log_path), self.out / CURVES_NAME)
+
+    def _log(self, entry: dict) -> None:
+        if self.context.is_main:
+            with open(self.log_path, "a") as file:
+                file.write(json.dumps(entry) + "\n")
+
+
+def training_provenance(samples, data_source: str) -> dict:
+    """What a checkpoint was trained on: the dataset, and each task's episode seeds (validation
+    episodes included: an evaluation must not reuse any seed the network has seen)."""
+    seeds: dict[str, set[int]] = {}
+    for sample in samples:
+        if sample.seed is not None:
+            seeds.setdefault(sample.task, set()).add(int(sample.seed))
+    return {"data": data_source, "episode_seeds": {task: sorted(values) for task, values in sorted(seeds.items())}}

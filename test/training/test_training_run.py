@@ -1,0 +1,118 @@
+"""The training loop: it learns, it resumes exactly, it splits by episode, and it writes its run folder."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import cv2
+import pytest
+
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.model.checkpoint import load_checkpoint
+from pa_bicoop_ros.training.config import load_training_config
+from pa_bicoop_ros.training.data_order import BatchOrder, split_by_episode
+from pa_bicoop_ros.training.synthetic_samples import synthetic_samples
+from pa_bicoop_ros.training.trainer import train
+
+
+@pytest.fixture(scope="module")
+def quick():
+    """tiny, batch 2, 6 iterations, augmentation on, validation of 1 of 4 episodes every 3 iterations."""
+    config = load_training_config("tiny")
+    return dataclasses.replace(
+        config, batch_size=2, iterations=6, log_interval=1, checkpoint_interval=3, warmup_iterations=2,
+        validation_fraction=0.25, validation_interval=3, validation_batch_size=4,
+    )
+
+
+def read_log(run):
+    return [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+
+
+def test_a_short_run_on_a_tiny_dataset_lowers_the_loss(cell, tmp_path):
+    samples = synthetic_samples(cell, episodes=1, keyframes=2, points=512, seed=1)
+    config = load_training_config("tiny")
+    config = dataclasses.replace(
+        config, batch_size=2, iterations=20, warmup_iterations=3, validation_fraction=0.0,
+        augmentation=dataclasses.replace(config.augmentation, enabled=False),
+        optimizer=dataclasses.replace(config.optimizer, lr=3e-3), checkpoint_interval=100,
+    )
+    result = train(config, samples, cell, tmp_path / "run", show_progress=False)
+    assert len(result.losses) == 20
+    assert sum(result.losses[-3:]) / 3 < 0.6 * sum(result.losses[:3]) / 3
+
+
+def test_a_resumed_run_continues_exactly_where_it_stopped(cell, samples, quick, tmp_path):
+    whole = train(quick, samples, cell, tmp_path / "whole", show_progress=False)
+    first = train(quick, samples, cell, tmp_path / "split", stop_after=3, show_progress=False)
+    assert load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt").training["iteration"] == 3
+    rest = train(quick, samples, cell, tmp_path / "split", resume=True, show_progress=False)
+    assert len(first.losses) == 3 and len(rest.losses) == 3
+    assert first.losses + rest.losses == whole.losses  # bit for bit
+    assert rest.validation == whole.validation
+    strip = lambda log: [{k: v for k, v in e.items() if k != "samples_per_s"} for e in log]  # noqa: E731
+    assert strip(read_log(tmp_path / "split")) == strip(read_log(tmp_path / "whole"))
+    assert rest.iteration == 6 and rest.best_validation_loss == whole.best_validation_loss
+
+
+def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quick, tmp_path):
+    run = tmp_path / "run"
+    result = train(quick, samples, cell, run, show_progress=False)
+    log = read_log(run)
+    assert [e["iteration"] for e in log if e["kind"] == "train"] == [1, 2, 3, 4, 5, 6]
+    validations = [e for e in log if e["kind"] == "validation"]
+    assert [e["iteration"] for e in validations] == [3, 6]
+    for entry in validations:
+        assert entry["samples"] == 2  # the held-out episode's keyframes
+        assert 0 <= entry["xi_accuracy"] <= 1 and 0 <= entry["gripper_accuracy"] <= 1
+        assert 0 <= entry["rotation_error_deg"] <= 180 and entry["translation_error_cm"] > 0
+    assert result.best_validation_loss == min(e["loss"] for e in validations)
+    image = cv2.imread(str(run / "curves.png"))
+    assert image.shape == (540, 960, 3) and (image != 255).any()
+    last = load_checkpoint(run / "checkpoints" / "last.pt", expected_cell=cell)
+    assert last.training["iteration"] == 6
+    assert load_checkpoint(run / "checkpoints" / "best.pt").training is None
+    run_file = json.loads((run / "run.json").read_text())
+    assert run_file["samples"] == {"train": 6, "validation": 2}
+    with pytest.raises(InputError, match="new or empty"):
+        train(quick, samples, cell, run, show_progress=False)
+
+
+def test_a_resume_with_another_recipe_is_refused(cell, samples, quick, tmp_path):
+    train(quick, samples, cell, tmp_path / "run", stop_after=1, show_progress=False)
+    changed = dataclasses.replace(quick, batch_size=3)
+    with pytest.raises(InputError, match="batch_size"):
+        train(changed, samples, cell, tmp_path / "run", resume=True, show_progress=False)
+    with pytest.raises(InputError, match="nothing to resume"):
+        train(quick, samples, cell, tmp_path / "empty", resume=True, show_progress=False)
+
+
+def test_the_split_keeps_each_episode_on_one_side_and_is_seeded():
+    episodes = [f"e{i // 3}" for i in range(30)]  # 10 episodes of 3 keyframes
+    split = split_by_episode(episodes, 0.2, seed=4)
+    assert len(split.validation_episodes) == 2
+    held = {episodes[i] for i in split.validation}
+    assert held == set(split.validation_episodes)
+    assert not held & {episodes[i] for i in split.train}
+    assert sorted(split.train + split.validation) == list(range(30))
+    assert split_by_episode(episodes, 0.2, seed=4) == split
+    assert split_by_episode(episodes, 0.2, seed=5).validation_episodes != split.validation_episodes
+    with pytest.raises(InputError, match="at least 2 episodes"):
+        split_by_episode(["only"] * 4, 0.2, seed=0)
+
+
+def test_ranks_read_disjoint_shards_of_every_epoch():
+    orders = [BatchOrder(count=10, batch_size=5, seed=2, rank=rank, world_size=2) for rank in range(2)]
+    epoch = [orders[rank].batch(0) for rank in range(2)]
+    assert sorted(epoch[0] + epoch[1]) == list(range(10))
+    single = BatchOrder(count=10, batch_size=4, seed=2)
+    stream = single.batch(0) + single.batch(1) + single.batch(2)  # crosses into the second epoch
+    assert sorted(stream[:10]) == list(range(10)) and stream[10:] == single.batch(2)[2:]
+
+
+def test_dataloader_workers_build_the_same_batches(cell, samples, quick, tmp_path):
+    short = dataclasses.replace(quick, iterations=3, validation_fraction=0.0)
+    in_process = train(short, samples, cell, tmp_path / "zero", show_progress=False)
+    with_workers = train(dataclasses.replace(short, num_workers=2), samples, cell, tmp_path / "two", show_progress=False)
+    assert with_workers.losses == in_process.losses
