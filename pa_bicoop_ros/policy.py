@@ -19,8 +19,7 @@ import torch
 from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.model.config import ModelConfig
-from pa_bicoop_ros.model.decoding import BimanualKeyframe as KeyframePrediction
-from pa_bicoop_ros.model.decoding import decode_keyframes
+from pa_bicoop_ros.model.decoding import KeyframePrediction, decode_keyframes
 from pa_bicoop_ros.model.network import PABiCoopNetwork
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.perception.point_cloud import CameraFrame, batch_point_clouds, fuse_point_cloud, lifting_stride

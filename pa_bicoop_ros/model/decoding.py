@@ -34,7 +34,7 @@ from pa_bicoop_ros.model.view_projection import ViewProjection
 
 
 @dataclass(frozen=True, eq=False)
-class ArmKeyframe:
+class ArmPrediction:
     position: np.ndarray  # (3,) metres in C_bc
     quaternion_xyzw: np.ndarray  # (4,)
     euler_deg: np.ndarray  # (3,) the same rotation in the project's Euler convention
@@ -44,14 +44,14 @@ class ArmKeyframe:
 
 
 @dataclass(frozen=True, eq=False)
-class BimanualKeyframe:
-    left: ArmKeyframe
-    right: ArmKeyframe
+class KeyframePrediction:
+    left: ArmPrediction
+    right: ArmPrediction
     primary_arm: str  # "left" or "right"
     primary_probability: float  # the role module's confidence; 1.0 for a fixed role
     heatmaps: np.ndarray  # (V, S, S) the primary decoder's per-view softmax, for visualisation
 
-    def arm(self, side: str) -> ArmKeyframe:
+    def arm(self, side: str) -> ArmPrediction:
         if side not in ARM_SIDES:
             raise ValueError(f"arm side must be one of {ARM_SIDES}, got {side!r}")
         return self.left if side == "left" else self.right
@@ -98,9 +98,9 @@ def _auxiliary_pose(
     return _BatchPose(position, euler, *_binary_probabilities(prediction))
 
 
-def _arm(pose: _BatchPose, quaternions: np.ndarray, row: int) -> ArmKeyframe:
+def _arm(pose: _BatchPose, quaternions: np.ndarray, row: int) -> ArmPrediction:
     gripper = float(pose.gripper_probability[row])
-    return ArmKeyframe(
+    return ArmPrediction(
         position=pose.position[row].numpy().astype(np.float64),
         quaternion_xyzw=quaternions[row],
         euler_deg=pose.euler_deg[row].numpy().astype(np.float64),
@@ -113,7 +113,7 @@ def _arm(pose: _BatchPose, quaternions: np.ndarray, row: int) -> ArmKeyframe:
 @torch.no_grad()
 def decode_keyframes(
     output: NetworkOutput, projection: ViewProjection, config: ModelConfig
-) -> list[BimanualKeyframe]:
+) -> list[KeyframePrediction]:
     primary = _primary_pose(output.primary, projection, config)
     if isinstance(output.auxiliary, AuxiliaryPrediction):
         auxiliary = _auxiliary_pose(output.auxiliary, primary, projection, config)
@@ -141,7 +141,7 @@ def decode_keyframes(
         auxiliary_arm = _arm(auxiliary, auxiliary_quaternions, row)
         left_is_primary = int(roles[row]) == LEFT_PRIMARY
         keyframes.append(
-            BimanualKeyframe(
+            KeyframePrediction(
                 left=primary_arm if left_is_primary else auxiliary_arm,
                 right=auxiliary_arm if left_is_primary else primary_arm,
                 primary_arm=ARM_SIDES[int(roles[row])],

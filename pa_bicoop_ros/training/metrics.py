@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pa_bicoop_ros.model.decoding import BimanualKeyframe
+from pa_bicoop_ros.model.decoding import KeyframePrediction
 from pa_bicoop_ros.model.outputs import ARM_SIDES
 from pa_bicoop_ros.model.targets import KeyframeLabels
 
@@ -25,7 +25,7 @@ class ValidationMetrics:
         self._gripper_correct: list[np.ndarray] = []
         self._xi_correct: list[bool] = []
 
-    def add(self, keyframes: list[BimanualKeyframe], labels: KeyframeLabels) -> None:
+    def add(self, keyframes: list[KeyframePrediction], labels: KeyframeLabels) -> None:
         positions = labels.positions.detach().cpu().double().numpy()
         quaternions = labels.quaternions.detach().cpu().double().numpy()
         grippers = labels.gripper_closed.detach().cpu().numpy().astype(bool)

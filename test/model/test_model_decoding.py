@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from conftest import make_views, perfect_output
+from model_support import make_views, perfect_output
 
 from pa_bicoop_ros.geometry.rotations import euler_to_quaternion, quaternion_to_matrix
 from pa_bicoop_ros.model.decoding import decode_keyframes

@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import pytest
 import torch
-from conftest import make_views, perfect_output
+from model_support import make_views, perfect_output
 
 from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_primary
 from pa_bicoop_ros.geometry.rotations import euler_to_quaternion

@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import pytest
 import torch
-from conftest import make_views, synthetic_images
+from model_support import make_views, synthetic_images
 
 from pa_bicoop_ros.model.decoding import decode_keyframes
 from pa_bicoop_ros.model.losses import auxiliary_loss

@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from conftest import make_views, synthetic_images
+from model_support import make_views, synthetic_images
 
 from pa_bicoop_ros.geometry.rotations import euler_to_bins, euler_to_quaternion
 from pa_bicoop_ros.model.decoding import decode_keyframes

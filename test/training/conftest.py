@@ -1,16 +1,10 @@
-"""Shared fixtures of the training tests: the shipped cell and small synthetic keyframe samples."""
+"""Shared fixture of the training tests: small synthetic keyframe samples (the cell comes from test/conftest.py)."""
 
 from __future__ import annotations
 
 import pytest
 
-from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.training.synthetic_samples import synthetic_samples
-
-
-@pytest.fixture(scope="session")
-def cell():
-    return load_cell()
 
 
 @pytest.fixture(scope="session")
