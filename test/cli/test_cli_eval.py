@@ -1,0 +1,34 @@
+"""`pa-bicoop eval` end to end on a tiny untrained checkpoint: the JSON line, and seed overlap refused."""
+
+import json
+
+from pa_bicoop_ros.cli.main import main
+from pa_bicoop_ros.model.checkpoint import SceneSpec, save_checkpoint
+from pa_bicoop_ros.model.config import load_model_config
+from pa_bicoop_ros.policy import Policy
+
+
+def make_checkpoint(cell, path, trained_seeds):
+    policy = Policy.untrained(load_model_config("tiny"), cell)
+    save_checkpoint(path, policy.network, SceneSpec.from_cell(cell), provenance={"episode_seeds": trained_seeds})
+
+
+def test_eval_prints_one_json_object_last(cell, tmp_path, capsys):
+    checkpoint = tmp_path / "tiny.pt"
+    make_checkpoint(cell, checkpoint, {"push_box": [0, 1]})
+    code = main(["eval", "--checkpoint", str(checkpoint), "--tasks", "push_box", "--episodes", "1",
+                 "--seed-base", "500", "--camera-width", "160", "--camera-height", "90", "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    task = summary["tasks"]["push_box"]
+    assert task["episodes"] == 1 and task["seeds"] == [500]
+    assert 0.0 <= task["success_rate"] <= 1.0 and summary["average_success"] == task["success_rate"]
+    assert task["ci95"][0] <= task["success_rate"] <= task["ci95"][1]
+
+
+def test_eval_refuses_training_seeds(cell, tmp_path, capsys):
+    checkpoint = tmp_path / "tiny.pt"
+    make_checkpoint(cell, checkpoint, {"push_box": [3, 4, 5]})
+    code = main(["eval", "--checkpoint", str(checkpoint), "--tasks", "push_box", "--episodes", "2", "--seed-base", "4"])
+    assert code == 2
+    assert "were training seeds" in capsys.readouterr().err
