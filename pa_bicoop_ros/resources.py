@@ -47,3 +47,11 @@ def fastdds_profile_file() -> Path:
 def default_checkpoint_file() -> Path:
     """The shipped PA-BiCoop checkpoint for the default cell (see its model card beside it)."""
     return share_directory() / "models" / "pa_bicoop_cpu.pt"
+
+
+def shipped_config_path(kind: str, name_or_file: str | Path) -> Path:
+    """`config/<kind>/<name>.yaml` for a shipped config's name (e.g. model "cpu"), or the YAML file given."""
+    path = Path(name_or_file)
+    if path.suffix in (".yaml", ".yml"):
+        return path
+    return share_directory() / "config" / kind / f"{name_or_file}.yaml"

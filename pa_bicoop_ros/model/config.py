@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from pa_bicoop_ros.configuration import ConfigNode
-from pa_bicoop_ros.resources import share_directory
+from pa_bicoop_ros.resources import shipped_config_path
 
 VIEW_NAMES = ("top", "front", "side", "back", "left", "right")
 DECODER_MODES = ("primary_auxiliary", "primary_primary")
@@ -81,15 +81,12 @@ class ModelConfig:
 
 
 def model_config_file(name: str) -> Path:
-    return share_directory() / "config" / "model" / f"{name}.yaml"
+    return shipped_config_path("model", name)
 
 
 def load_model_config(name_or_file: str | Path) -> ModelConfig:
     """Load a shipped config by name (tiny, cpu, paper) or any model YAML by path."""
-    path = Path(name_or_file)
-    if path.suffix not in (".yaml", ".yml"):
-        path = model_config_file(str(name_or_file))
-    return read_model_config(ConfigNode.from_file(path))
+    return read_model_config(ConfigNode.from_file(shipped_config_path("model", name_or_file)))
 
 
 def model_config_from_dict(data: dict[str, Any], source: str = "checkpoint") -> ModelConfig:

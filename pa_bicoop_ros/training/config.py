@@ -26,7 +26,7 @@ from typing import Any
 
 from pa_bicoop_ros.configuration import ConfigNode
 from pa_bicoop_ros.model.config import ModelConfig, load_model_config
-from pa_bicoop_ros.resources import share_directory
+from pa_bicoop_ros.resources import shipped_config_path
 from pa_bicoop_ros.training.augmentation import AugmentationSettings
 
 SHIPPED_MODELS = ("tiny", "cpu", "paper")
@@ -76,15 +76,9 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def training_config_file(name: str) -> Path:
-    return share_directory() / "config" / "train" / f"{name}.yaml"
-
-
 def load_training_config(name_or_file: str | Path) -> TrainingConfig:
     """A shipped training config by name (config/train/NAME.yaml) or any training YAML by path."""
-    path = Path(name_or_file)
-    if path.suffix not in (".yaml", ".yml"):
-        path = training_config_file(str(name_or_file))
+    path = shipped_config_path("train", name_or_file)
     return read_training_config(ConfigNode.from_file(path), path.parent)
 
 
