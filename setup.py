@@ -31,6 +31,7 @@ setup(
             "trajectory_node = pa_bicoop_ros.nodes.trajectory_node:main",
             "dofbot_driver = pa_bicoop_ros.nodes.dofbot_driver:main",
             "recorder_node = pa_bicoop_ros.nodes.recorder_node:main",
+            "sim_node = pa_bicoop_ros.nodes.sim_node:main",
         ],
     },
 )

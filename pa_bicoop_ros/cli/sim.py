@@ -128,6 +128,9 @@ def run_record(args: argparse.Namespace) -> int:
     except RecordingFailed as error:
         print(f"sim record: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("sim record: interrupted; the processes are stopped, an open episode's bag is closed", file=sys.stderr)
+        return 130
     successes = sum(episode.success for episode in episodes)
     megabytes = sum(episode.bag_bytes for episode in episodes) / 1e6
     print(f"{args.task}: {successes}/{len(episodes)} successful episodes, {megabytes:.1f} MB in {args.out}, "

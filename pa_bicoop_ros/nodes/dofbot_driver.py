@@ -10,15 +10,20 @@ trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics)
 diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
 bus errors). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
 ~/toggle_right_gripper (Trigger).
+
+Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
+DofbotArm's interface (command, command_joint, read_positions, set_teach_mode); sim_node drives
+the MuJoCo cell this way, so the simulator accepts exactly the hardware's commands.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
@@ -35,6 +40,9 @@ from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, SENSOR_QOS, declare_cell_par
 
 BACKENDS = ("simulated", "i2c", "serial")
 
+# Builds both arms ({"left": arm, "right": arm}, each with DofbotArm's interface) for a cell.
+ArmFactory = Callable[[CellConfig], dict[str, DofbotArm]]
+
 
 def open_bus(backend: str, address: str, simulated_time_constant_s: float, simulated_read_noise_counts: float) -> ServoBus:
     """One arm's servo bus; the real backends import their optional package (smbus2, pyserial) here."""
@@ -48,19 +56,16 @@ def open_bus(backend: str, address: str, simulated_time_constant_s: float, simul
 
 
 class DofbotDriverNode(Node):
-    def __init__(self) -> None:
-        super().__init__("dofbot_driver")
+    def __init__(self, node_name: str = "dofbot_driver", make_arms: ArmFactory | None = None) -> None:
+        super().__init__(node_name)
         cell: CellConfig = load_cell(declare_cell_parameter(self))
         parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        backend = parameter("backend", "simulated")
-        buses = {"left": parameter("left_bus", "1"), "right": parameter("right_bus", "2")}
         rate_hz = parameter("control_rate_hz", 50.0)
         self.gripper_positions = (parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
-        safety = SafetyLayer(cell, CellKinematics(cell), SafetyParameters(control_period_s=1.0 / rate_hz))
-        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0))
-        arms = {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
-                for side in ARM_SIDES}
-        self.driver = BimanualDriver(arms, safety)
+        self.cell = cell
+        self.kinematics = CellKinematics(cell)
+        safety = SafetyLayer(cell, self.kinematics, SafetyParameters(control_period_s=1.0 / rate_hz))
+        self.driver = BimanualDriver(self._servo_arms(cell) if make_arms is None else make_arms(cell), safety)
         self.names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
         self.counters = {"dropped_commands": 0, "bus_errors": 0}
 
@@ -79,11 +84,31 @@ class DofbotDriverNode(Node):
         self.diagnostics_publisher = self.create_publisher(
             DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status"), COMMAND_QOS)
         self._last_problem = ""
-        self.create_timer(1.0 / rate_hz, self._on_cycle)
+        self.control_timer = self.create_timer(1.0 / rate_hz, self._on_cycle)
+
+    def _servo_arms(self, cell: CellConfig) -> dict[str, DofbotArm]:
+        """The real (or bus-simulated) DoFbots, on the buses the parameters name."""
+        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        backend = parameter("backend", "simulated")
+        buses = {"left": parameter("left_bus", "1"), "right": parameter("right_bus", "2")}
+        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0))
+        return {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
+                for side in ARM_SIDES}
+
+    def restart_driver(self) -> None:
+        """A fresh driver core over the same arms: no command, no history, no latched hold position.
+
+        For when something other than the commands moved the arms (a simulator reset)."""
+        safety = self.driver.safety
+        self.driver = BimanualDriver(self.driver.arms, SafetyLayer(self.cell, self.kinematics, safety.parameters))
+
+    def ros_time(self) -> Time:
+        """The driver's clock: ROS time (a subclass may run on another, e.g. the simulator's)."""
+        return self.get_clock().now()
 
     def now_s(self) -> float:
-        """ROS time in seconds, the clock the trajectory node stamps its commands with."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The driver's clock in seconds, the clock the trajectory node stamps its commands with."""
+        return self.ros_time().nanoseconds * 1e-9
 
     def _on_joint_command(self, msg: JointState) -> None:
         try:
@@ -136,7 +161,7 @@ class DofbotDriverNode(Node):
             return
         measured = cycle.measured
         self.joint_state_publisher.publish(arms_to_joint_state(
-            measured[:6], measured[6:], self.names["left"], self.names["right"], stamp=self.get_clock().now().to_msg()))
+            measured[:6], measured[6:], self.names["left"], self.names["right"], stamp=self.ros_time().to_msg()))
         verdict = cycle.verdict
         if not verdict.accepted and not self.driver.teaching:
             level = DiagnosticStatus.ERROR if verdict.kind.value == "stopped" else DiagnosticStatus.WARN

@@ -1,0 +1,119 @@
+"""One episode of a task in the running simulator (sim_node), optionally played by the scripted expert.
+
+This is episode.run_episode turned inside out for a live system: the simulator steps on its own
+clock and the keyframes are executed by a separate trajectory_node, so instead of a loop this is
+called once per control step with what the node knows: the trajectory node's latest status for
+the last keyframe sent and the latest joint command it streamed. A keyframe has arrived when the
+trajectory node reports `arrived` for it and the measured arm joints have settled as
+sim/controller.py judges it (within SETTLE_TOLERANCE_RAD of the commanded final setpoint, grippers
+not waited for, or SETTLE_TIMEOUT_S after the arrival). Then the task's success is checked and the
+expert asked for its next keyframe. The episode is done on success, when the expert has no more
+keyframes or gives up, at the task's time limit, or when the trajectory node refuses or stops.
+Without the expert (a policy drives), success is checked every step.
+The expert waits `start_delay_s` after the reset (so a recorder started after the reset sees the
+first motion) and until the trajectory node is ready (it reported idle or arrived).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.sim.controller import SETTLE_TIMEOUT_S, SETTLE_TOLERANCE_RAD
+from pa_bicoop_ros.sim.episode import PolicyGaveUp, start_episode
+from pa_bicoop_ros.sim.experts import ScriptedExpert, make_expert
+from pa_bicoop_ros.sim.simulation import CellSimulation
+from pa_bicoop_ros.sim.tasks.base import Task
+
+READY_STATES = ("idle", "arrived")  # trajectory_node states in which it takes a new keyframe
+
+
+@dataclass(frozen=True)
+class TrajectoryReport:
+    """The trajectory node's status message: its state and the stamp of the keyframe it is about."""
+
+    state: str  # idle | moving | arrived | refused | stopped
+    reason: str
+    keyframe_stamp_ns: int
+
+
+class LiveEpisode:
+    def __init__(
+        self,
+        task: Task,
+        sim: CellSimulation,
+        kinematics: CellKinematics,
+        seed: int,
+        expert: bool,
+        start_delay_s: float = 0.5,
+    ) -> None:
+        self.task = task
+        self.sim = sim
+        self.seed = seed
+        self.instruction = start_episode(task, sim, seed)
+        self.expert: ScriptedExpert | None = make_expert(task, sim, kinematics) if expert else None
+        self.start_delay_s = start_delay_s
+        self.keyframes = 0
+        self.done = False
+        self.success = False
+        self.reason = ""
+        self.duration_s = 0.0  # simulated time at the end
+        self._sent_stamp_ns: int | None = None  # the keyframe in motion, None when none is
+        self._arrived_at: float | None = None
+
+    def step(
+        self, report: TrajectoryReport | None, command: np.ndarray | None, stamp_ns: int
+    ) -> BimanualKeyframe | None:
+        """Advance the episode's bookkeeping after a physics step; returns a keyframe to send, if any.
+
+        `command`: the trajectory node's latest streamed joint command (12,); `stamp_ns`: the
+        clock the keyframe is stamped with (it must differ from every earlier keyframe's)."""
+        if self.done:
+            return None
+        now = self.sim.time
+        if self.expert is None and self.task.success(self.sim):
+            return self._finish(True, "success")
+        if now >= self.task.time_limit_s:
+            return self._finish(self.task.success(self.sim), f"time limit {self.task.time_limit_s:g} s reached")
+        if self.expert is None or now < self.start_delay_s or report is None:
+            return None
+        if self._sent_stamp_ns is not None:
+            if report.keyframe_stamp_ns != self._sent_stamp_ns:
+                return None  # the trajectory node has not reported on this keyframe yet
+            if report.state in ("refused", "stopped"):
+                return self._finish(False, f"keyframe {self.keyframes - 1} {report.state}: {report.reason}")
+            if report.state != "arrived" or not self._settled(now, command):
+                return None
+            self._sent_stamp_ns = None
+        elif report.state not in READY_STATES:
+            return None
+        if self.task.success(self.sim):
+            return self._finish(True, "success")
+        try:
+            keyframe = self.expert.next_keyframe(self.sim)
+        except PolicyGaveUp as error:
+            return self._finish(False, f"expert gave up: {error}")
+        if keyframe is None:
+            return self._finish(self.task.success(self.sim), "the expert has no more keyframes")
+        keyframe = dataclasses.replace(keyframe, stamp_ns=stamp_ns)
+        self._sent_stamp_ns, self._arrived_at = stamp_ns, None
+        self.keyframes += 1
+        return keyframe
+
+    def _settled(self, now: float, command: np.ndarray | None) -> bool:
+        if self._arrived_at is None:
+            self._arrived_at = now
+        if command is None:
+            return now - self._arrived_at >= SETTLE_TIMEOUT_S
+        error = np.abs(self.sim.joint_positions() - command)[ARM_JOINT_DOFS]
+        return bool(error.max() <= SETTLE_TOLERANCE_RAD or now - self._arrived_at >= SETTLE_TIMEOUT_S)
+
+    def _finish(self, success: bool, reason: str) -> None:
+        """End the episode (returns no keyframe)."""
+        self.done, self.success, self.reason, self.duration_s = True, success, reason, self.sim.time
+        return None

@@ -1,0 +1,264 @@
+"""`pa-bicoop sim record`: expert demonstrations of a task, one rosbag2 per episode, through the real stack.
+
+Processes (each with this environment, plus ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set and
+the project's FastDDS profile, so images go through shared memory instead of lossy UDP): sim_node
+in expert mode, `pa-bicoop record` (the recorder node; its bags' log times are its wall clock,
+the messages' header stamps the simulated clock) and trajectory_node on the simulated clock
+(use_sim_time). Per episode: the previous trajectory_node stopped (it holds the previous episode's
+pose and would plan from it), ~/reset of the simulator, recorder ~/start, a fresh trajectory_node
+(it first sees the reset arms; the expert starts once it reports idle, so each bag begins with a
+few still seconds), wait for the task status to say done, recorder ~/stop with the episode's
+success. Metadata: the recorder writes the YAML beside the bag
+at ~/stop (success, times, message counts); task, instruction and seed are written into it right
+after, from the simulator's task status (the one way this command sets them). Process logs go to
+OUT/logs/. Any process that dies ends the run with an error.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from pa_bicoop_ros.cell import CellConfig, load_cell
+from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
+from pa_bicoop_ros.resources import fastdds_profile_file
+
+_SERVICE_TIMEOUT_S = 60.0
+_STOP_TIMEOUT_S = 20.0
+_TRAJECTORY_STATUS_TOPIC = "/pa_bicoop/trajectory_status"
+
+
+class RecordingFailed(RuntimeError):
+    """A process died, a service failed or an episode never finished; the message says which."""
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    task: str
+    episodes: int
+    seed: int
+    out: Path
+    camera_width: int = 640
+    camera_height: int = 360
+    camera_rate_hz: float = 10.0
+    rate_factor: float = 1.0
+    cell: str = ""
+    episode_timeout_s: float = 600.0  # wall time per episode
+
+
+@dataclass(frozen=True)
+class RecordedEpisode:
+    bag: Path
+    seed: int
+    success: bool
+    reason: str
+    keyframes: int
+    sim_duration_s: float
+    wall_s: float
+    bag_bytes: int
+    frames: int  # colour images of the first camera in the bag
+    expected_frames: int  # sim duration x camera rate
+
+    def line(self) -> str:
+        return (f"{self.bag.name} seed {self.seed}: {'success' if self.success else 'FAILED'} ({self.reason}); "
+                f"{self.keyframes} keyframes, {self.sim_duration_s:.1f} s simulated in {self.wall_s:.1f} s, "
+                f"bag {self.bag_bytes / 1e6:.1f} MB, {self.frames}/{self.expected_frames} frames")
+
+
+def recorded_topics(cell: CellConfig) -> list[str]:
+    """The recorder's `topics` entries (typed, so nothing waits for discovery)."""
+    topics = []
+    for camera in cell.cameras.values():
+        topics += [f"{camera.topics.color}:sensor_msgs/msg/Image", f"{camera.topics.depth}:sensor_msgs/msg/Image",
+                   f"{camera.topics.camera_info}:sensor_msgs/msg/CameraInfo"]
+    return topics + ["/joint_states:sensor_msgs/msg/JointState", "/instruction:std_msgs/msg/String",
+                     "/pa_bicoop/keyframe:trajectory_msgs/msg/JointTrajectory",
+                     f"{_TRAJECTORY_STATUS_TOPIC}:diagnostic_msgs/msg/DiagnosticStatus"]
+
+
+def process_environment() -> dict[str, str]:
+    environment = dict(os.environ)
+    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    environment["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(fastdds_profile_file())
+    return environment
+
+
+class NodeProcesses:
+    """The node processes of one run, by name; stopped with SIGINT (bags closed), killed if they hang."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.processes: dict[str, subprocess.Popen] = {}
+        log_dir.mkdir(parents=True, exist_ok=True)
+
+    def start_node(self, module: str, parameters: dict[str, object]) -> None:
+        """`python -m pa_bicoop_ros.nodes.MODULE --ros-args -p ...`, named after the module."""
+        arguments = [arg for key, value in parameters.items() for arg in ("-p", f"{key}:={value}")]
+        self.start(module, ["-m", f"pa_bicoop_ros.nodes.{module}", "--ros-args", *arguments])
+
+    def start(self, name: str, python_arguments: list[str]) -> None:
+        with open(self.log_dir / f"{name}.log", "a") as log:
+            self.processes[name] = subprocess.Popen(
+                [sys.executable, *python_arguments], stdout=log, stderr=subprocess.STDOUT, env=process_environment())
+
+    def check_alive(self) -> None:
+        for name, process in self.processes.items():
+            if process.poll() is not None:
+                raise RecordingFailed(f"{name} exited with status {process.returncode}; see {self.log_dir / name}.log")
+
+    def stop(self, name: str) -> None:
+        process = self.processes.pop(name)
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=_STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+    def stop_all(self) -> None:
+        for name in list(self.processes):
+            self.stop(name)
+
+
+class _Observer:
+    """The orchestrator's ROS side: service clients and the task status."""
+
+    def __init__(self, processes: NodeProcesses) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rclpy.executors import SingleThreadedExecutor
+        from std_srvs.srv import SetBool, Trigger
+
+        from pa_bicoop_ros.nodes.ros_io import LATCHED_QOS
+
+        self.processes = processes
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("sim_record", context=self.context)
+        self.reset = self.node.create_client(Trigger, "/sim_node/reset")
+        self.start = self.node.create_client(Trigger, "/recorder/start")
+        self.stop = self.node.create_client(SetBool, "/recorder/stop")
+        self.Trigger, self.SetBool = Trigger, SetBool
+        self.lock = threading.Lock()
+        self.task_status: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticStatus, "/pa_bicoop/sim/task_status", self._on_task_status, LATCHED_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_task_status(self, msg) -> None:
+        with self.lock:
+            self.task_status = {value.key: value.value for value in msg.values}
+
+    def status_is(self, episode: str, done: bool) -> bool:
+        """Whether the task status is about `episode` (and, if `done`, says it is done); under the lock."""
+        status = self.task_status
+        return status.get("episode") == episode and (not done or status.get("done") == "true")
+
+    def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.processes.check_alive()
+            with self.lock:
+                if condition():
+                    return
+            time.sleep(0.05)
+        raise RecordingFailed(f"timed out after {timeout_s:g} s waiting for {what}")
+
+    def call(self, client, request) -> str:
+        self.wait_for(client.service_is_ready, _SERVICE_TIMEOUT_S, f"service {client.srv_name}")
+        future = client.call_async(request)
+        self.wait_for(future.done, _SERVICE_TIMEOUT_S, f"the answer of {client.srv_name}")
+        response = future.result()
+        if not response.success:
+            raise RecordingFailed(f"{client.srv_name} failed: {response.message}")
+        return response.message
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+        self.thread.join(timeout=5)
+
+
+def record_expert_episodes(settings: RecordSettings, report: Callable[[str], None] = print) -> list[RecordedEpisode]:
+    """Record `settings.episodes` expert episodes; `report` gets one line per episode."""
+    cell_parameter = {"cell": settings.cell} if settings.cell else {}
+    cell = load_cell(settings.cell or None)  # a bad cell file fails here, before any process starts
+    topic_entries = recorded_topics(cell)
+    color_topic = next(iter(cell.cameras.values())).topics.color
+    processes = NodeProcesses(settings.out / "logs")
+    observer = None
+    # SIGTERM ends the run like Ctrl-C: the node processes are stopped and the open bag closed.
+    previous_handler = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        processes.start_node("sim_node", {
+            **cell_parameter, "task": settings.task, "seed": settings.seed, "expert": "true",
+            "camera_width": settings.camera_width, "camera_height": settings.camera_height,
+            "camera_rate_hz": float(settings.camera_rate_hz), "rate_factor": float(settings.rate_factor)})
+        topics = [argument for topic in topic_entries for argument in ("--topic", topic)]
+        processes.start("recorder", ["-m", "pa_bicoop_ros.cli.main", "record", "--out", str(settings.out), *topics])
+        observer = _Observer(processes)
+        # The recorder subscribes to a topic once it sees its publisher; sim_node publishes all but
+        # the trajectory status from the start, so the first episode waits for those subscriptions.
+        names = [entry.partition(":")[0] for entry in topic_entries]
+        simulator_topics = [name for name in names if name != _TRAJECTORY_STATUS_TOPIC]
+        observer.wait_for(lambda: all(observer.node.count_subscribers(topic) > 0 for topic in simulator_topics),
+                          _SERVICE_TIMEOUT_S, "the recorder's subscriptions")
+        episodes = []
+        for index in range(settings.episodes):
+            episodes.append(_record_episode(settings, processes, observer, cell_parameter, color_topic, index))
+            report(episodes[-1].line())
+        return episodes
+    finally:
+        if observer is not None:
+            observer.close()
+        processes.stop_all()
+        signal.signal(signal.SIGTERM, previous_handler)
+
+
+def _raise_keyboard_interrupt(_signal: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _record_episode(settings: RecordSettings, processes: NodeProcesses, observer: _Observer,
+                    cell_parameter: dict[str, str], color_topic: str, index: int) -> RecordedEpisode:
+    """One episode; `color_topic`: the first camera's colour images, whose count is reported."""
+    started = time.monotonic()
+    if "trajectory_node" in processes.processes:
+        processes.stop("trajectory_node")
+    observer.call(observer.reset, observer.Trigger.Request())
+    episode_number = str(index + 1)  # sim_node counts its resets from 1
+    observer.wait_for(lambda: observer.status_is(episode_number, done=False), _SERVICE_TIMEOUT_S,
+                      f"the task status of episode {episode_number}")
+    # Recording starts before the expert can move: it waits for the trajectory node started next.
+    bag = Path(observer.call(observer.start, observer.Trigger.Request()))
+    processes.start_node("trajectory_node", {**cell_parameter, "use_sim_time": "true"})
+    observer.wait_for(lambda: observer.status_is(episode_number, done=True), settings.episode_timeout_s,
+                      f"episode {episode_number} to finish")
+    with observer.lock:
+        status = dict(observer.task_status)
+    success = status["success"] == "true"
+    observer.call(observer.stop, observer.SetBool.Request(data=success))
+    metadata_file = metadata_path(bag)
+    metadata = EpisodeMetadata.read(metadata_file)
+    metadata.task, metadata.instruction, metadata.seed = status["task"], status["instruction"], int(status["seed"])
+    metadata.write(metadata_file)
+    sim_duration = float(status["sim_time"])
+    return RecordedEpisode(
+        bag=bag, seed=int(status["seed"]), success=success, reason=status["reason"], keyframes=int(status["keyframes"]),
+        sim_duration_s=sim_duration, wall_s=time.monotonic() - started,
+        bag_bytes=sum(path.stat().st_size for path in bag.rglob("*") if path.is_file()),
+        frames=metadata.message_counts.get(color_topic, 0),
+        expected_frames=round(sim_duration * settings.camera_rate_hz))

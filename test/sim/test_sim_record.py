@@ -1,0 +1,53 @@
+"""`pa-bicoop sim record`: one lift_tray expert episode through sim_node, trajectory_node and the recorder."""
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from pa_bicoop_ros.data.episodes import EpisodeMetadata, list_episodes, metadata_path
+from pa_bicoop_ros.sim.recording import recorded_topics
+
+
+def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
+    out = tmp_path / "demos"
+    process = start_cli("sim", "record", "--task", "lift_tray", "--episodes", "1", "--seed", "3", "--out", str(out),
+                        "--camera-width", "32", "--camera-height", "24")
+    stdout, stderr = process.communicate(timeout=150)
+    logs = "\n".join(f"== {log.name}\n{log.read_text()[-3000:]}" for log in sorted((out / "logs").glob("*.log")))
+    assert process.returncode == 0, f"{stdout}\n{stderr}\n{logs}"
+    assert "seed 3: success" in stdout and "1/1 successful" in stdout, stdout
+
+    (bag,) = list_episodes(out)
+    metadata = EpisodeMetadata.read(metadata_path(bag))
+    assert (metadata.task, metadata.seed, metadata.success) == ("lift_tray", 3, True)
+    assert metadata.instruction
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    topics = [entry.partition(":")[0] for entry in recorded_topics(cell)]
+    counts = dict.fromkeys(topics, 0)
+    joints, instructions, sizes, image_stamps = [], [], set(), {}
+    with Reader(bag) as reader:
+        for connection, _, raw in reader.messages():
+            counts[connection.topic] += 1
+            if connection.topic == "/joint_states":
+                joints.append(typestore.deserialize_cdr(raw, connection.msgtype).position)
+            elif connection.topic == "/instruction":
+                instructions.append(typestore.deserialize_cdr(raw, connection.msgtype).data)
+            elif connection.msgtype == "sensor_msgs/msg/Image":
+                image = typestore.deserialize_cdr(raw, connection.msgtype)
+                sizes.add((image.width, image.height, image.encoding))
+                stamp = image.header.stamp
+                image_stamps.setdefault(connection.topic, []).append(stamp.sec * 10**9 + stamp.nanosec)
+    assert all(count > 0 for count in counts.values()), counts
+    assert counts["/pa_bicoop/keyframe"] == 5  # the lift_tray expert's keyframes
+    assert instructions == [metadata.instruction]
+    assert sizes == {(32, 24, "rgb8"), (32, 24, "32FC1")}
+    joints = np.array(joints)
+    arm = [index for index, name in enumerate(cell.joint_names) if "grip" not in name]
+    assert np.ptp(joints[:, arm], axis=0).max() > 0.3  # the arms moved
+    camera = next(iter(cell.cameras.values()))
+    assert counts[camera.topics.color] == counts[camera.topics.depth] == counts[camera.topics.camera_info]
+    # Every frame from the recorder's start on: colour and depth share stamps, 0.1 s of simulated time apart.
+    color_stamps = np.array(image_stamps[camera.topics.color])
+    np.testing.assert_array_equal(color_stamps, image_stamps[camera.topics.depth])
+    np.testing.assert_allclose(np.diff(color_stamps) * 1e-9, 0.1, atol=1e-6)
