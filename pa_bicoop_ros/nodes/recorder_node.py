@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
@@ -42,9 +43,7 @@ class RecorderSettings:
 class RecorderNode(Node):
     def __init__(self, defaults: RecorderSettings = RecorderSettings()) -> None:
         super().__init__("recorder")
-        settings = RecorderSettings(
-            **{name: self.declare_parameter(name, value).value for name, value in vars(defaults).items()}
-        )
+        settings = RecorderSettings(**{name: self._declare(name, value) for name, value in vars(defaults).items()})
         self.settings = settings
         topic_types = self._resolve_topic_types(settings.topics)
         self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage)
@@ -58,6 +57,12 @@ class RecorderNode(Node):
         self.create_timer(settings.status_period_s, self._log_status)
         if settings.autostart:
             self._start()
+
+    def _declare(self, name: str, default):
+        """Declare a parameter; an empty list is declared as a string array (rclpy cannot infer it)."""
+        if isinstance(default, list) and not default:
+            return self.declare_parameter(name, Parameter.Type.STRING_ARRAY).value or []
+        return self.declare_parameter(name, default).value
 
     def _resolve_topic_types(self, entries: Sequence[str]) -> dict[str, str]:
         if not entries:

@@ -3,8 +3,8 @@
 Subscribes: the keyframe (trajectory_msgs/JointTrajectory in the keyframe layout of
 messages/keyframe.py), /joint_states, the e-stop (std_msgs/Bool: true engages, false releases).
 Publishes: joint commands for the driver at the control rate (sensor_msgs/JointState: position +
-velocity of all twelve joints), each arm's whole planned trajectory on JointTrajectoryController
-topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
+velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
+trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
 message = idle | moving | arrived | refused | stopped, values: reason, keyframe_stamp_ns).
 """
 
@@ -66,12 +66,14 @@ class TrajectoryNode(Node):
         self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
         self.command_publisher = self.create_publisher(
             JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), COMMAND_QOS)
+        # For ros2_control JointTrajectoryControllers. Off by default: dofbot_driver takes the
+        # streamed commands, and two command streams for one arm would fight.
         self.controller_publishers = {
             side: self.create_publisher(
                 JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
                 COMMAND_QOS)
             for side in ("left", "right")
-        }
+        } if parameter("publish_controller_trajectories", False) else {}
         self.status_publisher = self.create_publisher(
             DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
         self.sample_period_s = 1.0 / rate_hz
@@ -103,7 +105,7 @@ class TrajectoryNode(Node):
         status = self.motion.on_keyframe(keyframe, self.now_s())
         if status.state is ExecutorState.REFUSED:
             self.get_logger().warn(f"keyframe refused: {status.reason}")
-        elif self.motion.trajectory is not None:
+        elif self.motion.trajectory is not None and self.controller_publishers:
             samples = self.motion.trajectory.sample(self.sample_period_s)
             trajectories = arm_joint_trajectories(
                 samples.times, samples.positions, samples.velocities, samples.accelerations,

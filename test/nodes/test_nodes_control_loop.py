@@ -101,3 +101,37 @@ def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
     with observer.lock:
         assert np.max(np.abs(observer.joints - stopped_at)) < np.radians(1.0)
     assert np.max(np.abs(stopped_at[:5] - q_left[:5])) > np.radians(3.0)  # it had left the first keyframe
+
+
+def test_driver_follows_a_joint_trajectory(ros_node, start_node):
+    from trajectory_msgs.msg import JointTrajectoryPoint
+    from builtin_interfaces.msg import Duration
+
+    start_node("dofbot_driver", backend="simulated")
+    observer = Observer(ros_node)
+    observer.wait(lambda o: o.joints is not None, 30, "the driver's joint states")
+    with observer.lock:
+        start = observer.joints.copy()
+    publishers = {side: ros_node.create_publisher(JointTrajectory, f"/{side}_arm_controller/joint_trajectory", RELIABLE)
+                  for side in ("left", "right")}
+    deadline = time.monotonic() + 20
+    while any(p.get_subscription_count() == 0 for p in publishers.values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    goal = start[:6] + np.radians([15.0, 20.0, -10.0, 10.0, 25.0, 0.0])
+    times = np.arange(1, 126) * 0.02  # dense minimum-jerk samples over 2.5 s
+    phase = times / times[-1]
+    blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
+    points = [JointTrajectoryPoint(positions=(start[:6] + b * (goal - start[:6])).tolist(),
+                                   time_from_start=Duration(sec=int(t), nanosec=int(round((t % 1) * 1e9))))
+              for t, b in zip(times, blend)]
+    names = ArmJointNames.with_prefix("left_")
+    publishers["left"].publish(JointTrajectory(joint_names=list(names), points=points))
+    time.sleep(1.25)
+    with observer.lock:
+        midway = observer.joints.copy()
+    assert np.all(np.abs(midway[:5] - start[:5]) > np.radians(2.0))  # on its way
+    time.sleep(2.0)
+    with observer.lock:
+        final = observer.joints.copy()
+    np.testing.assert_allclose(final[:6], goal, atol=np.radians(1.0))
+    np.testing.assert_allclose(final[6:], start[6:], atol=np.radians(0.5))  # the other arm held still
