@@ -113,7 +113,8 @@ def run_snapshots(args: argparse.Namespace) -> int:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    from pa_bicoop_ros.sim.recording import RecordingFailed, RecordSettings, record_expert_episodes
+    from pa_bicoop_ros.sim.recording import RecordSettings, record_expert_episodes
+    from pa_bicoop_ros.sim.session import SessionFailed
     from pa_bicoop_ros.sim.tasks import make_task
 
     make_task(args.task)  # an unknown task fails here, before any process starts
@@ -125,7 +126,7 @@ def run_record(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     try:
         episodes = record_expert_episodes(settings)
-    except RecordingFailed as error:
+    except SessionFailed as error:
         print(f"sim record: {error}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -85,6 +85,8 @@ class KeyframeExecutor:
         problem = self._first_unsafe_sample(trajectory)
         if problem is not None:
             return self._refuse(problem, stamp)
+        if self._trajectory is None and self._setpoint is None:
+            self.safety.release_hold()  # the motion starts from the measured joints, not a stale hold
         self._trajectory, self._trajectory_start_s = trajectory, now_s
         self._setpoint = None
         return self._set(ExecutorState.MOVING, "", stamp)

@@ -346,6 +346,14 @@ class SafetyLayer:
         """Every following verdict is STOPPED, both arms holding, until `release_estop`."""
         self._estop_reason = reason
 
+    def release_hold(self) -> None:
+        """Forget the latched hold target: the next command is judged from the measured position.
+
+        For a planner that starts a new motion from the measured joints: anything that moved the
+        arms while they were held (a hand in teach mode, a simulator reset) is then no jump.
+        """
+        self._hold_target = None
+
     def release_estop(self) -> None:
         self._estop_reason = None
 

@@ -126,7 +126,9 @@ class TrajectoryNode(Node):
         now = self.get_clock().now()
         output = self.motion.step(now.nanoseconds * 1e-9)
         target = output.verdict.target
-        if target is not None:
+        # Only motion is streamed: when holding, refused or stopped this node falls silent and the
+        # driver's own watchdog holds the arms where they are (and it hears the e-stop itself).
+        if output.verdict.accepted:
             self.command_publisher.publish(arms_to_joint_state(
                 target[:6], target[6:], self.names["left"], self.names["right"], stamp=now.to_msg()))
         self._publish_status(output.status)

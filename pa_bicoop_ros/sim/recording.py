@@ -1,8 +1,6 @@
 """`pa-bicoop sim record`: expert demonstrations of a task, one rosbag2 per episode, through the real stack.
 
-Processes (each with this environment, plus ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set and
-the project's FastDDS profile, so images go through shared memory instead of lossy UDP): sim_node
-in expert mode, `pa-bicoop record` (the recorder node; its bags' log times are its wall clock,
+Processes (sim/session.py): sim_node in expert mode, `pa-bicoop record` (the recorder node; its bags' log times are its wall clock,
 the messages' header stamps the simulated clock) and trajectory_node on the simulated clock
 (use_sim_time). Per episode: the previous trajectory_node stopped (it holds the previous episode's
 pose and would plan from it), ~/reset of the simulator, recorder ~/start, a fresh trajectory_node
@@ -16,11 +14,7 @@ OUT/logs/. Any process that dies ends the run with an error.
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,15 +22,9 @@ from typing import Callable
 
 from pa_bicoop_ros.cell import CellConfig, load_cell
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
-from pa_bicoop_ros.resources import fastdds_profile_file
+from pa_bicoop_ros.sim.session import SERVICE_TIMEOUT_S, NodeProcesses, SimSession
 
-_SERVICE_TIMEOUT_S = 60.0
-_STOP_TIMEOUT_S = 20.0
 _TRAJECTORY_STATUS_TOPIC = "/pa_bicoop/trajectory_status"
-
-
-class RecordingFailed(RuntimeError):
-    """A process died, a service failed or an episode never finished; the message says which."""
 
 
 @dataclass(frozen=True)
@@ -83,113 +71,18 @@ def recorded_topics(cell: CellConfig) -> list[str]:
                      f"{_TRAJECTORY_STATUS_TOPIC}:diagnostic_msgs/msg/DiagnosticStatus"]
 
 
-def process_environment() -> dict[str, str]:
-    environment = dict(os.environ)
-    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    environment["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(fastdds_profile_file())
-    return environment
-
-
-class NodeProcesses:
-    """The node processes of one run, by name; stopped with SIGINT (bags closed), killed if they hang."""
-
-    def __init__(self, log_dir: Path) -> None:
-        self.log_dir = log_dir
-        self.processes: dict[str, subprocess.Popen] = {}
-        log_dir.mkdir(parents=True, exist_ok=True)
-
-    def start_node(self, module: str, parameters: dict[str, object]) -> None:
-        """`python -m pa_bicoop_ros.nodes.MODULE --ros-args -p ...`, named after the module."""
-        arguments = [arg for key, value in parameters.items() for arg in ("-p", f"{key}:={value}")]
-        self.start(module, ["-m", f"pa_bicoop_ros.nodes.{module}", "--ros-args", *arguments])
-
-    def start(self, name: str, python_arguments: list[str]) -> None:
-        with open(self.log_dir / f"{name}.log", "a") as log:
-            self.processes[name] = subprocess.Popen(
-                [sys.executable, *python_arguments], stdout=log, stderr=subprocess.STDOUT, env=process_environment())
-
-    def check_alive(self) -> None:
-        for name, process in self.processes.items():
-            if process.poll() is not None:
-                raise RecordingFailed(f"{name} exited with status {process.returncode}; see {self.log_dir / name}.log")
-
-    def stop(self, name: str) -> None:
-        process = self.processes.pop(name)
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=_STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-
-    def stop_all(self) -> None:
-        for name in list(self.processes):
-            self.stop(name)
-
-
-class _Observer:
-    """The orchestrator's ROS side: service clients and the task status."""
+class RecordingSession(SimSession):
+    """The simulator session plus the recorder's start and stop services."""
 
     def __init__(self, processes: NodeProcesses) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticStatus
-        from rclpy.executors import SingleThreadedExecutor
+        super().__init__(processes, "sim_record")
+
+    def _connect(self) -> None:
         from std_srvs.srv import SetBool, Trigger
 
-        from pa_bicoop_ros.nodes.ros_io import LATCHED_QOS
-
-        self.processes = processes
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("sim_record", context=self.context)
-        self.reset = self.node.create_client(Trigger, "/sim_node/reset")
         self.start = self.node.create_client(Trigger, "/recorder/start")
         self.stop = self.node.create_client(SetBool, "/recorder/stop")
-        self.Trigger, self.SetBool = Trigger, SetBool
-        self.lock = threading.Lock()
-        self.task_status: dict[str, str] = {}
-        self.node.create_subscription(DiagnosticStatus, "/pa_bicoop/sim/task_status", self._on_task_status, LATCHED_QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def _on_task_status(self, msg) -> None:
-        with self.lock:
-            self.task_status = {value.key: value.value for value in msg.values}
-
-    def status_is(self, episode: str, done: bool) -> bool:
-        """Whether the task status is about `episode` (and, if `done`, says it is done); under the lock."""
-        status = self.task_status
-        return status.get("episode") == episode and (not done or status.get("done") == "true")
-
-    def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.processes.check_alive()
-            with self.lock:
-                if condition():
-                    return
-            time.sleep(0.05)
-        raise RecordingFailed(f"timed out after {timeout_s:g} s waiting for {what}")
-
-    def call(self, client, request) -> str:
-        self.wait_for(client.service_is_ready, _SERVICE_TIMEOUT_S, f"service {client.srv_name}")
-        future = client.call_async(request)
-        self.wait_for(future.done, _SERVICE_TIMEOUT_S, f"the answer of {client.srv_name}")
-        response = future.result()
-        if not response.success:
-            raise RecordingFailed(f"{client.srv_name} failed: {response.message}")
-        return response.message
-
-    def close(self) -> None:
-        import rclpy
-
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
-        self.thread.join(timeout=5)
+        self.SetBool = SetBool
 
 
 def record_expert_episodes(settings: RecordSettings, report: Callable[[str], None] = print) -> list[RecordedEpisode]:
@@ -209,13 +102,13 @@ def record_expert_episodes(settings: RecordSettings, report: Callable[[str], Non
             "camera_rate_hz": float(settings.camera_rate_hz), "rate_factor": float(settings.rate_factor)})
         topics = [argument for topic in topic_entries for argument in ("--topic", topic)]
         processes.start("recorder", ["-m", "pa_bicoop_ros.cli.main", "record", "--out", str(settings.out), *topics])
-        observer = _Observer(processes)
+        observer = RecordingSession(processes)
         # The recorder subscribes to a topic once it sees its publisher; sim_node publishes all but
         # the trajectory status from the start, so the first episode waits for those subscriptions.
         names = [entry.partition(":")[0] for entry in topic_entries]
         simulator_topics = [name for name in names if name != _TRAJECTORY_STATUS_TOPIC]
         observer.wait_for(lambda: all(observer.node.count_subscribers(topic) > 0 for topic in simulator_topics),
-                          _SERVICE_TIMEOUT_S, "the recorder's subscriptions")
+                          SERVICE_TIMEOUT_S, "the recorder's subscriptions")
         episodes = []
         for index in range(settings.episodes):
             episodes.append(_record_episode(settings, processes, observer, cell_parameter, color_topic, index))
@@ -232,7 +125,7 @@ def _raise_keyboard_interrupt(_signal: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def _record_episode(settings: RecordSettings, processes: NodeProcesses, observer: _Observer,
+def _record_episode(settings: RecordSettings, processes: NodeProcesses, observer: RecordingSession,
                     cell_parameter: dict[str, str], color_topic: str, index: int) -> RecordedEpisode:
     """One episode; `color_topic`: the first camera's colour images, whose count is reported."""
     started = time.monotonic()
@@ -240,7 +133,7 @@ def _record_episode(settings: RecordSettings, processes: NodeProcesses, observer
         processes.stop("trajectory_node")
     observer.call(observer.reset, observer.Trigger.Request())
     episode_number = str(index + 1)  # sim_node counts its resets from 1
-    observer.wait_for(lambda: observer.status_is(episode_number, done=False), _SERVICE_TIMEOUT_S,
+    observer.wait_for(lambda: observer.status_is(episode_number, done=False), SERVICE_TIMEOUT_S,
                       f"the task status of episode {episode_number}")
     # Recording starts before the expert can move: it waits for the trajectory node started next.
     bag = Path(observer.call(observer.start, observer.Trigger.Request()))

@@ -131,3 +131,15 @@ def test_estop_stops_both_arms_within_one_cycle(cell, kinematics, executor):
     assert executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.7).state is ExecutorState.STOPPED
     executor.release_estop()
     assert executor.status.state is ExecutorState.IDLE
+
+
+def test_motion_starts_from_where_the_arms_are_after_they_moved_while_held(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    assert executor.step(0.02).verdict.kind is VerdictKind.HOLD  # idle: held at home
+    moved = np.concatenate([REACH_LEFT, REACH_RIGHT]) * 0.5  # e.g. a simulator reset or a hand
+    executor.observe_joint_state(moved, 0.04)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
+    assert executor.on_keyframe(keyframe(targets), 0.04).state is ExecutorState.MOVING
+    first = executor.step(0.06)
+    assert first.verdict.accepted, first.verdict.message
+    np.testing.assert_allclose(first.verdict.target, moved, atol=1e-3)
