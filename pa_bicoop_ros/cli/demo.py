@@ -1,79 +1,104 @@
-"""`pa-bicoop demo`: the main job on the embedded default cell.
+"""`pa-bicoop demo`: the main job on the embedded default, one closed-loop episode in the simulated cell.
 
-At this stage of the project the demo loads the cell, builds its two-arm Pinocchio model, solves
-forward kinematics of both arms for a few joint configurations and checks each tool point against
-the workspace and every camera's image. Later stages grow it into the closed-loop simulated episode.
+The cell is loaded and its kinematics checked, then the package's real nodes run as processes on
+this host (DDS on localhost): sim_node (the MuJoCo twin standing in for the two DoFbots and the
+camera), inference_node (the shipped PA-BiCoop checkpoint) and trajectory_node (IK, one
+synchronised trajectory, the safety layer), all on the simulator's clock. The episode's success
+or failure is printed as the task's own success test reports it, with the inference latency, and
+a PNG strip of the camera at each keyframe is written.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from pa_bicoop_ros.cell import ARM_SIDES, CellConfig, load_cell
-from pa_bicoop_ros.cli.cell import add_cell_argument, format_pose, summarise_cell
-from pa_bicoop_ros.geometry.camera import project
-from pa_bicoop_ros.geometry.se3 import apply, invert
+from pa_bicoop_ros.cell import ARM_SIDES, load_cell
+from pa_bicoop_ros.cli.cell import add_cell_argument
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.resources import default_checkpoint_file
 
-_FK_TIMING_CALLS = 2000
+_STRIP_FRAMES = 8
+_WALL_TIME_FACTOR = 4.0  # a loaded CPU runs the simulated clock slower than real time
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("demo", help="run the main job on the default cell")
+    parser = subparsers.add_parser("demo", help="one closed-loop episode of the shipped policy in the simulated cell")
     add_cell_argument(parser)
+    parser.add_argument("--task", default="push_box", help="task name (see `pa-bicoop sim tasks`)")
+    parser.add_argument("--seed", type=int, default=100_000, help="episode seed (default: an evaluation seed)")
+    parser.add_argument("--checkpoint", help="policy checkpoint (default: the shipped models/pa_bicoop_cpu.pt)")
+    parser.add_argument("--out", type=Path, default=Path("demo_output"), help="folder for the PNG strip and logs")
+    parser.add_argument("--camera-width", type=int, default=320)
+    parser.add_argument("--camera-height", type=int, default=180)
     parser.set_defaults(handler=run_demo)
 
 
-def demo_configurations(cell: CellConfig) -> dict[str, np.ndarray]:
-    """Named one-arm joint configurations (arm_joint1..5, grip_joint), all inside the cell's limits."""
-    reach_forward = np.radians([0.0, 50.0, 40.0, 60.0, 0.0, 0.0])  # tool down, in front of the arm
-    reach_inward = np.radians([-35.0, 45.0, 45.0, 50.0, 90.0, 60.0])  # left arm towards the middle
-    return {
-        "home": cell.home,
-        "reach forward": np.clip(reach_forward, cell.lower_limits, cell.upper_limits),
-        "reach inward": np.clip(reach_inward, cell.lower_limits, cell.upper_limits),
-    }
-
-
 def run_demo(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.sim.demo_session import DemoSession
+    from pa_bicoop_ros.sim.session import NodeProcesses, SessionFailed
+    from pa_bicoop_ros.sim.tasks import make_task
+
     cell = load_cell(args.cell)
-    kinematics = CellKinematics(cell)
-    print("\n".join(summarise_cell(cell, kinematics)))
-    print("\nforward kinematics of both arms (Pinocchio), tool frames in the cell frame:")
-    for name, q in demo_configurations(cell).items():
-        # Mirror the configuration for the right arm so both reach towards the middle.
-        q_right = q * np.array([-1, 1, 1, 1, -1, 1])
-        poses = kinematics.tool_poses(q, q_right)
-        separation = np.linalg.norm(poses["left"][:3, 3] - poses["right"][:3, 3])
-        print(f"  {name}: tool separation {separation * 100:.1f} cm")
-        for side in ARM_SIDES:
-            print(f"    {side:<5} {format_pose(poses[side])}  [{_visibility(cell, poses[side][:3, 3])}]")
-    print(f"\nforward kinematics of both tools: {_median_fk_us(kinematics, cell):.1f} us median "
-          f"over {_FK_TIMING_CALLS} calls")
+    task = make_task(args.task)
+    poses = CellKinematics(cell).home_tool_poses()
+    print(f"cell {cell.name!r}: arms {', '.join(ARM_SIDES)}, cameras {', '.join(cell.cameras)}; home tool points "
+          + ", ".join(f"{side} {np.round(poses[side][:3, 3], 4).tolist()}" for side in ARM_SIDES))
+    checkpoint = Path(args.checkpoint) if args.checkpoint else default_checkpoint_file()
+    if not checkpoint.is_file():
+        print(f"pa-bicoop demo: no checkpoint at {checkpoint}", file=sys.stderr)
+        return 2
+    common = {"cell": str(cell.source), "use_sim_time": "true"}
+    processes = NodeProcesses(args.out / "logs")
+    session = None
+    try:
+        processes.start_node("sim_node", {"cell": str(cell.source), "task": args.task, "seed": args.seed,
+                                          "camera_width": args.camera_width, "camera_height": args.camera_height})
+        processes.start_node("trajectory_node", common)
+        processes.start_node("inference_node", {**common, "checkpoint": str(checkpoint)})
+        session = DemoSession(processes, next(iter(cell.cameras.values())).topics.color)
+        session.wait_for(lambda: session.inference_ready is not None, 120.0, "inference_node to load its checkpoint")
+        if not session.inference_ready:
+            print(f"pa-bicoop demo: inference_node refused to start: {session.inference_message}", file=sys.stderr)
+            return 1
+        started = time.monotonic()
+        session.call(session.reset, session.Trigger.Request())
+        session.wait_for(lambda: session.task_status.get("episode") == "1" and session.task_status.get("done") == "true",
+                         task.time_limit_s * _WALL_TIME_FACTOR + 30.0, "the episode to end")
+        with session.lock:
+            status, latencies, frames = dict(session.task_status), list(session.latencies_ms), list(session.keyframe_images)
+    except SessionFailed as error:
+        print(f"pa-bicoop demo: {error}", file=sys.stderr)
+        return 1
+    finally:
+        if session is not None:
+            session.close()
+        processes.stop_all()
+    success = status["success"] == "true"
+    print(f"{args.task} seed {args.seed} ({status['instruction']!r}): {'SUCCESS' if success else 'FAILURE'} "
+          f"- {status['reason']}; {status['keyframes']} keyframes, {float(status['sim_time']):.1f} s simulated "
+          f"in {time.monotonic() - started:.1f} s")
+    if latencies:
+        print(f"inference latency per keyframe (cloud + render + network + decode): median {np.median(latencies):.1f} ms, "
+              f"max {np.max(latencies):.1f} ms over {len(latencies)} keyframes")
+    strip = write_strip(frames, args.out / f"demo_{args.task}_{args.seed}.png")
+    if strip is not None:
+        print(f"camera at each keyframe: {strip}")
+    print(f"node logs: {args.out / 'logs'}")
     return 0
 
 
-def _visibility(cell: CellConfig, point: np.ndarray) -> str:
-    notes = ["in workspace" if cell.workspace.contains(point) else "OUTSIDE workspace"]
-    for camera in cell.cameras.values():
-        in_camera = apply(invert(camera.pose_in_cell), point[None])[0]
-        projection = project(camera.intrinsics, in_camera)
-        u, v = projection.uv
-        k = camera.intrinsics
-        seen = projection.depth > 0 and 0 <= u < k.width and 0 <= v < k.height
-        notes.append(f"{camera.name} pixel ({u:.0f}, {v:.0f})" if seen else f"not seen by {camera.name}")
-    return ", ".join(notes)
+def write_strip(images: list[np.ndarray], path: Path) -> Path | None:
+    """The images side by side (at most _STRIP_FRAMES, evenly chosen), as one PNG."""
+    import cv2
 
-
-def _median_fk_us(kinematics: CellKinematics, cell: CellConfig) -> float:
-    rng = np.random.default_rng(0)
-    samples = rng.uniform(cell.lower_limits, cell.upper_limits, size=(_FK_TIMING_CALLS, 2, len(cell.home)))
-    durations = np.empty(_FK_TIMING_CALLS)
-    for i, (q_left, q_right) in enumerate(samples):
-        start = time.perf_counter()
-        kinematics.tool_poses(q_left, q_right)
-        durations[i] = time.perf_counter() - start
-    return float(np.median(durations) * 1e6)
+    if not images:
+        return None
+    chosen = [images[int(i)] for i in np.linspace(0, len(images) - 1, min(len(images), _STRIP_FRAMES))]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(np.concatenate(chosen, axis=1), cv2.COLOR_RGB2BGR))
+    return path

@@ -9,7 +9,8 @@ sim/controller.py judges it (within SETTLE_TOLERANCE_RAD of the commanded final 
 not waited for, or SETTLE_TIMEOUT_S after the arrival). Then the task's success is checked and the
 expert asked for its next keyframe. The episode is done on success, when the expert has no more
 keyframes or gives up, at the task's time limit, or when the trajectory node refuses or stops.
-Without the expert (a policy drives), success is checked every step.
+Without the expert (a policy drives), success is checked every step, the keyframes the trajectory
+node starts are counted and the episode ends when it refuses one or stops.
 The expert waits `start_delay_s` after the reset (so a recorder started after the reset sees the
 first motion) and until the trajectory node is ready (it reported idle or arrived).
 """
@@ -65,6 +66,8 @@ class LiveEpisode:
         self.duration_s = 0.0  # simulated time at the end
         self._sent_stamp_ns: int | None = None  # the keyframe in motion, None when none is
         self._arrived_at: float | None = None
+        self._started_ns: int | None = None  # the clock at the episode's first step
+        self._policy_stamps: set[int] = set()  # keyframes of a policy seen moving
 
     def step(
         self, report: TrajectoryReport | None, command: np.ndarray | None, stamp_ns: int
@@ -80,7 +83,11 @@ class LiveEpisode:
             return self._finish(True, "success")
         if now >= self.task.time_limit_s:
             return self._finish(self.task.success(self.sim), f"time limit {self.task.time_limit_s:g} s reached")
-        if self.expert is None or now < self.start_delay_s or report is None:
+        if self._started_ns is None:
+            self._started_ns = stamp_ns
+        if self.expert is None:
+            return self._follow_policy(report)
+        if now < self.start_delay_s or report is None:
             return None
         if self._sent_stamp_ns is not None:
             if report.keyframe_stamp_ns != self._sent_stamp_ns:
@@ -104,6 +111,17 @@ class LiveEpisode:
         self._sent_stamp_ns, self._arrived_at = stamp_ns, None
         self.keyframes += 1
         return keyframe
+
+    def _follow_policy(self, report: TrajectoryReport | None) -> None:
+        """A policy drives (another node sends the keyframes): count them, end on a refusal or stop."""
+        if report is None or report.keyframe_stamp_ns < self._started_ns:
+            return None  # nothing yet, or a report about an earlier episode's keyframe
+        if report.state == "moving":
+            self._policy_stamps.add(report.keyframe_stamp_ns)
+            self.keyframes = len(self._policy_stamps)
+        elif report.state in ("refused", "stopped"):
+            return self._finish(False, f"keyframe {report.state}: {report.reason}")
+        return None
 
     def _settled(self, now: float, command: np.ndarray | None) -> bool:
         if self._arrived_at is None:

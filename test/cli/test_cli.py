@@ -43,9 +43,22 @@ def test_cell_show_refuses_a_malformed_file_without_a_traceback(tmp_path, conten
     assert "Traceback" not in result.stderr
 
 
-def test_demo_solves_forward_kinematics_of_both_arms():
-    result = run_cli("demo")
+def test_demo_runs_a_closed_loop_episode_and_reports_it(tmp_path, cell):
+    from pa_bicoop_ros.model.checkpoint import SceneSpec, save_checkpoint
+    from pa_bicoop_ros.model.config import load_model_config
+    from pa_bicoop_ros.policy import Policy
+
+    # An untrained policy: the nodes must still run the episode end to end and report its failure.
+    checkpoint = tmp_path / "untrained.pt"
+    save_checkpoint(checkpoint, Policy.untrained(load_model_config("tiny"), cell).network, SceneSpec.from_cell(cell))
+    result = run_cli("demo", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "demo"))
     assert result.returncode == 0, result.stderr
-    assert "reach forward" in result.stdout
-    assert "front pixel" in result.stdout
-    assert "us median" in result.stdout
+    assert "home tool points left [0.0, 0.16, 0.4152]" in result.stdout
+    assert "push_box seed 100000" in result.stdout and ("SUCCESS" in result.stdout or "FAILURE" in result.stdout)
+    assert "inference latency per keyframe" in result.stdout
+    assert list((tmp_path / "demo").glob("demo_push_box_100000.png"))
+
+
+def test_demo_without_a_checkpoint_says_so(tmp_path):
+    result = run_cli("demo", "--checkpoint", str(tmp_path / "missing.pt"))
+    assert result.returncode == 2 and "no checkpoint at" in result.stderr
