@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "control": "pa_bicoop_ros.control.benchmark:run",
     "dataset": "pa_bicoop_ros.data.dataset_benchmark:dataset_benchmark",
     "model": "pa_bicoop_ros.policy_benchmark:model_benchmark",
+    "node": "pa_bicoop_ros.inference.benchmark:node_benchmark",
     "record": "pa_bicoop_ros.data.benchmark:record_benchmark",
     "render": "pa_bicoop_ros.perception.benchmark:render_benchmark",
     "sim": "pa_bicoop_ros.sim.benchmark:sim_benchmark",
