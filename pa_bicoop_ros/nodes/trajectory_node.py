@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.control.keyframe_executor import ExecutorState, ExecutorStatus, KeyframeExecutor
-from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeSolver
+from pa_bicoop_ros.control.keyframe_solver import DEFAULT_MAX_PITCH_CHANGE_DEG, GripperPositions, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
@@ -52,7 +52,7 @@ class TrajectoryNode(Node):
         )
         kinematics = CellKinematics(cell)
         self.motion = KeyframeExecutor(
-            KeyframeSolver(cell, kinematics, grippers),
+            KeyframeSolver(cell, kinematics, grippers, parameter("max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG)),
             CellTrajectoryPlanner(cell),
             SafetyLayer(cell, kinematics, safety),
         )

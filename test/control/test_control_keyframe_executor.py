@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
-from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeSolver
+from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, VerdictKind
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.geometry.se3 import pose_from_transform
@@ -143,3 +143,22 @@ def test_motion_starts_from_where_the_arms_are_after_they_moved_while_held(cell,
     first = executor.step(0.06)
     assert first.verdict.accepted, first.verdict.message
     np.testing.assert_allclose(first.verdict.target, moved, atol=1e-3)
+
+
+def test_an_unreachable_approach_pitch_is_tilted_to_the_nearest_reachable_one(cell, kinematics):
+    # A straight-down grasp 0.25 m in front of the left base: too far for top-down, reachable tilted.
+    down = np.array([0.0, 1.0, 0.0, 0.0])  # tool z pointing down, no roll
+    target = ArmTarget(np.array([0.25, 0.16, 0.05]), down, False, False)
+    right = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})["right"]
+    q_home = np.concatenate([cell.home, cell.home])
+    strict = KeyframeSolver(cell, kinematics, max_pitch_change_deg=0.0)
+    with pytest.raises(KeyframeRefused, match="left arm"):
+        strict.solve(keyframe({"left": target, "right": right}), q_home)
+    solution = KeyframeSolver(cell, kinematics, max_pitch_change_deg=60.0).solve(keyframe({"left": target, "right": right}), q_home)
+    tilt = solution.pitch_change_deg["left"]
+    assert 0 < abs(tilt) <= 60 and solution.pitch_change_deg["right"] == 0.0
+    reached = kinematics.tool_pose("left", solution.target[:6])
+    np.testing.assert_allclose(reached[:3, 3], target.position, atol=1e-6)  # the position is never changed
+    # The approach stays in the arm's vertical plane, tilted from straight down by exactly the tilt.
+    assert np.degrees(np.arccos(-reached[2, 2])) == pytest.approx(abs(tilt), abs=1e-6)
+    assert abs(reached[1, 2]) < 1e-9
