@@ -97,10 +97,14 @@ class KeyframeSolver:
         radial = pose[:3, 3] - base[:3, 3]
         radial -= base[:3, 2] * (radial @ base[:3, 2])  # its horizontal part, in the base's frame
         normal = np.cross(base[:3, 2], radial)
+        length = np.linalg.norm(normal)
+        # A target on the base axis has no plane to tilt in: only the requested approach is tried.
+        changes = self._pitch_changes if length > 1e-6 else [0.0]
         first = None
-        for change in self._pitch_changes if np.linalg.norm(normal) > 1e-6 else [0.0]:
+        for change in changes:
             tilted = pose.copy()
-            tilted[:3, :3] = _rotation_about(normal / np.linalg.norm(normal), np.radians(change)) @ pose[:3, :3]
+            if change:
+                tilted[:3, :3] = _rotation_about(normal / length, np.radians(change)) @ pose[:3, :3]
             result = self._ik[side].solve(tilted, q_arm)
             if result.success:
                 return result, change
