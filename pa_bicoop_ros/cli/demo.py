@@ -29,7 +29,7 @@ _WALL_TIME_FACTOR = 4.0  # a loaded CPU runs the simulated clock slower than rea
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="one closed-loop episode of the shipped policy in the simulated cell")
     add_cell_argument(parser)
-    parser.add_argument("--task", default="push_box", help="task name (see `pa-bicoop sim tasks`)")
+    parser.add_argument("--task", default="handover_item", help="task name (see `pa-bicoop sim tasks`); default: the role-switching handover")
     parser.add_argument("--seed", type=int, default=100_000, help="episode seed (default: an evaluation seed)")
     parser.add_argument("--checkpoint", help="policy checkpoint (default: the shipped models/pa_bicoop_cpu.pt)")
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="folder for the PNG strip and logs")

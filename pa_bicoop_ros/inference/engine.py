@@ -68,7 +68,13 @@ class InferenceEngine:
         return ""
 
     def on_instruction(self, text: str) -> str:
-        """Take the task instruction; an empty one is refused (the previous one is forgotten)."""
+        """Take the task instruction; an empty one is refused (the previous one is forgotten).
+
+        A new instruction starts a new task: images queued before it show the scene before it
+        (e.g. before a reset) and are dropped, so the first keyframe sees the present scene.
+        """
+        for synchroniser in self.synchronisers.values():
+            synchroniser.discard_all()
         self._instruction = text.strip()
         return "" if self._instruction else self._drop("instruction", "the instruction is empty")
 

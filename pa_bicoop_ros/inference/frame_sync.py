@@ -51,6 +51,12 @@ class RGBDSynchroniser:
             self.dropped += 1  # the oldest falls out unused
         queue.append(msg)
 
+    def discard_all(self) -> None:
+        """Drop every queued image (counted): they show the scene before something changed."""
+        self.dropped += len(self._colors) + len(self._depths)
+        self._colors.clear()
+        self._depths.clear()
+
     def take_latest(self) -> SyncedFrame | None:
         """The newest matched frame (consumed with everything older), or None if none matches yet."""
         if self._info is None:

@@ -54,9 +54,9 @@ def test_demo_runs_a_closed_loop_episode_and_reports_it(tmp_path, cell):
     result = run_cli("demo", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "demo"))
     assert result.returncode == 0, result.stderr
     assert "home tool points left [0.0, 0.16, 0.4152]" in result.stdout
-    assert "push_box seed 100000" in result.stdout and ("SUCCESS" in result.stdout or "FAILURE" in result.stdout)
+    assert "handover_item seed 100000" in result.stdout and ("SUCCESS" in result.stdout or "FAILURE" in result.stdout)
     assert "inference latency per keyframe" in result.stdout
-    assert list((tmp_path / "demo").glob("demo_push_box_100000.png"))
+    assert list((tmp_path / "demo").glob("demo_handover_item_100000.png"))
 
 
 def test_demo_without_a_checkpoint_says_so(tmp_path):

@@ -40,13 +40,13 @@ def camera_messages(cell, stamp_s=1.0, depth_m=None, depth_encoding="32FC1", col
 
 def ready_engine(cell, policy, **camera):
     engine = InferenceEngine(policy, cell)
+    assert engine.on_instruction("hand over the cube") == ""
     color, depth, info = camera_messages(cell, **camera)
     engine.on_color("front", color)
     engine.on_depth("front", depth)
     engine.on_camera_info("front", info)
     names = [ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")]
     assert engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *names), 10.0) == ""
-    assert engine.on_instruction("hand over the cube") == ""
     return engine
 
 
@@ -93,14 +93,26 @@ def test_unsupported_encoding_is_dropped_and_counted(cell, policy):
 def test_missing_camera_info_empty_instruction_and_bad_joints(cell, policy):
     engine = InferenceEngine(policy, cell)
     color, depth, _ = camera_messages(cell)
-    engine.on_color("front", color)
-    engine.on_depth("front", depth)
     names = [ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")]
     engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *names), 10.0)
     assert "empty" in engine.on_instruction("   ")
     assert engine.infer(10.1).problem == "no instruction yet"
     engine.on_instruction("lift the tray")
+    engine.on_color("front", color)
+    engine.on_depth("front", depth)
     assert "no synchronised colour + depth + camera info" in engine.infer(10.1).problem
     wrong = arms_to_joint_state(cell.home, cell.home, ArmJointNames.with_prefix("l_"), ArmJointNames.with_prefix("r_"))
     assert "missing" in engine.on_joint_state(wrong, 10.2)
     assert "old" in engine.infer(11.0).problem  # the good joint state of t=10 is stale now
+
+
+def test_a_new_instruction_drops_the_frames_queued_before_it(cell, policy):
+    engine = ready_engine(cell, policy)  # a frame is queued ...
+    engine.on_instruction("now lift the tray")  # ... and then the task changes
+    outcome = engine.infer(10.1)
+    assert outcome.keyframe is None and "no synchronised colour + depth" in outcome.problem
+    assert engine.frames_dropped == 2
+    color, depth, _ = camera_messages(cell, stamp_s=2.0)
+    engine.on_color("front", color)
+    engine.on_depth("front", depth)
+    assert engine.infer(10.2).keyframe is not None
