@@ -77,8 +77,10 @@ class TrajectoryNode(Node):
         self.status_publisher = self.create_publisher(
             DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
         self.sample_period_s = 1.0 / rate_hz
+        # The first status ("idle": ready for a keyframe) goes out on the first control cycle, once
+        # the clock runs: with use_sim_time the clock reads 0 until /clock arrives, and a keyframe
+        # planned at time 0 would jump to its end on the next cycle.
         self._published_status: ExecutorStatus | None = None
-        self._publish_status(self.motion.status)
         self.create_timer(self.sample_period_s, self._on_cycle)
 
     def now_s(self) -> float:
@@ -101,6 +103,10 @@ class TrajectoryNode(Node):
         except KeyframeMessageError as error:
             self.dropped["keyframe"] += 1
             self.get_logger().error(f"keyframe dropped ({self.dropped['keyframe']} so far): {error}")
+            return
+        if self.get_clock().now().nanoseconds == 0:
+            self.dropped["keyframe"] += 1
+            self.get_logger().error("keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
             return
         status = self.motion.on_keyframe(keyframe, self.now_s())
         if status.state is ExecutorState.REFUSED:
