@@ -17,12 +17,16 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- Not in rosdep for Jazzy: installed with pip (see README): torch, pin, ruckig, rosbags,
-       opencv-python-headless. -->
+       opencv-python-headless, mujoco; smbus2 or pyserial for the real servo buses. -->
 
   <test_depend>python3-pytest</test_depend>
 

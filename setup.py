@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             "pa-bicoop = pa_bicoop_ros.cli.main:main",
+            "inference_node = pa_bicoop_ros.nodes.inference_node:main",
             "trajectory_node = pa_bicoop_ros.nodes.trajectory_node:main",
             "dofbot_driver = pa_bicoop_ros.nodes.dofbot_driver:main",
             "recorder_node = pa_bicoop_ros.nodes.recorder_node:main",
