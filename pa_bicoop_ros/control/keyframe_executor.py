@@ -65,6 +65,11 @@ class KeyframeExecutor:
         """The trajectory being executed (None when idle, refused or stopped)."""
         return self._trajectory
 
+    @property
+    def has_joint_state(self) -> bool:
+        """Whether a (finite) joint state has arrived: before it, no keyframe can be planned."""
+        return self._measured is not None
+
     def observe_joint_state(self, positions: np.ndarray, stamp_s: float) -> None:
         if self.safety.observe_joint_state(positions, stamp_s):
             self._measured = np.asarray(positions, dtype=np.float64).copy()

@@ -10,9 +10,13 @@ from rosgraph_msgs.msg import Clock
 
 from pa_bicoop_ros.data.player import BagPlayer
 from pa_bicoop_ros.messages.types import message_class
-from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 _NS = 1_000_000_000
+# Reliable with a deep history: a subscriber whose side of discovery completes a moment after ours
+# still gets the first messages instead of finding them overwritten.
+_REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+_SETTLE_S = 0.5  # after every topic has a subscriber, before the first message
 
 
 class PlayerNode(Node):
@@ -22,16 +26,17 @@ class PlayerNode(Node):
         super().__init__("bag_player")
         self.player = player
         self._topic_publishers = {
-            topic: self.create_publisher(message_class(type_name), topic, COMMAND_QOS)
+            topic: self.create_publisher(message_class(type_name), topic, _REPLAY_QOS)
             for topic, type_name in player.topics.items()
         }
-        self._clock = self.create_publisher(Clock, "/clock", COMMAND_QOS) if publish_clock else None
+        self._clock = self.create_publisher(Clock, "/clock", _REPLAY_QOS) if publish_clock else None
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
         """Wait until every topic has a subscriber (discovery takes a moment), at most timeout_s."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(publisher.get_subscription_count() > 0 for publisher in self._topic_publishers.values()):
+                time.sleep(_SETTLE_S)  # discovery finishes on the subscribers' side too
                 return True
             time.sleep(0.05)
         return False

@@ -77,9 +77,10 @@ class TrajectoryNode(Node):
         self.status_publisher = self.create_publisher(
             DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
         self.sample_period_s = 1.0 / rate_hz
-        # The first status ("idle": ready for a keyframe) goes out on the first control cycle, once
-        # the clock runs: with use_sim_time the clock reads 0 until /clock arrives, and a keyframe
-        # planned at time 0 would jump to its end on the next cycle.
+        # The first status ("idle": ready for a keyframe) goes out on a control cycle once the clock
+        # runs and a joint state has arrived: with use_sim_time the clock reads 0 until /clock
+        # arrives (a keyframe planned at time 0 would jump to its end on the next cycle), and
+        # without a joint state a keyframe could only be refused.
         self._published_status: ExecutorStatus | None = None
         self.create_timer(self.sample_period_s, self._on_cycle)
 
@@ -137,7 +138,8 @@ class TrajectoryNode(Node):
         if output.verdict.accepted:
             self.command_publisher.publish(arms_to_joint_state(
                 target[:6], target[6:], self.names["left"], self.names["right"], stamp=now.to_msg()))
-        self._publish_status(output.status)
+        if self.motion.has_joint_state:
+            self._publish_status(output.status)
 
     def _publish_status(self, status: ExecutorStatus) -> None:
         if status == self._published_status:
