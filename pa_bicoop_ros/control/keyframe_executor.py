@@ -56,7 +56,10 @@ class KeyframeExecutor:
         self.safety = safety
         self.status = ExecutorStatus(ExecutorState.IDLE)
         self._trajectory: CellTrajectory | None = None
-        self._trajectory_start_s = 0.0
+        # When the first command of the trajectory went out: None until then. The arms are held
+        # still between planning and that first command, so the trajectory starts from there (a
+        # late first cycle must not skip ahead into the motion).
+        self._trajectory_start_s: float | None = None
         self._setpoint: np.ndarray | None = None  # what is commanded once a trajectory has ended
         self._measured: np.ndarray | None = None
 
@@ -92,7 +95,7 @@ class KeyframeExecutor:
             return self._refuse(problem, stamp)
         if self._trajectory is None and self._setpoint is None:
             self.safety.release_hold()  # the motion starts from the measured joints, not a stale hold
-        self._trajectory, self._trajectory_start_s = trajectory, now_s
+        self._trajectory, self._trajectory_start_s = trajectory, None
         self._setpoint = None
         return self._set(ExecutorState.MOVING, "", stamp)
 
@@ -105,7 +108,7 @@ class KeyframeExecutor:
             self._set(ExecutorState.STOPPED, verdict.message, self.status.keyframe_stamp_ns)
         elif verdict.kind is VerdictKind.REFUSED:
             self._refuse(f"{verdict.reason.value}: {verdict.message}", self.status.keyframe_stamp_ns)
-        elif self._trajectory is not None and now_s - self._trajectory_start_s >= self._trajectory.duration:
+        elif self._trajectory is not None and self._elapsed(now_s) >= self._trajectory.duration:
             self._setpoint = self._trajectory.state_at(self._trajectory.duration).position
             self._trajectory = None
             self._set(ExecutorState.ARRIVED, "", self.status.keyframe_stamp_ns)
@@ -122,8 +125,9 @@ class KeyframeExecutor:
 
     def _command(self, now_s: float) -> JointCommand | None:
         if self._trajectory is not None:
-            elapsed = min(now_s - self._trajectory_start_s, self._trajectory.duration)
-            state = self._trajectory.state_at(elapsed)
+            if self._trajectory_start_s is None:
+                self._trajectory_start_s = now_s
+            state = self._trajectory.state_at(self._elapsed(now_s))
             return JointCommand(state.position, now_s, state.velocity)
         if self._setpoint is not None:
             return JointCommand(self._setpoint, now_s, np.zeros_like(self._setpoint))
@@ -131,11 +135,16 @@ class KeyframeExecutor:
 
     def _motion_state(self, now_s: float) -> MotionState | None:
         if self._trajectory is not None:
-            elapsed = min(now_s - self._trajectory_start_s, self._trajectory.duration)
-            return self._trajectory.state_at(elapsed)
+            return self._trajectory.state_at(self._elapsed(now_s))
         if self._setpoint is not None:
             return MotionState.at_rest(self._setpoint)
         return None if self._measured is None else MotionState.at_rest(self._measured)
+
+    def _elapsed(self, now_s: float) -> float:
+        """Time into the current trajectory (0 before its first command), at most its duration."""
+        if self._trajectory_start_s is None:
+            return 0.0
+        return min(max(now_s - self._trajectory_start_s, 0.0), self._trajectory.duration)
 
     def _first_unsafe_sample(self, trajectory: CellTrajectory) -> str | None:
         samples = trajectory.sample(self.safety.parameters.control_period_s)

@@ -162,3 +162,12 @@ def test_an_unreachable_approach_pitch_is_tilted_to_the_nearest_reachable_one(ce
     # The approach stays in the arm's vertical plane, tilted from straight down by exactly the tilt.
     assert np.degrees(np.arccos(-reached[2, 2])) == pytest.approx(abs(tilt), abs=1e-6)
     assert abs(reached[1, 2]) < 1e-9
+
+
+def test_a_late_first_cycle_starts_the_motion_instead_of_skipping_into_it(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.7)
+    late = executor.step(0.7)  # the first control cycle after planning comes 0.7 s late
+    assert late.verdict.accepted, late.verdict.message
+    np.testing.assert_allclose(late.verdict.target, np.concatenate([cell.home, cell.home]), atol=1e-9)
