@@ -21,8 +21,14 @@ from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
 from pa_bicoop_ros.messages.camera_info import CameraInfoError, intrinsics_from_camera_info
 from pa_bicoop_ros.messages.joint_state import ArmJointNames, JointStateError, joint_state_to_arms
-from pa_bicoop_ros.policy import Observation, ObservationError, Policy, PredictionTimings, prediction_to_keyframe
-from pa_bicoop_ros.policy import KeyframePrediction
+from pa_bicoop_ros.policy import (
+    KeyframePrediction,
+    Observation,
+    ObservationError,
+    Policy,
+    PredictionTimings,
+    prediction_to_keyframe,
+)
 
 CELL_FRAME_ID = "cell"
 

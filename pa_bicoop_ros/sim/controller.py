@@ -20,7 +20,7 @@ import numpy as np
 from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS
 from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
-from pa_bicoop_ros.control.keyframe_solver import KeyframeSolver
+from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyVerdict
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.keyframe import BimanualKeyframe
@@ -30,8 +30,16 @@ SETTLE_TOLERANCE_RAD = 0.01
 SETTLE_TIMEOUT_S = 0.5
 
 
-class KeyframeRefused(RuntimeError):
-    """The executor refused a keyframe (IK, trajectory or a collision on the way); the message says why."""
+def arms_settled(q_measured: np.ndarray, setpoint: np.ndarray | None, seconds_since_arrival: float) -> bool:
+    """The arm joints (grippers not waited for) are within SETTLE_TOLERANCE_RAD of the final
+    setpoint, or SETTLE_TIMEOUT_S have passed since the trajectory ended (or there is no setpoint
+    to compare with and that time has passed)."""
+    if seconds_since_arrival >= SETTLE_TIMEOUT_S:
+        return True
+    if setpoint is None:
+        return False
+    error = np.abs(np.asarray(q_measured) - setpoint)[ARM_JOINT_DOFS]
+    return bool(error.max() <= SETTLE_TOLERANCE_RAD)
 
 
 class KeyframeController:
@@ -56,6 +64,8 @@ class KeyframeController:
     def execute(self, keyframe: BimanualKeyframe, now: float) -> None:
         """Plan the motion to a keyframe from the present motion state; it starts at `now`."""
         status = self.executor.on_keyframe(keyframe, now)
+        if status.state is ExecutorState.REFUSED:
+            raise KeyframeRefused(status.reason)
         if status.state is not ExecutorState.MOVING:
             raise KeyframeRefused(f"{status.state.value}: {status.reason}")
         trajectory = self.executor.trajectory
@@ -76,8 +86,7 @@ class KeyframeController:
             return True
         if self._arrived_at is None:
             return False
-        error = np.abs(np.asarray(q_measured) - self._final_setpoint)[ARM_JOINT_DOFS]
-        return bool(error.max() <= SETTLE_TOLERANCE_RAD or now - self._arrived_at >= SETTLE_TIMEOUT_S)
+        return arms_settled(q_measured, self._final_setpoint, now - self._arrived_at)
 
     def _new_executor(self) -> KeyframeExecutor:
         return KeyframeExecutor(self._solver, self._planner, SafetyLayer(self.cell, self.kinematics))

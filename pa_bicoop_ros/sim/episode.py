@@ -17,7 +17,8 @@ from typing import Protocol
 import numpy as np
 
 from pa_bicoop_ros.keyframe import BimanualKeyframe
-from pa_bicoop_ros.sim.controller import KeyframeController, KeyframeRefused
+from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused
+from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Task
 

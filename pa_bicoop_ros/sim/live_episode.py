@@ -22,10 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.sim.controller import SETTLE_TIMEOUT_S, SETTLE_TOLERANCE_RAD
+from pa_bicoop_ros.sim.controller import arms_settled
 from pa_bicoop_ros.sim.episode import PolicyGaveUp, start_episode
 from pa_bicoop_ros.sim.experts import ScriptedExpert, make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation
@@ -126,10 +125,7 @@ class LiveEpisode:
     def _settled(self, now: float, command: np.ndarray | None) -> bool:
         if self._arrived_at is None:
             self._arrived_at = now
-        if command is None:
-            return now - self._arrived_at >= SETTLE_TIMEOUT_S
-        error = np.abs(self.sim.joint_positions() - command)[ARM_JOINT_DOFS]
-        return bool(error.max() <= SETTLE_TOLERANCE_RAD or now - self._arrived_at >= SETTLE_TIMEOUT_S)
+        return arms_settled(self.sim.joint_positions(), command, now - self._arrived_at)
 
     def _finish(self, success: bool, reason: str) -> None:
         """End the episode (returns no keyframe)."""
