@@ -26,6 +26,10 @@ from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlann
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 
 
+# How far (rad) the arms may have moved between planning a motion from rest and its first command.
+_REPLAN_TOLERANCE_RAD = 0.01
+
+
 class ExecutorState(Enum):
     IDLE = "idle"
     MOVING = "moving"
@@ -62,6 +66,8 @@ class KeyframeExecutor:
         self._trajectory_start_s: float | None = None
         self._setpoint: np.ndarray | None = None  # what is commanded once a trajectory has ended
         self._measured: np.ndarray | None = None
+        self._goal: np.ndarray | None = None  # the joint targets of the current keyframe
+        self._from_rest = False  # the current motion was planned from measured joints at rest
 
     @property
     def trajectory(self) -> CellTrajectory | None:
@@ -93,14 +99,35 @@ class KeyframeExecutor:
         problem = self._first_unsafe_sample(trajectory)
         if problem is not None:
             return self._refuse(problem, stamp)
-        if self._trajectory is None and self._setpoint is None:
+        self._from_rest = self._trajectory is None and self._setpoint is None
+        if self._from_rest:
             self.safety.release_hold()  # the motion starts from the measured joints, not a stale hold
-        self._trajectory, self._trajectory_start_s = trajectory, None
+        self._trajectory, self._trajectory_start_s, self._goal = trajectory, None, solution.target
         self._setpoint = None
         return self._set(ExecutorState.MOVING, "", stamp)
 
+    def _replan_if_the_arms_moved(self) -> str | None:
+        """Before the first command of a motion from rest: if the arms are no longer where it was
+        planned from (still settling, or moved by hand), plan again from where they are."""
+        if self._trajectory is None or self._trajectory_start_s is not None or not self._from_rest:
+            return None
+        start = self._trajectory.state_at(0.0).position
+        if np.max(np.abs(self._measured - start)) <= _REPLAN_TOLERANCE_RAD:
+            return None
+        try:
+            trajectory = self.planner.plan(MotionState.at_rest(self._measured), self._goal)
+        except TrajectoryError as error:
+            return str(error)
+        problem = self._first_unsafe_sample(trajectory)
+        if problem is None:
+            self._trajectory = trajectory
+        return problem
+
     def step(self, now_s: float) -> CycleOutput:
         """The command of this control cycle, judged by the safety layer."""
+        problem = self._replan_if_the_arms_moved()
+        if problem is not None:
+            self._refuse(problem, self.status.keyframe_stamp_ns)
         command = self._command(now_s)
         verdict = self.safety.check(command, now_s)
         if verdict.kind is VerdictKind.STOPPED:

@@ -171,3 +171,14 @@ def test_a_late_first_cycle_starts_the_motion_instead_of_skipping_into_it(cell, 
     late = executor.step(0.7)  # the first control cycle after planning comes 0.7 s late
     assert late.verdict.accepted, late.verdict.message
     np.testing.assert_allclose(late.verdict.target, np.concatenate([cell.home, cell.home]), atol=1e-9)
+
+
+def test_arms_that_moved_before_the_first_command_get_a_new_plan(cell, kinematics, executor):
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
+    drifted = np.concatenate([cell.home, cell.home])
+    drifted[10] += 0.3  # right wrist roll still settling when the motion starts
+    executor.observe_joint_state(drifted, 0.02)
+    first = executor.step(0.02)
+    assert first.verdict.accepted, first.verdict.message
+    np.testing.assert_allclose(first.verdict.target, drifted, atol=1e-9)
