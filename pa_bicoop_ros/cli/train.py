@@ -28,18 +28,27 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--stop-after", type=int, metavar="N",
                         help="stop with a checkpoint once N iterations are done (resume later with --resume)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--ablation", action="append", default=[], metavar="KEY=VALUE",
+                        help="change one of the model's ablation switches (decoders, auxiliary_frame, role), "
+                        "e.g. role=fixed_left; repeatable")
     parser.set_defaults(handler=run_train)
 
 
 def run_train(args: argparse.Namespace) -> int:
     # Imported here: torch is heavy and only training needs it.
     from pa_bicoop_ros.data.dataset import load_dataset
-    from pa_bicoop_ros.training.config import load_training_config
+    from pa_bicoop_ros.training.config import load_training_config, with_ablation
     from pa_bicoop_ros.training.trainer import train
 
     if args.stop_after is not None and args.stop_after < 1:
         raise InputError(f"--stop-after must be >= 1, got {args.stop_after}")
-    config = load_training_config(args.config)
+    overrides = {}
+    for item in args.ablation:
+        key, separator, value = item.partition("=")
+        if not separator:
+            raise InputError(f"--ablation expects KEY=VALUE, got {item!r}")
+        overrides[key.strip()] = value.strip()
+    config = with_ablation(load_training_config(args.config), overrides)  # a bad switch is a ConfigError
     cell = load_cell(args.cell)
     dataset = load_dataset(args.data)
     joint_order = dataset.manifest.get("joint_order")

@@ -20,13 +20,15 @@ from enum import Enum
 
 import numpy as np
 
+from pa_bicoop_ros.cell.config import ARM_JOINTS, GRIPPER_INDEX
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
 from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlanner, MotionState, TrajectoryError
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 
 
-# How far (rad) the arms may have moved between planning a motion from rest and its first command.
+# How far (rad) the arms may be from where a motion from rest was planned to start (the held
+# setpoint, or the measured joints at planning) before it is planned again from where they are.
 _REPLAN_TOLERANCE_RAD = 0.01
 
 
@@ -67,7 +69,7 @@ class KeyframeExecutor:
         self._setpoint: np.ndarray | None = None  # what is commanded once a trajectory has ended
         self._measured: np.ndarray | None = None
         self._goal: np.ndarray | None = None  # the joint targets of the current keyframe
-        self._from_rest = False  # the current motion was planned from measured joints at rest
+        self._from_rest = False  # the current motion was planned with the arms at rest
 
     @property
     def trajectory(self) -> CellTrajectory | None:
@@ -88,6 +90,8 @@ class KeyframeExecutor:
         stamp = keyframe.stamp_ns
         if self.safety.estopped:
             return self._set(ExecutorState.STOPPED, "e-stop engaged: keyframe ignored", stamp)
+        if self._trajectory is None and self._setpoint is not None:
+            self._restart_where_the_arms_are()
         start = self._motion_state(now_s)
         if start is None:
             return self._refuse("no joint state received yet", stamp)
@@ -166,6 +170,18 @@ class KeyframeExecutor:
         if self._setpoint is not None:
             return MotionState.at_rest(self._setpoint)
         return None if self._measured is None else MotionState.at_rest(self._measured)
+
+    def _restart_where_the_arms_are(self) -> None:
+        """At rest on a setpoint whose arm joints the arms have left (a simulator reset, a hand in
+        teach mode, an arm pushed back by what it touches): start the next motion from the measured
+        arm joints, so that its first command is no jump. The grippers keep their setpoint: one
+        closed on an object never reaches it, and opening it to where it stopped would let go."""
+        arm_joints = np.ones(len(self._setpoint), dtype=bool)
+        arm_joints[GRIPPER_INDEX::len(ARM_JOINTS)] = False
+        if np.max(np.abs(self._measured - self._setpoint)[arm_joints]) <= _REPLAN_TOLERANCE_RAD:
+            return
+        self._setpoint = np.where(arm_joints, self._measured, self._setpoint)
+        self.safety.restart_from(self._setpoint, _REPLAN_TOLERANCE_RAD)
 
     def _elapsed(self, now_s: float) -> float:
         """Time into the current trajectory (0 before its first command), at most its duration."""

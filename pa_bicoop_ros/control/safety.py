@@ -347,11 +347,30 @@ class SafetyLayer:
         self._estop_reason = reason
 
     def release_hold(self) -> None:
-        """Forget the latched hold target: the next command is judged from the measured position.
+        """Forget the latched hold target and the commands before: the next command is judged from
+        the measured position.
 
-        For a planner that starts a new motion from the measured joints: anything that moved the
-        arms while they were held (a hand in teach mode, a simulator reset) is then no jump.
+        For a planner that starts a new motion from where the arms are: anything that moved them
+        while they were held (a hand in teach mode, a simulator reset, a contact) is then no jump.
         """
+        self._hold_target = None
+
+    def restart_from(self, positions: np.ndarray, tolerance_rad: float) -> None:
+        """Judge the next command from `positions`, a motion's start at rest, instead of the last
+        command: for a planner that starts from where the arms are when they are no longer at the
+        setpoint it held (a simulator reset, a hand in teach mode, a contact). Each joint must be
+        at its measured position or its last accepted command (within tolerance_rad): the reference
+        may move to where the arms are, never anywhere else."""
+        positions = np.asarray(positions, dtype=np.float64)
+        last = self._history[-1].positions if self._history else self._reference_without_history()
+        if self._measured is None or last is None:
+            raise ValueError("restart_from needs a joint state")
+        allowed = (np.abs(positions - self._measured) <= tolerance_rad) | (np.abs(positions - last) <= tolerance_rad)
+        if not allowed.all():
+            joints = ", ".join(self.limits.names[i] for i in np.flatnonzero(~allowed))
+            raise ValueError(f"restart_from: {joints} neither measured nor last commanded")
+        stamp = self._history[-1].stamp_s if self._history else self._measured_stamp
+        self._history = [_Sample(positions.copy(), stamp)]
         self._hold_target = None
 
     def release_estop(self) -> None:

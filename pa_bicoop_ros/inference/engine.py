@@ -1,15 +1,18 @@
-"""The inference node's core: the latest RGB-D of every camera, the instruction and the joints -> keyframe.
+"""The inference node's core: RGB-D of every camera, the instruction and the joints -> keyframe.
 
-Everything that arrives is validated where it arrives and, if bad, dropped and counted with the
-reason; `infer` then either returns the policy's keyframe or says why it cannot act (no
-instruction, stale joints, a camera without a synchronised frame, images that do not decode or
-disagree in size, no depth inside the workspace). A refusal never produces a keyframe, so bad
-input never produces motion.
+An observation is the first frame of every camera taken at or after a moment (the trigger: the
+arms' arrival), or the newest frames (at a fixed rate), with the joint state nearest to it in
+stamp, as the dataset builder pairs them; chosen by stamps, not by arrival times, so a replayed bag gives the
+same keyframes every time. Everything that arrives is validated where it arrives and, if bad,
+dropped and counted with the reason; `infer` then either returns the policy's keyframe or says
+why it cannot act yet or at all (no instruction, stale joints, no frame since the trigger, images
+that do not decode or disagree in size, no depth inside the workspace). A refusal never produces a
+keyframe, so bad input never produces motion.
 """
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +34,8 @@ from pa_bicoop_ros.policy import (
 )
 
 CELL_FRAME_ID = "cell"
+_JOINT_HISTORY = 256  # joint states kept for pairing with frames (2.5 s of a 100 Hz driver)
+_JOINT_PAIRING_TOLERANCE_NS = 50_000_000  # as the dataset builder's default joint tolerance
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,8 +56,8 @@ class InferenceEngine:
         self.dropped: Counter[str] = Counter()  # reason -> count
         self.last_problem = ""
         self._instruction = ""
-        self._joints: np.ndarray | None = None
-        self._joints_time_s = -np.inf
+        self._joint_history: deque[tuple[int, np.ndarray]] = deque(maxlen=_JOINT_HISTORY)  # (stamp ns, q)
+        self._joints_time_s = -np.inf  # when the newest joint state arrived (node clock)
 
     def on_color(self, camera: str, msg: Image) -> None:
         self.synchronisers[camera].add_color(msg)
@@ -69,7 +74,7 @@ class InferenceEngine:
             state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
         except JointStateError as error:
             return self._drop("joint_state", str(error))
-        self._joints = np.concatenate([state.left.position, state.right.position])
+        self._joint_history.append((state.stamp_ns, np.concatenate([state.left.position, state.right.position])))
         self._joints_time_s = now_s
         return ""
 
@@ -84,23 +89,33 @@ class InferenceEngine:
         self._instruction = text.strip()
         return "" if self._instruction else self._drop("instruction", "the instruction is empty")
 
-    def infer(self, now_s: float) -> InferenceOutcome:
+    def infer(self, now_s: float, after_ns: int | None) -> InferenceOutcome:
+        """The keyframe for the first frames taken at or after `after_ns` (the trigger; None: the
+        newest frames), or why not."""
         problem = self._not_ready(now_s)
         if problem:
             return self._refuse(problem)
-        frames, stamps = [], []
+        synced = {}
         for name, synchroniser in self.synchronisers.items():
-            synced = synchroniser.take_latest()
-            if synced is None:
-                return self._refuse(f"camera {name}: no synchronised colour + depth + camera info yet")
+            synced[name] = synchroniser.frame(after_ns)
+            if synced[name] is None:
+                newest = synchroniser.newest_stamp_ns()
+                seen = "no image yet" if newest is None else f"the newest colour image is stamped {newest} ns"
+                since = "" if after_ns is None else f" stamped at or after the trigger ({after_ns} ns)"
+                return self._refuse(f"camera {name}: no synchronised colour + depth + camera info{since} yet; {seen}")
+        stamp = min(frame.stamp_ns for frame in synced.values())
+        joints, problem = self._joints_at(stamp)
+        if joints is None:
+            return self._refuse(problem)
+        frames = []
+        for name, frame in synced.items():
+            self.synchronisers[name].consume(frame)
             try:
-                intrinsics = intrinsics_from_camera_info(synced.camera_info)
-                frames.append(camera_frame_from_messages(synced.color, synced.depth, intrinsics, self.cell.cameras[name]))
+                intrinsics = intrinsics_from_camera_info(frame.camera_info)
+                frames.append(camera_frame_from_messages(frame.color, frame.depth, intrinsics, self.cell.cameras[name]))
             except (CameraInfoError, ValueError) as error:
                 return self._refuse(self._drop("camera_frame", f"camera {name}: {error}"))
-            stamps.append(synced.stamp_ns)
-        stamp = min(stamps)
-        observation = Observation(frames, self._instruction, self._joints.copy(), stamp)
+        observation = Observation(frames, self._instruction, joints, stamp)
         try:
             prediction = self.policy.predict(observation)
         except ObservationError as error:
@@ -109,6 +124,20 @@ class InferenceEngine:
         self.last_problem = ""
         return InferenceOutcome(keyframe, prediction, "", self.policy.last_timings)
 
+    def _joints_at(self, stamp_ns: int) -> tuple[np.ndarray | None, str]:
+        """The joint state nearest in stamp to a frame, once one stamped at or after it has arrived
+        (only then is the nearest known); (None, why) before that or if none is close enough."""
+        newest = max(entry[0] for entry in self._joint_history)
+        if newest < stamp_ns:
+            return None, (f"waiting for a joint state stamped at or after the frame ({stamp_ns} ns; the newest is "
+                          f"stamped {newest} ns: joint states must carry their header stamps)")
+        # Ties go to the earlier state, so the choice never depends on the order of arrival.
+        joint_stamp, joints = min(self._joint_history, key=lambda entry: (abs(entry[0] - stamp_ns), entry[0]))
+        if abs(joint_stamp - stamp_ns) > _JOINT_PAIRING_TOLERANCE_NS:
+            return None, (f"no joint state within {_JOINT_PAIRING_TOLERANCE_NS / 1e6:g} ms of the frame stamped "
+                          f"{stamp_ns} ns (nearest {joint_stamp} ns)")
+        return joints.copy(), ""
+
     @property
     def frames_dropped(self) -> int:
         return sum(s.dropped for s in self.synchronisers.values())
@@ -116,7 +145,7 @@ class InferenceEngine:
     def _not_ready(self, now_s: float) -> str:
         if not self._instruction:
             return "no instruction yet"
-        if self._joints is None:
+        if not self._joint_history:
             return "no joint state yet"
         age = now_s - self._joints_time_s
         if age > self.joint_state_timeout_s:

@@ -1,9 +1,9 @@
-"""Approximate-time pairing of one camera's colour, depth and camera info; the latest frame only.
+"""Approximate-time pairing of one camera's colour, depth and camera info.
 
-Colour and depth drivers publish separately; a frame is the newest colour image together with the
-depth image nearest to it in stamp (within a tolerance) and the newest camera info. Taking a frame
-discards everything older: the policy always sees the present, and every image that was never
-used is counted as dropped.
+Colour and depth drivers publish separately; a frame is a colour image together with the depth
+image nearest to it in stamp (within a tolerance) and the newest camera info. The engine asks for
+the first frame taken at or after a moment (the arms' arrival), or for the newest; using a frame
+discards everything older, and every image that was never used is counted as dropped.
 """
 
 from __future__ import annotations
@@ -57,18 +57,28 @@ class RGBDSynchroniser:
         self._colors.clear()
         self._depths.clear()
 
-    def take_latest(self) -> SyncedFrame | None:
-        """The newest matched frame (consumed with everything older), or None if none matches yet."""
+    def frame(self, after_ns: int | None) -> SyncedFrame | None:
+        """The earliest matched frame whose colour is stamped at or after `after_ns`, or with None
+        the newest matched frame; None if there is none yet. Nothing is consumed. Choosing by stamp,
+        not by arrival, makes a replayed bag give the same frames every time."""
         if self._info is None:
             return None
-        for color in reversed(self._colors):
+        for color in (self._colors if after_ns is not None else reversed(self._colors)):
             color_stamp = stamp_ns(color)
+            if after_ns is not None and color_stamp < after_ns:
+                continue
             depth = min(self._depths, key=lambda d: abs(stamp_ns(d) - color_stamp), default=None)
             if depth is not None and abs(stamp_ns(depth) - color_stamp) <= self.tolerance_ns:
-                self._discard_through(self._colors, color)
-                self._discard_through(self._depths, depth)
                 return SyncedFrame(color, depth, self._info, color_stamp)
         return None
+
+    def newest_stamp_ns(self) -> int | None:
+        return stamp_ns(self._colors[-1]) if self._colors else None
+
+    def consume(self, frame: SyncedFrame) -> None:
+        """Use `frame`: it and everything older leave the queues (the older ones count as dropped)."""
+        self._discard_through(self._colors, frame.color)
+        self._discard_through(self._depths, frame.depth)
 
     def _discard_through(self, queue: deque, used: Image) -> None:
         """Remove `used` and everything before it; all but `used` count as dropped."""

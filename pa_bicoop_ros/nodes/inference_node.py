@@ -2,7 +2,8 @@
 
 Parameters: cell, checkpoint (default: the shipped models/pa_bicoop_cpu.pt), device (cpu, cuda),
 threads (torch intra-op threads; 0 keeps torch's default), trigger ("arrived": one keyframe each
-time trajectory_node reports idle or arrived, closed-loop keyframe stepping; "rate": at rate_hz),
+time trajectory_node reports idle or arrived, closed-loop keyframe stepping, from the first frames
+taken at or after the status's stamp_ns; "rate": at rate_hz, from the newest frames),
 rate_hz, joint_state_timeout_s, topic names.
 Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
 (std_msgs/String, latched), /joint_states, trajectory_node's status.
@@ -67,6 +68,7 @@ class InferenceNode(Node):
         policy.predict(synthetic_observation(cell))  # warm-up: the first real frame is not the slow one
         self.engine = InferenceEngine(policy, cell, parameter("joint_state_timeout_s", 0.5))
         self._pending = self.trigger == "rate"
+        self._after_ns: int | None = None  # the trigger's moment, the observation is taken at or after it (rate: None)
         for name, camera in cell.cameras.items():
             self.create_subscription(Image, camera.topics.color,
                                      lambda msg, name=name: self.engine.on_color(name, msg), SENSOR_QOS)
@@ -98,14 +100,20 @@ class InferenceNode(Node):
 
     def _on_trajectory_status(self, msg: DiagnosticStatus) -> None:
         if self.trigger == "arrived" and msg.message in _READY_STATES:
-            self._pending = True  # the arms finished the last keyframe: predict the next one
+            # The arms finished the last keyframe: predict the next one from what is seen from then on.
+            values = {value.key: value.value for value in msg.values}
+            try:
+                self._after_ns = int(values["stamp_ns"])
+            except (KeyError, ValueError):
+                self._after_ns = self.get_clock().now().nanoseconds  # a status without its moment
+            self._pending = True
 
     def _on_timer(self) -> None:
         if self.trigger == "rate":
             self._pending = True
         if not self._pending:
             return
-        outcome = self.engine.infer(self.now_s())
+        outcome = self.engine.infer(self.now_s(), self._after_ns)
         if outcome.keyframe is None:
             # Not ready (no frame yet, no instruction...): try again next tick, report once.
             if outcome.problem != self._last_diagnostic:

@@ -5,7 +5,8 @@ messages/keyframe.py), /joint_states, the e-stop (std_msgs/Bool: true engages, f
 Publishes: joint commands for the driver at the control rate (sensor_msgs/JointState: position +
 velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
 trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
-message = idle | moving | arrived | refused | stopped, values: reason, keyframe_stamp_ns).
+message = idle | moving | arrived | refused | stopped, values: reason, keyframe_stamp_ns, and stamp_ns:
+this node's clock when the state began, from which inference_node takes its next observation).
 """
 
 from __future__ import annotations
@@ -150,7 +151,8 @@ class TrajectoryNode(Node):
             name="trajectory_node",
             message=status.state.value,
             values=[KeyValue(key="reason", value=status.reason),
-                    KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns))],
+                    KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns)),
+                    KeyValue(key="stamp_ns", value=str(self.get_clock().now().nanoseconds))],
         ))
 
 

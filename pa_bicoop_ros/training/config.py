@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pa_bicoop_ros.configuration import ConfigNode
-from pa_bicoop_ros.model.config import ModelConfig, load_model_config
+from pa_bicoop_ros.model.config import ModelConfig, load_model_config, model_config_from_dict
 from pa_bicoop_ros.resources import shipped_config_path
 from pa_bicoop_ros.training.augmentation import AugmentationSettings
 
@@ -66,6 +66,17 @@ class TrainingConfig:
         data.pop("source")
         data["model_config"] = self.model_config.to_dict()
         return _plain(data)
+
+
+def with_ablation(config: TrainingConfig, overrides: dict[str, str]) -> TrainingConfig:
+    """The same recipe with some of the model's ablation switches changed (decoders, auxiliary_frame,
+    role), validated as a model YAML would be: an ablation run differs from the full one in nothing else."""
+    if not overrides:
+        return config
+    data = config.model_config.to_dict()
+    data["ablation"] = {**data["ablation"], **overrides}
+    model_config = model_config_from_dict(data, f"{config.source} with ablation {overrides}")
+    return dataclasses.replace(config, model_config=model_config)
 
 
 def _plain(value: Any) -> Any:

@@ -182,3 +182,37 @@ def test_arms_that_moved_before_the_first_command_get_a_new_plan(cell, kinematic
     first = executor.step(0.02)
     assert first.verdict.accepted, first.verdict.message
     np.testing.assert_allclose(first.verdict.target, drifted, atol=1e-9)
+
+
+def test_arms_moved_off_a_held_setpoint_start_the_next_motion_where_they_are(cell, kinematics, executor):
+    """Arrived and holding, the arm joints are moved (by hand, a reset, a contact), the gripper
+    stays short of its closed setpoint (it holds an object): the next motion starts from the
+    measured arm joints with no step, and the gripper command stays closed."""
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    closed = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT}, gripper_closed=True)
+    executor.on_keyframe(keyframe(closed), 0.0)
+    outputs = run(executor, cell.home, 0.0, executor.trajectory.duration + 0.6)
+    assert outputs[-1][1].status.state is ExecutorState.ARRIVED
+    held = outputs[-1][1].verdict.target.copy()
+    t = outputs[-1][0] + PERIOD
+    moved = held.copy()
+    moved[:5] += np.radians([10.0, -8.0, 6.0, 12.0, 0.0])  # well beyond one cycle's step
+    moved[5] -= 0.3  # the gripper stopped on the object
+    executor.observe_joint_state(moved, t)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT},
+                                 gripper_closed=True)
+    assert executor.on_keyframe(keyframe(targets, stamp=2), t).state is ExecutorState.MOVING
+    first = executor.step(t)
+    assert first.verdict.accepted, first.verdict.message
+    np.testing.assert_allclose(first.verdict.target[:5], moved[:5], atol=1e-9)
+    assert first.verdict.target[5] == pytest.approx(held[5])  # still closed on the object
+
+
+def test_the_safety_reference_moves_only_to_where_the_arms_are(cell, kinematics):
+    safety = SafetyLayer(cell, kinematics)
+    home = np.concatenate([cell.home, cell.home])
+    safety.observe_joint_state(home, 0.0)
+    elsewhere = home.copy()
+    elsewhere[2] += 0.2
+    with pytest.raises(ValueError, match="left_arm_joint3 neither measured nor last commanded"):
+        safety.restart_from(elsewhere, 0.01)

@@ -46,19 +46,19 @@ def ready_engine(cell, policy, **camera):
     engine.on_depth("front", depth)
     engine.on_camera_info("front", info)
     names = [ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")]
-    assert engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *names), 10.0) == ""
+    assert engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *names, stamp=Time(sec=1)), 10.0) == ""
     return engine
 
 
 def test_good_observation_gives_a_keyframe(cell, policy):
     engine = ready_engine(cell, policy)
-    outcome = engine.infer(10.1)
+    outcome = engine.infer(10.1, None)
     assert outcome.keyframe is not None, outcome.problem
     assert outcome.keyframe.frame_id == "cell" and outcome.keyframe.stamp_ns == 1_000_000_000
     overlay = heatmap_overlay(outcome.prediction.heatmaps)
     assert overlay.dtype == np.uint8 and overlay.shape[2] == 3
     # The frame was consumed: no new frame, no second keyframe from the same images.
-    assert engine.infer(10.2).keyframe is None
+    assert engine.infer(10.2, None).keyframe is None
 
 
 @pytest.mark.parametrize(
@@ -70,13 +70,13 @@ def test_good_observation_gives_a_keyframe(cell, policy):
     ],
 )
 def test_bad_images_are_refused_with_a_reason(cell, policy, camera, expected):
-    outcome = ready_engine(cell, policy, **camera).infer(10.1)
+    outcome = ready_engine(cell, policy, **camera).infer(10.1, None)
     assert outcome.keyframe is None
     assert expected in outcome.problem
 
 
 def test_16bit_millimetre_depth_is_accepted(cell, policy):
-    assert ready_engine(cell, policy, depth_encoding="16UC1").infer(10.1).keyframe is not None
+    assert ready_engine(cell, policy, depth_encoding="16UC1").infer(10.1, None).keyframe is not None
 
 
 def test_unsupported_encoding_is_dropped_and_counted(cell, policy):
@@ -85,7 +85,8 @@ def test_unsupported_encoding_is_dropped_and_counted(cell, policy):
     color.encoding = "yuv422"
     engine.on_color("front", color)
     engine.on_depth("front", depth)
-    outcome = engine.infer(10.1)
+    engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell), stamp=Time(sec=2)), 10.1)
+    outcome = engine.infer(10.1, 1_500_000_000)  # the frame after a trigger at 1.5 s is the bad one
     assert outcome.keyframe is None and "yuv422" in outcome.problem
     assert engine.dropped["camera_frame"] == 1
 
@@ -94,25 +95,81 @@ def test_missing_camera_info_empty_instruction_and_bad_joints(cell, policy):
     engine = InferenceEngine(policy, cell)
     color, depth, _ = camera_messages(cell)
     names = [ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")]
-    engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *names), 10.0)
+    engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *names, stamp=Time(sec=1)), 10.0)
     assert "empty" in engine.on_instruction("   ")
-    assert engine.infer(10.1).problem == "no instruction yet"
+    assert engine.infer(10.1, None).problem == "no instruction yet"
     engine.on_instruction("lift the tray")
     engine.on_color("front", color)
     engine.on_depth("front", depth)
-    assert "no synchronised colour + depth + camera info" in engine.infer(10.1).problem
+    assert "no synchronised colour + depth + camera info" in engine.infer(10.1, None).problem
     wrong = arms_to_joint_state(cell.home, cell.home, ArmJointNames.with_prefix("l_"), ArmJointNames.with_prefix("r_"))
     assert "missing" in engine.on_joint_state(wrong, 10.2)
-    assert "old" in engine.infer(11.0).problem  # the good joint state of t=10 is stale now
+    assert "old" in engine.infer(11.0, None).problem  # the good joint state of t=10 is stale now
 
 
 def test_a_new_instruction_drops_the_frames_queued_before_it(cell, policy):
     engine = ready_engine(cell, policy)  # a frame is queued ...
     engine.on_instruction("now lift the tray")  # ... and then the task changes
-    outcome = engine.infer(10.1)
+    outcome = engine.infer(10.1, None)
     assert outcome.keyframe is None and "no synchronised colour + depth" in outcome.problem
     assert engine.frames_dropped == 2
-    color, depth, _ = camera_messages(cell, stamp_s=2.0)
+    color, depth, _ = camera_messages(cell)
     engine.on_color("front", color)
     engine.on_depth("front", depth)
-    assert engine.infer(10.2).keyframe is not None
+    assert engine.infer(10.2, None).keyframe is not None
+
+
+def joint_names(cell):
+    return [ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")]
+
+
+def fed_engine(cell, policy, joint_stamps_s):
+    """Frames of 1.0, 1.1 and 1.2 s; joint states (the left arm a little off home) in the given order."""
+    engine = InferenceEngine(policy, cell)
+    engine.on_instruction("lift the tray")
+    for stamp_s in (1.0, 1.1, 1.2):
+        color, depth, info = camera_messages(cell, stamp_s=stamp_s)
+        engine.on_color("front", color)
+        engine.on_depth("front", depth)
+        engine.on_camera_info("front", info)
+    for stamp_s in joint_stamps_s:
+        message = arms_to_joint_state(cell.home + (stamp_s - 1.0), cell.home, *joint_names(cell),
+                                      stamp=Time(sec=1, nanosec=int(round((stamp_s - 1) * 1e9))))
+        engine.on_joint_state(message, 10.0)
+    return engine
+
+
+def test_the_observation_is_the_first_frame_after_the_trigger_with_the_nearest_joint_state(cell, policy):
+    engine = fed_engine(cell, policy, (1.08, 1.09, 1.11, 1.12))
+    outcome = engine.infer(10.0, 1_050_000_000)  # the arms arrived at 1.05 s: the frame of 1.1 s
+    assert outcome.keyframe is not None, outcome.problem
+    assert outcome.keyframe.stamp_ns == 1_100_000_000
+    assert engine.frames_dropped == 2  # the colour and depth of 1.0 s, never used
+    # Chosen by stamp, not by arrival: the same messages in another order give the same keyframe,
+    # and a joint state far from the frame changes nothing.
+    reordered = fed_engine(cell, policy, (1.12, 1.09, 1.30, 1.11, 1.08)).infer(10.0, 1_050_000_000)
+    np.testing.assert_array_equal(reordered.prediction.heatmaps, outcome.prediction.heatmaps)
+    for side in ("left", "right"):
+        a, b = getattr(reordered.keyframe, side), getattr(outcome.keyframe, side)
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.quaternion_xyzw, b.quaternion_xyzw)
+    assert reordered.keyframe.primary_probability == outcome.keyframe.primary_probability
+    # The frame of 1.2 s has no joint state after it yet: the engine waits for one.
+    assert engine.infer(10.0, 1_150_000_000).problem.startswith("waiting for a joint state stamped at or after")
+
+
+def test_no_frame_since_the_trigger_and_unstamped_joint_states_are_reported(cell, policy):
+    engine = ready_engine(cell, policy)  # a frame of 1.0 s and a joint state of 1.0 s
+    problem = engine.infer(10.1, 2_000_000_000).problem
+    assert "stamped at or after the trigger (2000000000 ns)" in problem and "1000000000" in problem
+    engine = InferenceEngine(policy, cell)
+    engine.on_instruction("lift the tray")
+    color, depth, info = camera_messages(cell)
+    engine.on_color("front", color)
+    engine.on_depth("front", depth)
+    engine.on_camera_info("front", info)
+    engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell)), 10.0)  # stamp 0
+    outcome = engine.infer(10.1, None)
+    assert outcome.keyframe is None and "must carry their header stamps" in outcome.problem
+    engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell), stamp=Time(sec=3)), 10.1)
+    assert "no joint state within 50 ms of the frame" in engine.infer(10.1, None).problem

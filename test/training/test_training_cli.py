@@ -95,6 +95,27 @@ def test_loss_weight_overrides_reach_the_model_config(tmp_path):
     assert config.recipe()["model_config"]["loss"]["lambda_role"] == 0.25
 
 
+def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, capsys):
+    config = write_config(tmp_path, iterations=1)
+    run = tmp_path / "run"
+    arguments = ["train", "--config", config, "--data", str(dataset), "--out", str(run), "--no-progress"]
+    assert main(arguments + ["--ablation", "decoders=primary_primary", "--ablation", "auxiliary_frame=base"]) == 0
+    recipe = json.loads((run / "run.json").read_text())["recipe"]
+    assert recipe["model_config"]["ablation"] == {"decoders": "primary_primary", "auxiliary_frame": "base",
+                                                  "role": "learned"}
+    full = load_training_config(config).recipe()
+    full["model_config"].pop("ablation")
+    recipe["model_config"].pop("ablation")
+    assert recipe == full
+    assert load_checkpoint(run / "checkpoints" / "last.pt", load_cell()).config.decoders == "primary_primary"
+    capsys.readouterr()
+    # A switch the model would misread is refused like a bad YAML value, naming it.
+    assert main(arguments[:-3] + ["--out", str(tmp_path / "bad"), "--ablation", "decoders=primary_primary"]) == 2
+    assert "primary_primary decoders predict in C_bc" in capsys.readouterr().err
+    assert main(arguments[:-3] + ["--out", str(tmp_path / "bad"), "--ablation", "role"]) == 2
+    assert "--ablation expects KEY=VALUE" in capsys.readouterr().err
+
+
 def test_torchrun_runs_two_gloo_processes_as_one_ddp_run(dataset, tmp_path):
     config = write_config(tmp_path, iterations=2)
     run = tmp_path / "run"

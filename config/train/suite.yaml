@@ -1,0 +1,29 @@
+# The evaluation suite's budget (models/README: the table): the deployable `cpu` model, one budget
+# for PA-BiCoop and each ablation (`pa-bicoop train --ablation ...`), on a 2-core CPU. Every
+# demonstration trains (no held-out episodes: closed-loop success on disjoint seeds is the measure).
+# Augmentation matches the tasks' spread of object placements (+-1 cm, +-5 deg yaw, sim/tasks).
+model: cpu
+batch_size: 8
+iterations: 3000
+seed: 0
+num_workers: 0
+log_interval: 25
+checkpoint_interval: 250
+optimizer:
+  lr: 5.0e-4                 # the paper's lr
+  weight_decay: 1.0e-6
+  betas: [0.9, 0.999]
+  eps: 1.0e-6
+  max_trust_norm: 10.0
+schedule:
+  warmup_iterations: 150
+  final_lr_fraction: 0.0
+augmentation:
+  enabled: true
+  translation_m: [0.01, 0.01, 0.01]
+  yaw_deg: 5.0
+  tries: 10
+validation:
+  fraction: 0.0
+  interval: 500
+  batch_size: 8
