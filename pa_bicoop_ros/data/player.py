@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
+from rosbags.interfaces import QosDurability
 from rosbags.rosbag2 import Reader
 
 from pa_bicoop_ros.errors import InputError
@@ -66,6 +67,9 @@ class BagPlayer:
         self.options = options
         with open_bag(self.path) as reader:
             recorded = {connection.topic: connection.msgtype for connection in reader.connections}
+            latched = {connection.topic for connection in reader.connections
+                       if any(qos.durability == QosDurability.TRANSIENT_LOCAL
+                              for qos in getattr(connection.ext, "offered_qos_profiles", ()))}
             self.bag_start_ns = reader.start_time
             self.bag_duration_s = reader.duration / _NS
         unknown = [topic for topic in options.topics if topic not in recorded]
@@ -74,6 +78,8 @@ class BagPlayer:
         selected = options.topics or tuple(recorded)
         # published topic -> message type
         self.topics = {options.remap.get(topic, topic): recorded[topic] for topic in selected}
+        # published topics whose recorded publishers latched (transient local): replayed latched
+        self.latched_topics = {options.remap.get(topic, topic) for topic in selected if topic in latched}
         self._selected = set(selected)
 
     def play(

@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -23,6 +24,8 @@ from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path, next_epi
 
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 _BAG_FORMAT_VERSION = 9  # rosbag2 metadata version of Jazzy
+_LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, QosTime(0, 0),
+                   QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 _STOP = object()
 
 
@@ -73,6 +76,9 @@ class EpisodeRecorder:
         self._write_error: BaseException | None = None
         self._episode: Path | None = None
         self._metadata: EpisodeMetadata | None = None
+        # Topics whose publishers latch (transient local: an instruction, a status): the bag says
+        # so, and a replay latches them too, or a latched subscriber would never match it.
+        self.latched_topics: set[str] = set()
 
     @property
     def recording(self) -> bool:
@@ -167,7 +173,8 @@ class EpisodeRecorder:
             writer = Writer(episode, version=_BAG_FORMAT_VERSION, storage_plugin=STORAGE_PLUGINS[self.storage])
             writer.open()
             connections = {
-                topic: writer.add_connection(topic, type_name, typestore=self._typestore)
+                topic: writer.add_connection(topic, type_name, typestore=self._typestore,
+                                             offered_qos_profiles=[_LATCHED_QOS] if topic in self.latched_topics else [])
                 for topic, type_name in self.topics.items()
             }
         except Exception as error:  # reported by start()

@@ -10,12 +10,16 @@ from rosgraph_msgs.msg import Clock
 
 from pa_bicoop_ros.data.player import BagPlayer
 from pa_bicoop_ros.messages.types import message_class
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 _NS = 1_000_000_000
 # Reliable with a deep history: a subscriber whose side of discovery completes a moment after ours
 # still gets the first messages instead of finding them overwritten.
 _REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# A topic recorded from a latching publisher is replayed latched: it matches latched subscribers
+# (an instruction, a status), and one that joins late still gets the message.
+_LATCHED_REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _SETTLE_S = 0.5  # after every topic has a subscriber, before the first message
 
 
@@ -26,7 +30,8 @@ class PlayerNode(Node):
         super().__init__("bag_player")
         self.player = player
         self._topic_publishers = {
-            topic: self.create_publisher(message_class(type_name), topic, _REPLAY_QOS)
+            topic: self.create_publisher(message_class(type_name), topic,
+                                         _LATCHED_REPLAY_QOS if topic in player.latched_topics else _REPLAY_QOS)
             for topic, type_name in player.topics.items()
         }
         self._clock = self.create_publisher(Clock, "/clock", _REPLAY_QOS) if publish_clock else None

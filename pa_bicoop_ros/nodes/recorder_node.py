@@ -97,6 +97,8 @@ class RecorderNode(Node):
                 _matching_qos(publishers),
                 raw=True,
             )
+            if any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in publishers):
+                self.recorder.latched_topics.add(topic)
             del self._unsubscribed[topic]
 
 

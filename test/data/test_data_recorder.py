@@ -87,3 +87,17 @@ def test_bad_settings_are_refused(tmp_path):
         EpisodeRecorder(tmp_path, TOPICS, storage="rosbag1")
     with pytest.raises(ValueError, match="no topics"):
         EpisodeRecorder(tmp_path, {})
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_latched_topics_are_marked_in_the_bag_and_replayed_latched(tmp_path, storage):
+    from pa_bicoop_ros.data.player import BagPlayer, PlaybackOptions
+
+    recorder = EpisodeRecorder(tmp_path, TOPICS, storage=storage)
+    recorder.latched_topics.add("/instruction")
+    episode = recorder.start()
+    recorder.on_message("/instruction", serialize_message(String(data="lift the tray")), 1)
+    recorder.stop(success=True)
+    assert BagPlayer(episode).latched_topics == {"/instruction"}
+    remapped = BagPlayer(episode, PlaybackOptions(remap={"/instruction": "/replay/instruction"}))
+    assert remapped.latched_topics == {"/replay/instruction"}
