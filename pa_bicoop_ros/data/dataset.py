@@ -27,6 +27,7 @@ import os
 import sys
 import time
 import zlib
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -360,14 +361,17 @@ class KeyframeSample:
 
 
 class KeyframeDataset:
-    """The samples of a built dataset, in shard order; shards are loaded on demand (one kept cached)."""
+    """The samples of a built dataset, in shard order. Shards are loaded on demand and kept, least
+    recently used out first, up to cache_bytes decompressed: training draws samples from every
+    shard in random order, and decompressing a shard per draw would cost more than the step."""
 
-    def __init__(self, directory: Path, manifest: dict) -> None:
+    def __init__(self, directory: Path, manifest: dict, cache_bytes: int = 2 << 30) -> None:
         self.directory = directory
         self.manifest = manifest
+        self.cache_bytes = cache_bytes
         counts = [shard["samples"] for shard in manifest["shards"]]
         self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        self._cached: tuple[int, dict[str, np.ndarray]] | None = None
+        self._cache: OrderedDict[int, dict[str, np.ndarray]] = OrderedDict()
 
     def __len__(self) -> int:
         return int(self._starts[-1])
@@ -404,7 +408,9 @@ class KeyframeDataset:
         )
 
     def _shard(self, shard: int) -> dict[str, np.ndarray]:
-        if self._cached is None or self._cached[0] != shard:
+        if shard in self._cache:
+            self._cache.move_to_end(shard)
+        else:
             entry = self.manifest["shards"][shard]
             path = self.directory / entry["file"]
             try:
@@ -415,8 +421,14 @@ class KeyframeDataset:
             wrong = [name for name, values in arrays.items() if len(values) != entry["samples"]]
             if wrong:
                 raise DatasetError(f"shard {path} does not hold the manifest's {entry['samples']} samples in {', '.join(wrong)}")
-            self._cached = (shard, arrays)
-        return self._cached[1]
+            self._cache[shard] = arrays
+            while len(self._cache) > 1 and sum(_nbytes(cached) for cached in self._cache.values()) > self.cache_bytes:
+                self._cache.popitem(last=False)
+        return self._cache[shard]
+
+
+def _nbytes(arrays: dict[str, np.ndarray]) -> int:
+    return sum(values.nbytes for values in arrays.values())
 
 
 def load_dataset(directory: str | Path) -> KeyframeDataset:

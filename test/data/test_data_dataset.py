@@ -58,7 +58,7 @@ def copy_demos(demos, tmp_path):
     return target
 
 
-def test_a_full_build_writes_a_manifest_and_shards_that_load_back(demos, tmp_path, cell):
+def test_a_full_build_writes_a_manifest_and_shards_that_load_back(demos, tmp_path, cell, monkeypatch):
     lines = []
     summary = build_dataset([demos], tmp_path / "dataset", cell, SETTINGS, progress=lines.append)
     assert [episode.samples for episode in summary.episodes] == [4, 4]
@@ -100,6 +100,19 @@ def test_a_full_build_writes_a_manifest_and_shards_that_load_back(demos, tmp_pat
         assert np.abs(sample.points[:, 2]).max() < 1e-3
         assert np.all(sample.colors[:, 2] == np.float32(128 / 255))
     assert dataset[-1].episode == samples[-1].episode
+
+    # Shards drawn in random order are decompressed once each (the cache holds them all), and a
+    # cache too small for two shards still serves the same samples.
+    reads = []
+    original = np.load
+    monkeypatch.setattr(np, "load", lambda *args, **kwargs: reads.append(args[0]) or original(*args, **kwargs))
+    fresh = load_dataset(tmp_path / "dataset")
+    for index in (7, 0, 4, 1, 6, 3, 5, 2):
+        np.testing.assert_array_equal(fresh[index].points, samples[index].points)
+    assert len(reads) == 3
+    small = load_dataset(tmp_path / "dataset")
+    small.cache_bytes = 1
+    assert [small[index].keyframe_index for index in (7, 0, 4, 1)] == [samples[i].keyframe_index for i in (7, 0, 4, 1)]
 
 
 def test_labels_are_forward_kinematics_of_the_recorded_joints(demos, tmp_path, cell):
