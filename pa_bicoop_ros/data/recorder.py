@@ -172,21 +172,23 @@ class EpisodeRecorder:
         try:
             writer = Writer(episode, version=_BAG_FORMAT_VERSION, storage_plugin=STORAGE_PLUGINS[self.storage])
             writer.open()
-            connections = {
-                topic: writer.add_connection(topic, type_name, typestore=self._typestore,
-                                             offered_qos_profiles=[_LATCHED_QOS] if topic in self.latched_topics else [])
-                for topic, type_name in self.topics.items()
-            }
         except Exception as error:  # reported by start()
             self._write_error = error
             return
         finally:
             opened.set()
+        # A topic's connection is added with its first message: by then its subscription exists
+        # and whether its publisher latches is known (one may start after the episode).
+        connections = {}
         try:
             while (item := self._queue.get()) is not _STOP:
                 topic, timestamp_ns, data = item
                 try:
                     if self._write_error is None:
+                        if topic not in connections:
+                            latched = [_LATCHED_QOS] if topic in self.latched_topics else []
+                            connections[topic] = writer.add_connection(topic, self.topics[topic], typestore=self._typestore,
+                                                                       offered_qos_profiles=latched)
                         writer.write(connections[topic], timestamp_ns, data)
                 except Exception as error:  # surfaced by stop(); never swallowed
                     self._write_error = error
