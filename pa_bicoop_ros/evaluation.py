@@ -25,6 +25,7 @@ from pa_bicoop_ros.sim.episode import EpisodeResult, run_episode
 from pa_bicoop_ros.sim.learned_policy import LearnedPolicy
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
+from pa_bicoop_ros.sim.snapshots import write_strip
 from pa_bicoop_ros.sim.tasks import make_task
 
 
@@ -89,8 +90,11 @@ def evaluate(
     seed_base: int,
     camera_size: tuple[int, int],
     on_episode: Callable[[EpisodeResult, float], None] | None = None,
+    failure_strips: Path | None = None,
 ) -> dict[str, TaskScore]:
-    """`episodes` closed-loop episodes per task from seeds seed_base, seed_base + 1, ..."""
+    """`episodes` closed-loop episodes per task from seeds seed_base, seed_base + 1, ...; with
+    failure_strips, a PNG of the first camera at each keyframe and at the end of every failed
+    episode goes there as TASK_SEED.png."""
     cameras = [resized_camera(camera, *camera_size) for camera in cell.cameras.values()]
     render_cell = with_cameras(cell, cameras)
     kinematics = CellKinematics(cell)
@@ -104,10 +108,16 @@ def evaluate(
         try:
             for seed in range(seed_base, seed_base + episodes):
                 started = time.perf_counter()
-                result = run_episode(
-                    task, sim, KeyframeController(cell, kinematics), seed,
-                    lambda sim_, instruction: LearnedPolicy(policy, renderers, instruction),
-                )
+                policies: list[LearnedPolicy] = []
+
+                def make_policy(sim_: CellSimulation, instruction: str) -> LearnedPolicy:
+                    policies.append(LearnedPolicy(policy, renderers, instruction))
+                    return policies[-1]
+
+                result = run_episode(task, sim, KeyframeController(cell, kinematics), seed, make_policy)
+                if failure_strips is not None and not result.success:
+                    final = renderers[0].render(sim.data).rgb
+                    write_strip([*policies[-1].images, final], failure_strips / f"{name}_{seed}.png")
                 score.results.append(result)
                 if on_episode is not None:
                     on_episode(result, time.perf_counter() - started)

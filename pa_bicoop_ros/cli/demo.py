@@ -22,7 +22,6 @@ from pa_bicoop_ros.cli.cell import add_cell_argument
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.resources import default_checkpoint_file
 
-_STRIP_FRAMES = 8
 _WALL_TIME_FACTOR = 4.0  # a loaded CPU runs the simulated clock slower than real time
 
 
@@ -41,6 +40,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run_demo(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.demo_session import DemoSession
     from pa_bicoop_ros.sim.session import NodeProcesses, SessionFailed
+    from pa_bicoop_ros.sim.snapshots import write_strip
     from pa_bicoop_ros.sim.tasks import make_task
 
     cell = load_cell(args.cell)
@@ -90,15 +90,3 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"camera at each keyframe: {strip}")
     print(f"node logs: {args.out / 'logs'}")
     return 0
-
-
-def write_strip(images: list[np.ndarray], path: Path) -> Path | None:
-    """The images side by side (at most _STRIP_FRAMES, evenly chosen), as one PNG."""
-    import cv2
-
-    if not images:
-        return None
-    chosen = [images[int(i)] for i in np.linspace(0, len(images) - 1, min(len(images), _STRIP_FRAMES))]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(np.concatenate(chosen, axis=1), cv2.COLOR_RGB2BGR))
-    return path

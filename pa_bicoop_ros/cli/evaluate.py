@@ -1,4 +1,4 @@
-"""`pa-bicoop eval --checkpoint CKPT [--tasks ...] --episodes N --seed-base S [--json]`.
+"""`pa-bicoop eval --checkpoint CKPT [--tasks ...] --episodes N --seed-base S [--json] [--failure-strips DIR]`.
 
 Closed-loop episodes of a trained policy in the simulated cell (pa_bicoop_ros.evaluation). One
 line per episode on stderr; the last line of stdout is one JSON object:
@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from pa_bicoop_ros.cli.cell import add_cell_argument
 
@@ -26,6 +27,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--camera-height", type=int, default=360)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", action="store_true", help="only the JSON object on stdout")
+    parser.add_argument("--failure-strips", type=Path, metavar="DIR",
+                        help="write a PNG strip of the camera (each keyframe, then the end) of every failed episode here")
     parser.set_defaults(handler=run_eval)
 
 
@@ -53,7 +56,7 @@ def run_eval(args: argparse.Namespace) -> int:
               file=sys.stderr)
 
     scores = evaluate(policy, cell, tasks, args.episodes, args.seed_base, (args.camera_width, args.camera_height),
-                      report)
+                      report, args.failure_strips)
     summary = evaluation_report(scores, args.checkpoint, args.seed_base)
     if not args.json:
         for name, task in summary["tasks"].items():

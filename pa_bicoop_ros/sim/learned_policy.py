@@ -7,6 +7,8 @@ instruction and the joint positions.
 
 from __future__ import annotations
 
+import numpy as np
+
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.perception.point_cloud import CameraFrame
 from pa_bicoop_ros.policy import Observation, Policy, prediction_to_keyframe
@@ -21,7 +23,7 @@ class LearnedPolicy:
         self.policy = policy
         self.renderers = renderers
         self.instruction = instruction
-        self.predictions = []  # every prediction of the episode, heatmaps included (for videos)
+        self.images: list[np.ndarray] = []  # the first camera's RGB at each keyframe (failure strips)
 
     def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None:
         frames = []
@@ -32,5 +34,5 @@ class LearnedPolicy:
                                       camera.depth_range))
         stamp = int(sim.time * _NS)
         prediction = self.policy.predict(Observation(frames, self.instruction, sim.joint_positions(), stamp))
-        self.predictions.append(prediction)
+        self.images.append(frames[0].rgb)
         return prediction_to_keyframe(prediction, stamp, "cell")

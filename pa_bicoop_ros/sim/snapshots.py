@@ -2,7 +2,8 @@
 
 The cell's cameras are resized (same pose and field of view) to the snapshot size, the expert
 episode of one seed is run, and the frames before the first and after the last control step are
-written as `<task>_first.png` and `<task>_last.png`.
+written as `<task>_first.png` and `<task>_last.png`. `write_strip` puts an episode's frames side by
+side (the demo's and the evaluation's failure strips).
 """
 
 from __future__ import annotations
@@ -49,3 +50,16 @@ def write_snapshots(cell: CellConfig, task_name: str, seed: int, out: Path, came
         if not cv2.imwrite(str(path), frame[..., ::-1]):  # OpenCV writes BGR
             raise OSError(f"could not write {path}")
     return result, paths
+
+
+STRIP_FRAMES = 8
+
+
+def write_strip(images: list[np.ndarray], path: Path) -> Path | None:
+    """RGB images side by side (at most STRIP_FRAMES, evenly chosen), as one PNG; None if no image."""
+    if not images:
+        return None
+    chosen = [images[int(i)] for i in np.linspace(0, len(images) - 1, min(len(images), STRIP_FRAMES))]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(np.concatenate(chosen, axis=1), cv2.COLOR_RGB2BGR))
+    return path

@@ -2,6 +2,8 @@
 
 import json
 
+import cv2
+
 from pa_bicoop_ros.cli.main import main
 from pa_bicoop_ros.model.checkpoint import SceneSpec, save_checkpoint
 from pa_bicoop_ros.model.config import load_model_config
@@ -16,14 +18,20 @@ def make_checkpoint(cell, path, trained_seeds):
 def test_eval_prints_one_json_object_last(cell, tmp_path, capsys):
     checkpoint = tmp_path / "tiny.pt"
     make_checkpoint(cell, checkpoint, {"push_box": [0, 1]})
+    strips = tmp_path / "failures"
     code = main(["eval", "--checkpoint", str(checkpoint), "--tasks", "push_box", "--episodes", "1",
-                 "--seed-base", "500", "--camera-width", "160", "--camera-height", "90", "--json"])
+                 "--seed-base", "500", "--camera-width", "160", "--camera-height", "90", "--json",
+                 "--failure-strips", str(strips)])
     assert code == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     task = summary["tasks"]["push_box"]
     assert task["episodes"] == 1 and task["seeds"] == [500]
     assert 0.0 <= task["success_rate"] <= 1.0 and summary["average_success"] == task["success_rate"]
     assert task["ci95"][0] <= task["success_rate"] <= task["ci95"][1]
+    # An untrained policy fails: its strip shows the camera at each keyframe and at the end.
+    assert task["success_rate"] == 0.0
+    strip = cv2.imread(str(strips / "push_box_500.png"))
+    assert strip.shape[0] == 90 and strip.shape[1] % 160 == 0 and strip.shape[1] >= 160
 
 
 def test_eval_refuses_training_seeds(cell, tmp_path, capsys):
