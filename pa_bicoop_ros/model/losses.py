@@ -56,9 +56,12 @@ def primary_loss(prediction: PrimaryPrediction, targets: ArmTargets) -> torch.Te
 
 
 def auxiliary_loss(
-    prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float
+    prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float, image_size: int
 ) -> torch.Tensor:
-    points = functional.mse_loss(prediction.points, targets.auxiliary_points)
+    # The paper's MSE over the multi-view 2D points, in pixels. The network works in fractions of
+    # the image; an MSE in those is image_size^2 times weaker than the heatmap and rotation terms,
+    # and the auxiliary arm's translation barely learns (5-9 cm off on the episodes it was fitted to).
+    points = functional.mse_loss(prediction.points * image_size, targets.auxiliary_points * image_size)
     rotation = circular_squared_error(prediction.euler_deg, targets.auxiliary_euler_deg).mean()
     gripper = functional.cross_entropy(prediction.gripper_logits, targets.auxiliary.gripper)
     collision = functional.cross_entropy(prediction.collision_logits, targets.auxiliary.collision)
@@ -70,7 +73,7 @@ def pabicoop_loss(
 ) -> LossBreakdown:
     primary = primary_loss(output.primary, targets.primary)
     if isinstance(output.auxiliary, AuxiliaryPrediction):
-        auxiliary = auxiliary_loss(output.auxiliary, targets, config.kappa)
+        auxiliary = auxiliary_loss(output.auxiliary, targets, config.kappa, config.image_size)
     else:
         auxiliary = primary_loss(output.auxiliary, targets.auxiliary)
     if output.role_logits is not None:

@@ -115,7 +115,7 @@ def test_auxiliary_loss_reaches_the_primary_heatmaps(tiny_config):
         primary_arm=torch.tensor([0, 1]),
     )
     targets = build_targets(labels, network.projection, tiny_config)
-    auxiliary_loss(output.auxiliary, targets, tiny_config.kappa).backward()
+    auxiliary_loss(output.auxiliary, targets, tiny_config.kappa, tiny_config.image_size).backward()
     gradient = output.primary.heatmap_logits.grad
     assert gradient is not None and float(gradient.abs().sum()) > 0
     assert network.primary_decoder.heatmap_projection.weight.grad.abs().sum() > 0
