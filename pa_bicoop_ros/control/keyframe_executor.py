@@ -70,6 +70,7 @@ class KeyframeExecutor:
         self._measured: np.ndarray | None = None
         self._goal: np.ndarray | None = None  # the joint targets of the current keyframe
         self._from_rest = False  # the current motion was planned with the arms at rest
+        self._held_mid_motion = False  # the watchdog held the arms during the current motion
 
     @property
     def trajectory(self) -> CellTrajectory | None:
@@ -103,12 +104,33 @@ class KeyframeExecutor:
         problem = self._first_unsafe_sample(trajectory)
         if problem is not None:
             return self._refuse(problem, stamp)
-        self._from_rest = self._trajectory is None and self._setpoint is None
+        moving = self._trajectory is not None
+        self._from_rest = not moving and self._setpoint is None
         if self._from_rest:
             self.safety.release_hold()  # the motion starts from the measured joints, not a stale hold
-        self._trajectory, self._trajectory_start_s, self._goal = trajectory, None, solution.target
+        # Mid-motion the new trajectory starts from the state at this instant and runs on from it;
+        # from rest it starts at its first command (a late first cycle must not skip into it).
+        start_s = now_s if moving else None
+        self._trajectory, self._trajectory_start_s, self._goal = trajectory, start_s, solution.target
         self._setpoint = None
         return self._set(ExecutorState.MOVING, "", stamp)
+
+    def _resume_after_a_hold(self) -> str | None:
+        """The watchdog held the arms mid-motion (the joint states stalled): the motion's time ran
+        on while they stood, so the rest of it is planned again, from where they are to the same
+        goal, instead of jumping ahead to where the old plan had got to."""
+        if not self._held_mid_motion:
+            return None
+        self._held_mid_motion = False
+        try:
+            trajectory = self.planner.plan(MotionState.at_rest(self._measured), self._goal)
+        except TrajectoryError as error:
+            return str(error)
+        problem = self._first_unsafe_sample(trajectory)
+        if problem is None:
+            self._trajectory, self._trajectory_start_s, self._from_rest = trajectory, None, True
+            self.safety.release_hold()
+        return problem
 
     def _replan_if_the_arms_moved(self) -> str | None:
         """Before the first command of a motion from rest: if the arms are no longer where it was
@@ -129,7 +151,7 @@ class KeyframeExecutor:
 
     def step(self, now_s: float) -> CycleOutput:
         """The command of this control cycle, judged by the safety layer."""
-        problem = self._replan_if_the_arms_moved()
+        problem = self._resume_after_a_hold() or self._replan_if_the_arms_moved()
         if problem is not None:
             self._refuse(problem, self.status.keyframe_stamp_ns)
         command = self._command(now_s)
@@ -139,6 +161,8 @@ class KeyframeExecutor:
             self._set(ExecutorState.STOPPED, verdict.message, self.status.keyframe_stamp_ns)
         elif verdict.kind is VerdictKind.REFUSED:
             self._refuse(f"{verdict.reason.value}: {verdict.message}", self.status.keyframe_stamp_ns)
+        elif verdict.kind is VerdictKind.HOLD and self._trajectory is not None:
+            self._held_mid_motion = True  # e.g. joint states stopped coming for a moment
         elif self._trajectory is not None and self._elapsed(now_s) >= self._trajectory.duration:
             self._setpoint = self._trajectory.state_at(self._trajectory.duration).position
             self._trajectory = None
@@ -172,13 +196,16 @@ class KeyframeExecutor:
         return None if self._measured is None else MotionState.at_rest(self._measured)
 
     def _restart_where_the_arms_are(self) -> None:
-        """At rest on a setpoint whose arm joints the arms have left (a simulator reset, a hand in
-        teach mode, an arm pushed back by what it touches): start the next motion from the measured
-        arm joints, so that its first command is no jump. The grippers keep their setpoint: one
+        """At rest on a setpoint whose arm joints the arms have left by more than a cycle's step (a
+        simulator reset, a hand in teach mode, an arm pushed back by what it touches): start the next
+        motion from the measured arm joints, so that its first command is no jump. The grippers keep their setpoint: one
         closed on an object never reaches it, and opening it to where it stopped would let go."""
         arm_joints = np.ones(len(self._setpoint), dtype=bool)
         arm_joints[GRIPPER_INDEX::len(ARM_JOINTS)] = False
-        if np.max(np.abs(self._measured - self._setpoint)[arm_joints]) <= _REPLAN_TOLERANCE_RAD:
+        # Within one cycle's step the arms are still settling onto the setpoint (servos lag their
+        # commands): the motion goes on from the setpoint, as the command stream did.
+        step = np.tile(np.asarray(self.safety.parameters.max_step_rad), 2)
+        if np.all((np.abs(self._measured - self._setpoint) <= step)[arm_joints]):
             return
         self._setpoint = np.where(arm_joints, self._measured, self._setpoint)
         self.safety.restart_from(self._setpoint, _REPLAN_TOLERANCE_RAD)

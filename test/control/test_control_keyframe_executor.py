@@ -119,6 +119,23 @@ def test_replanning_mid_motion_is_continuous(cell, kinematics, executor):
     assert all(o.verdict.accepted for _, o in after)
 
 
+def test_a_keyframe_between_control_cycles_replans_without_a_jerk(cell, kinematics, executor):
+    """A keyframe arrives mid-motion halfway between two cycles (as it does from another node): the
+    new motion continues from the state at that instant, so the next cycle's command is where the
+    old motion would have been, not half a cycle behind it (a jump in velocity the safety layer
+    reads as a burst of acceleration)."""
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    first = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
+    executor.on_keyframe(keyframe(first, stamp=1), 0.0)
+    before = run(executor, cell.home, 0.0, 0.6)
+    second = target_from_joints(kinematics, {"left": REACH_LEFT * 0.6, "right": REACH_RIGHT * 0.6})
+    between = before[-1][0] + PERIOD / 2
+    assert executor.on_keyframe(keyframe(second, stamp=2), between).state is ExecutorState.MOVING
+    after = run(executor, cell.home, before[-1][0] + PERIOD, before[-1][0] + 1.5)
+    rejected = [o.verdict.message for _, o in after if not o.verdict.accepted]
+    assert not rejected, rejected[:1]
+
+
 def test_estop_stops_both_arms_within_one_cycle(cell, kinematics, executor):
     executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
     executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
@@ -216,3 +233,27 @@ def test_the_safety_reference_moves_only_to_where_the_arms_are(cell, kinematics)
     elsewhere[2] += 0.2
     with pytest.raises(ValueError, match="left_arm_joint3 neither measured nor last commanded"):
         safety.restart_from(elsewhere, 0.01)
+
+
+def test_a_watchdog_hold_mid_motion_resumes_from_where_the_arms_stopped(cell, kinematics, executor):
+    """The joint states stall mid-motion (a busy machine, a bus hiccup): the watchdog holds the arms;
+    when they come back, the motion goes on from where the arms stand, to the same keyframe, instead
+    of jumping to where the plan's clock had got to (a step the safety layer would refuse)."""
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
+    executor.on_keyframe(keyframe(targets), 0.0)
+    before = run(executor, cell.home, 0.0, 0.8)
+    stalled_at = before[-1][0]
+    t = stalled_at + PERIOD
+    held = []
+    while t < stalled_at + 0.6:  # no joint state for 0.6 s: past the 0.25 s timeout
+        held.append(executor.step(t).verdict.kind)
+        t += PERIOD
+    assert VerdictKind.HOLD in held
+    executor.observe_joint_state(before[-1][1].verdict.target, t)  # the arms stood where they were held
+    after = run(executor, cell.home, t, t + 6.0)
+    rejected = [o.verdict.message for _, o in after if o.verdict.kind is VerdictKind.REFUSED]
+    assert not rejected, rejected[:1]
+    assert after[-1][1].status.state is ExecutorState.ARRIVED
+    final = after[-1][1].verdict.target
+    np.testing.assert_allclose(final[:5], REACH_LEFT[:5], atol=1e-6)

@@ -1,0 +1,33 @@
+# The bag-replay tests' model: tiny's blocks at 64 px views (1 cm pixels over the workspace), so that
+# fitting the two shipped episodes reproduces their keyframes to within a centimetre or so.
+name: replay_fixture
+views: [top, front, side]
+image_size: 64
+image_channels: 9            # the renderer's channels: rgb 3, depth 1, xyz 3, pixel coordinates 2
+patch_size: 8
+width: 32
+heads: 2
+mlp_ratio: 2
+within_view_layers: 1
+joint_layers: 1
+text_encoder:
+  name: hashing
+  vocabulary_size: 512
+  max_tokens: 8
+  layers: 1
+primary_layers: 2            # paper: 8 self-attention layers
+heatmap_channels: 16
+auxiliary_cross_layers: 1    # paper: 1 cross-attention layer
+auxiliary_self_layers: 2     # paper: 6 self-attention layers
+role_context_layers: 1       # paper: 1 cross-attention to image/language tokens
+role_action_layers: 2        # paper: 6 cross-attention blocks to the action tokens
+rotation_resolution_deg: 5   # 72 bins per Euler angle
+loss:
+  heatmap_sigma_px: 1.5
+  lambda_auxiliary: 1.0
+  lambda_role: 1.0
+  kappa: 0.002777777777777778  # 1 / 360
+ablation:
+  decoders: primary_auxiliary  # or primary_primary (then auxiliary_frame must be base)
+  auxiliary_frame: primary     # C_pc (the paper) or base (C_bc)
+  role: learned                # or fixed_left / fixed_right
