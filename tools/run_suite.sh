@@ -52,7 +52,8 @@ train_variant() {  # a finished or interrupted run is resumed (a finished one re
 }
 eval_variant() {
     "$cli" eval --checkpoint "$work/runs/$1/checkpoints/last.pt" --episodes 25 --seed-base 100000 \
-        --camera-width 320 --camera-height 180 --json > "$work/eval/$1.json" 2> "$work/eval/$1.log"
+        --camera-width 320 --camera-height 180 --failure-strips "$work/eval/$1_failures" --json \
+        > "$work/eval/$1.json" 2> "$work/eval/$1.log"
 }
 for step in train_variant eval_variant; do
     for variant in "${variants[@]}"; do

@@ -66,7 +66,11 @@ def main() -> None:
             demos[task] += 1
             keyframes[task] += episode["samples"]
     results = {"demonstrations_per_task": dict(demos), "keyframes_per_task": dict(keyframes), "variants": {}}
+    missing = []
     for name in VARIANTS:
+        if not (args.eval / f"{name}.json").is_file():
+            missing.append(name)  # not trained or not evaluated (yet): a row saying so
+            continue
         evaluation = load_json(args.eval / f"{name}.json")
         results["variants"][name] = {
             "description": VARIANTS[name],
@@ -75,7 +79,6 @@ def main() -> None:
             "average_success": evaluation["average_success"],
             "seed_base": evaluation["seed_base"],
         }
-    args.json.write_text(json.dumps(results, indent=2) + "\n")
 
     tasks = list(next(iter(results["variants"].values()))["tasks"])
     header = "| variant | " + " | ".join(tasks) + " | average |"
@@ -87,9 +90,13 @@ def main() -> None:
             low, high = score["ci95"]
             cells.append(f"{100 * score['success_rate']:.0f} % ({100 * low:.0f}-{100 * high:.0f})")
         lines.append(f"| {variant['description']} | " + " | ".join(cells) + f" | {100 * variant['average_success']:.1f} % |")
+    for name in missing:
+        lines.append(f"| {VARIANTS[name]} | " + " | ".join("not run" for _ in tasks) + " | not run |")
+    results["not_run"] = missing
     episodes = {task: variant["tasks"][task]["episodes"] for task in tasks}
     lines += ["", f"Success rate (Wilson 95 % interval) over {episodes} closed-loop episodes per task, seeds from "
               f"{variant['seed_base']}; demonstrations per task {dict(demos)} ({dict(keyframes)} keyframes)."]
+    args.json.write_text(json.dumps(results, indent=2) + "\n")
     print("\n".join(lines))
 
 
