@@ -16,7 +16,7 @@ nothing then). After any hold the next command is measured from that hold target
 can resume only from where the arms were stopped (the trajectory planner re-plans from there).
 
 Rules, in order: shape, finite values, joint limits (clamped within `limit_tolerance_rad`, refused
-beyond), maximum step per cycle, velocity, acceleration and jerk by divided differences of the
+beyond), maximum step per control period (in proportion for a command up to 3 periods late), velocity, acceleration and jerk by divided differences of the
 distinct commands over their own stamps (limits from the cell plus `dynamics_margin`), both tools
 and all links above the table, both tools inside the workspace, and a minimum distance between the
 two arms' link capsules. Acceleration and jerk are judged over commanded samples only: a
@@ -94,6 +94,9 @@ class VerdictKind(Enum):
     REFUSED = "refused"
     HOLD = "hold"
     STOPPED = "stopped"
+
+
+_LATE_CYCLES = 3.0  # how many control periods late a command may be and still step in proportion
 
 
 class SafetyReason(Enum):
@@ -480,8 +483,13 @@ class SafetyLayer:
         max_velocity = limits.velocity * scale
         history = self._history
         step = positions - (history[-1].positions if history else self._reference_without_history())
-        # (reason, values, bound, what the joint would do, unit), checked in this order.
-        checks = [(SafetyReason.STEP_LIMIT, step, self._max_step, "would step in one cycle by", "rad")]
+        # The step limit is per control period: a command that comes a little late (a busy
+        # machine, a delayed message) has moved on by as much more, up to _LATE_CYCLES periods.
+        # Velocity is judged over the real interval below; after a hold there is no interval.
+        cycles = 1.0
+        if history:
+            cycles = min(max((stamp_s - history[-1].stamp_s) / self.parameters.control_period_s, 1.0), _LATE_CYCLES)
+        checks = [(SafetyReason.STEP_LIMIT, step, self._max_step * cycles, "would step in one cycle by", "rad")]
         if velocities is not None:
             checks.append((SafetyReason.VELOCITY_LIMIT, velocities, max_velocity, "is commanded at", "rad/s"))
         if not history:

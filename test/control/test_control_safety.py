@@ -101,6 +101,29 @@ def test_step_and_velocity_limits(layer):
     assert layer.check(JointCommand(both([0, 0, 0.02, 0, 0, 0]), 0.0), 0.0).accepted  # 1.0 rad/s
 
 
+def test_a_late_command_may_step_in_proportion_up_to_three_periods(layer):
+    """A trajectory sampled on a late cycle has moved on by more than one period's step: up to three
+    periods late that is the same motion (velocity is judged over the real interval), beyond, and
+    on the first command after a hold, the step limit of one period holds."""
+    q = np.zeros(12)
+    layer.observe_joint_state(q, 0.0)
+    assert layer.check(JointCommand(q, 0.0), 0.0).accepted
+    moving = q.copy()
+    for k in range(1, 4):  # 0.8 rad/s on left_arm_joint1: 0.016 rad per 20 ms cycle
+        moving[0] = 0.016 * k
+        layer.observe_joint_state(moving, 0.02 * k)
+        assert layer.check(JointCommand(moving.copy(), 0.02 * k), 0.02 * k).accepted
+    late = moving.copy()
+    late[0] += 0.016 * 3.5  # the next command 70 ms later: 0.056 rad, over one period's 0.05
+    layer.observe_joint_state(moving, 0.13)
+    assert layer.check(JointCommand(late, 0.13), 0.13).accepted
+    later = late.copy()
+    later[0] += 0.16  # 100 ms later, 0.16 rad: more than three periods' worth of step (0.15)
+    layer.observe_joint_state(late, 0.23)
+    verdict = layer.check(JointCommand(later, 0.23), 0.23)
+    assert verdict.reason is SafetyReason.STEP_LIMIT
+
+
 def stream(layer, positions, start=0.0):
     """Feed commands one per cycle (the arms measured at each one); the verdicts."""
     verdicts = []
