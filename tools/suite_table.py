@@ -19,16 +19,17 @@ VARIANTS = {  # run name -> what it is (the paper's wording)
 }
 
 
-def load_json(path: Path) -> dict:
+def load_json(path: Path, last_line: bool = False) -> dict:
+    """A JSON file, or with last_line the JSON object on its last line (`pa-bicoop eval --json`)."""
     try:
-        text = path.read_text().strip().splitlines()[-1]
-        return json.loads(text)
+        text = path.read_text()
+        return json.loads(text.strip().splitlines()[-1] if last_line else text)
     except (OSError, IndexError, json.JSONDecodeError) as error:
         sys.exit(f"suite_table: {path}: no result ({error})")
 
 
 def training_summary(run: Path) -> dict:
-    recipe = load_json_file(run / "run.json")["recipe"]
+    recipe = load_json(run / "run.json")["recipe"]
     rows = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines() if line.strip()]
     train_rows = [row for row in rows if row.get("kind") == "train"]
     samples_per_s = statistics.median(row["samples_per_s"] for row in train_rows)
@@ -42,13 +43,6 @@ def training_summary(run: Path) -> dict:
     }
 
 
-def load_json_file(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        sys.exit(f"suite_table: {path}: {error}")
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--dataset", type=Path, required=True)
@@ -57,7 +51,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, required=True)
     args = parser.parse_args()
 
-    manifest = load_json_file(args.dataset / "manifest.json")
+    manifest = load_json(args.dataset / "manifest.json")
     demos: dict[str, int] = defaultdict(int)
     keyframes: dict[str, int] = defaultdict(int)
     for episode in manifest["episodes"]:
@@ -71,7 +65,7 @@ def main() -> None:
         if not (args.eval / f"{name}.json").is_file():
             missing.append(name)  # not trained or not evaluated (yet): a row saying so
             continue
-        evaluation = load_json(args.eval / f"{name}.json")
+        evaluation = load_json(args.eval / f"{name}.json", last_line=True)
         results["variants"][name] = {
             "description": VARIANTS[name],
             "training": training_summary(args.runs / name),

@@ -122,12 +122,8 @@ class KeyframeExecutor:
         if not self._held_mid_motion:
             return None
         self._held_mid_motion = False
-        try:
-            trajectory = self.planner.plan(MotionState.at_rest(self._measured), self._goal)
-        except TrajectoryError as error:
-            return str(error)
-        problem = self._first_unsafe_sample(trajectory)
-        if problem is None:
+        trajectory, problem = self._plan_from_where_the_arms_are()
+        if trajectory is not None:
             self._trajectory, self._trajectory_start_s, self._from_rest = trajectory, None, True
             self.safety.release_hold()
         return problem
@@ -140,14 +136,20 @@ class KeyframeExecutor:
         start = self._trajectory.state_at(0.0).position
         if np.max(np.abs(self._measured - start)) <= _REPLAN_TOLERANCE_RAD:
             return None
+        trajectory, problem = self._plan_from_where_the_arms_are()
+        if trajectory is not None:
+            self._trajectory = trajectory
+        return problem
+
+    def _plan_from_where_the_arms_are(self) -> tuple[CellTrajectory | None, str | None]:
+        """The current goal planned from the measured joints at rest, every sample checked:
+        (trajectory, None), or (None, why not)."""
         try:
             trajectory = self.planner.plan(MotionState.at_rest(self._measured), self._goal)
         except TrajectoryError as error:
-            return str(error)
+            return None, str(error)
         problem = self._first_unsafe_sample(trajectory)
-        if problem is None:
-            self._trajectory = trajectory
-        return problem
+        return (None, problem) if problem is not None else (trajectory, None)
 
     def step(self, now_s: float) -> CycleOutput:
         """The command of this control cycle, judged by the safety layer."""

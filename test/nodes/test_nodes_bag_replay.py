@@ -12,7 +12,6 @@ duration, nothing refused, the demonstration's keyframes reproduced, the same ke
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ from pa_bicoop_ros.data.player import open_bag
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.messages.keyframe import keyframe_from_message
 from pa_bicoop_ros.messages.types import message_class
+from node_support import Observed
 
 REPLAY = Path(__file__).resolve().parents[1] / "data" / "replay"
 CHECKPOINT = REPLAY / "fitted.pt"
@@ -77,11 +77,11 @@ def read_recording(bag: Path, color_topic: str = "/camera/color/image_raw") -> R
     return Recording(bag, [stamp for _, stamp in triggers], expert, color_topic)
 
 
-class Outputs:
+class Outputs(Observed):
     """Everything the nodes publish that the assertions look at."""
 
     def __init__(self, node, keyframe_topic: str = "/pa_bicoop/keyframe") -> None:
-        self.lock = threading.Lock()
+        super().__init__()
         self.keyframes: list[BimanualKeyframe] = []
         self.statuses: list[tuple[str, str]] = []
         self.trajectories: dict[str, list[JointTrajectory]] = {"left": [], "right": []}
@@ -116,14 +116,9 @@ class Outputs:
         with self.lock:
             self.trajectories[side].append(msg)
 
-    def wait(self, condition, timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self.lock:
-                if condition(self):
-                    return
-            time.sleep(0.05)
-        raise AssertionError(f"timed out waiting for {what}; statuses {self.statuses}")
+    def describe(self) -> str:
+        return f"statuses {self.statuses}"
+
 
 
 def start_inference(start_node, keyframe_topic: str = "/pa_bicoop/keyframe"):

@@ -4,7 +4,6 @@ A keyframe goes in; the driver's /joint_states must arrive at the IK solution of
 both arms together, the status must report moving then arrived, and the e-stop must stop the arms.
 """
 
-import threading
 import time
 
 import numpy as np
@@ -20,14 +19,15 @@ from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import ArmJointNames, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import keyframe_to_message
+from node_support import Observed
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class Observer:
+class Observer(Observed):
     def __init__(self, node):
-        self.lock = threading.Lock()
+        super().__init__()
         self.joints = None
         self.statuses = []
         self.reasons = []
@@ -45,15 +45,9 @@ class Observer:
             self.statuses.append(msg.message)
             self.reasons.append({value.key: value.value for value in msg.values}["reason"])
 
-    def wait(self, condition, timeout_s, what):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self.lock:
-                if condition(self):
-                    return
-            time.sleep(0.05)
-        raise AssertionError(f"timed out waiting for {what}; statuses {list(zip(self.statuses, self.reasons))}, "
-                             f"joints {self.joints}")
+    def describe(self) -> str:
+        return f"statuses {list(zip(self.statuses, self.reasons))}, joints {self.joints}"
+
 
 
 def make_keyframe(kinematics, q_left, q_right, stamp):
