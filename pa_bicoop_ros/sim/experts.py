@@ -6,6 +6,11 @@ handed-over bar really is). Each keyframe gives both arms' tool poses in the cel
 gripper states and the collision flag; an arm with nothing to do keeps its previous target.
 The keyframes are executed by the same controller a policy's keyframes go through.
 
+Ready pose: an arm that has nothing to do from the start waits at `READY_JOINTS`, not at home.
+Home (straight up) is the edge of the arm's reach, where a policy's keyframe a centimetre off is
+out of reach and the whole keyframe is refused; the ready pose leaves margin on every joint and
+in reach, so the same error there is a small, executable motion.
+
 Primary arm (the role label xi): the arm that performs the keyframe's task-relevant action (the
 one that moves to grasp, carries, releases). Symmetric keyframes, where both arms do the same
 thing at once (lift_tray, push_box), label the left arm primary.
@@ -13,9 +18,11 @@ thing at once (lift_tray, push_box), label the left arm primary.
 Orientations: the DoFbot controls the tool's approach pitch and roll, never its yaw out of the
 arm's plane (kinematics.ik). So a grasp is requested as an approach axis inside the arm's
 vertical plane, tilted from straight down by the smallest of `TILTS_DEG` at which the IK reaches
-the waypoint (one tilt shared by all waypoints of a rigid move such as a lift, so a carried object
-does not turn), with the fingers closing along a requested direction
-(projected across the approach axis) or across the arm's plane.
+the waypoint with `JOINT_MARGIN_RAD` to spare on every joint (one tilt shared by all waypoints of a
+rigid move such as a lift, so a carried object does not turn), with the fingers closing along a
+requested direction (projected across the approach axis) or across the arm's plane. When no tilt
+leaves that margin (low targets near the base bind the wrist pitch), the tilt with the most margin
+is taken: a demonstration at a joint limit teaches a policy whose small errors cross it.
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
 from pa_bicoop_ros.geometry.se3 import make_transform, pose_from_transform
 from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.kinematics.ik import ArmIK
+from pa_bicoop_ros.kinematics.ik import IK_JOINTS, ArmIK
 from pa_bicoop_ros.sim.episode import PolicyGaveUp
 from pa_bicoop_ros.sim.mjcf import FingerGeometry
 from pa_bicoop_ros.sim.simulation import CellSimulation
@@ -43,6 +50,10 @@ from pa_bicoop_ros.sim.tasks.base import Task
 TILTS_DEG = tuple(sorted(range(-45, 91, 5), key=lambda tilt: (abs(tilt), -tilt)))
 CELL_FRAME = "cell"
 UP = np.array([0.0, 0.0, 1.0])
+# arm_joint1..5, grip_joint: leaning over its own side of the table, tool 0.17 m in front of the
+# base and 0.17 m up, every joint at least 0.37 rad inside its limits.
+READY_JOINTS = np.array([0.0, -0.2, 1.1, 1.2, 0.0, 0.0])
+JOINT_MARGIN_RAD = 0.2
 
 
 class ExpertFailure(PolicyGaveUp):
@@ -65,8 +76,7 @@ class ScriptedExpert(ABC):
         self.cell: CellConfig = sim.cell
         self.kinematics = kinematics
         self.ik = {side: ArmIK(kinematics, side) for side in ARM_SIDES}
-        home = kinematics.home_tool_poses()
-        self.goals = {side: ArmGoal(home[side], gripper_closed=False) for side in ARM_SIDES}
+        self.goals = {side: ArmGoal(kinematics.tool_pose(side, READY_JOINTS), gripper_closed=False) for side in ARM_SIDES}
         self._plan = self.plan()
 
     # The episode passes the simulation each time; the expert keeps the one it was made for.
@@ -91,13 +101,28 @@ class ScriptedExpert(ABC):
         )
 
     def reachable_poses(self, side: str, positions: list[np.ndarray], closing: np.ndarray | None = None) -> list[np.ndarray]:
-        """Tool poses at `positions` sharing the smallest tilt at which the IK reaches them all."""
+        """Tool poses at `positions` sharing the smallest tilt that reaches them all with margin."""
+        best_margin, best = -math.inf, None
         for tilt in TILTS_DEG:
             for flip in (1.0, -1.0):  # the wrist roll's range is under a turn: one finger order may be out
                 poses = [make_transform(self._grasp_rotation(side, p, tilt, closing, flip), p) for p in positions]
-                if all(self.ik[side].solve(pose, self.cell.home).success for pose in poses):
+                margin = min(self._joint_margin(side, pose) for pose in poses)
+                if margin >= JOINT_MARGIN_RAD:
                     return poses
+                if margin > best_margin:
+                    best_margin, best = margin, poses
+        if best is not None:  # reachable, with less margin than asked
+            return best
         raise ExpertFailure(f"{self.task.name}: the {side} arm reaches no tilt for {np.round(positions, 3).tolist()}")
+
+    def _joint_margin(self, side: str, pose: np.ndarray) -> float:
+        """How far (rad) the IK solution stays inside the nearest joint limit; -inf when unreachable."""
+        result = self.ik[side].solve(pose, self.cell.home)
+        if not result.success:
+            return -math.inf
+        q = result.q[: len(IK_JOINTS)]
+        chain = self.ik[side].chain
+        return float(np.min(np.minimum(q - chain.lower, chain.upper - q)))
 
     def reachable_pose(self, side: str, position: np.ndarray, closing: np.ndarray | None = None) -> np.ndarray:
         return self.reachable_poses(side, [position], closing)[0]

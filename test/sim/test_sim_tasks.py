@@ -1,5 +1,6 @@
 """Every task: seeded randomisation inside its region, a success condition that the expert meets and
-doing nothing does not, keyframes labelled with the primary arm."""
+doing nothing does not, keyframes labelled with the primary arm, clear of the joint limits, idle
+arms at the ready pose."""
 
 import numpy as np
 import pytest
@@ -8,9 +9,11 @@ import pa_bicoop_ros.sim  # noqa: F401  (sets the MUJOCO_GL default before mujoc
 
 from pa_bicoop_ros.cell import ARM_SIDES
 from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.geometry.se3 import transform_from_pose
+from pa_bicoop_ros.kinematics.ik import IK_JOINTS, ArmIK
 from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
-from pa_bicoop_ros.sim.experts import make_expert
+from pa_bicoop_ros.sim.experts import READY_JOINTS, make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
 from pa_bicoop_ros.sim.tasks import TASKS, make_task
 from pa_bicoop_ros.sim.tasks.base import Region
@@ -70,3 +73,39 @@ def test_the_scripted_expert_succeeds_through_ik_ruckig_and_safety(scene, cell, 
         assert set(primaries) == set(ARM_SIDES)
         switches = sum(a != b for a, b in zip(primaries, primaries[1:]))
         assert switches >= 2
+
+
+def _joint_margin(ik: ArmIK, target, cell) -> float:
+    """How far inside its nearest joint limit (rad) the arm solves `target` from home."""
+    result = ik.solve(transform_from_pose(target.position, target.quaternion_xyzw), cell.home)
+    assert result.success, result.reason
+    q = result.q[: len(IK_JOINTS)]
+    return float(np.min(np.minimum(q - ik.chain.lower, ik.chain.upper - q)))
+
+
+def test_the_experts_keyframes_keep_clear_of_the_joint_limits(scene, cell, kinematics):
+    # A demonstration at a joint limit teaches a policy whose small errors cross it: the experts
+    # pick the tilt with the most margin (low targets near the base bind the wrist pitch).
+    task, sim = scene
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 12, lambda s, _: make_expert(task, s, kinematics))
+    assert result.success
+    solvers = {side: ArmIK(kinematics, side) for side in ARM_SIDES}
+    margins = [_joint_margin(solvers[side], keyframe.arm(side), cell) for keyframe in result.keyframes for side in ARM_SIDES]
+    assert min(margins) >= 0.04
+
+
+def test_an_idle_arm_waits_at_the_ready_pose_where_centimetre_errors_stay_reachable(cell, kinematics):
+    task = make_task("handover_item")  # the left arm has nothing to do until the bar is presented
+    sim = CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
+    start_episode(task, sim, 0)
+    first = make_expert(task, sim, kinematics).next_keyframe(sim)
+    ready = kinematics.tool_pose("left", READY_JOINTS)
+    np.testing.assert_allclose(first.left.position, ready[:3, 3], atol=1e-9)
+    ik = ArmIK(kinematics, "left")
+    for offset in np.vstack([np.eye(3), -np.eye(3)]) * 0.01:
+        shifted = ready.copy()
+        shifted[:3, 3] += offset
+        assert ik.solve(shifted, cell.home).success
+    above_home = kinematics.home_tool_poses()["left"].copy()
+    above_home[2, 3] += 0.01
+    assert not ik.solve(above_home, cell.home).success  # home, straight up, is the edge of the reach
