@@ -5,9 +5,10 @@ Frame i (0 < i < n) of a demonstration of n frames is a keyframe when
 * ``gripper``: either arm's gripper changes state (open <-> closed, see :func:`gripper_closed_states`);
 * ``stopped``: both arms have stopped (every joint speed of both arms, grippers included, below
   ``stop_speed_rad_s``) after moving: an arm joint (not a gripper: gripper motion is the gripper rule's
-  business) was faster than that on at least ``stop_buffer_frames`` frames since the arms were last
-  still or the last gripper keyframe. Shorter bursts, such as servo jitter during a pause, do not
-  count, so one pause yields one keyframe and stop keyframes lie at least that many frames apart.
+  business) was faster than that for at least ``stop_buffer_s`` seconds of frames since the arms
+  were last still or the last gripper keyframe. Shorter bursts, such as servo jitter during a pause,
+  do not count, so one pause yields one keyframe and stop keyframes lie at least that long apart.
+  The buffer is a duration, not a frame count, so one setting serves a demonstration at any rate.
   Not on the last two frames: the last frame follows at once;
 * ``last``: i is the last frame.
 
@@ -39,14 +40,15 @@ class KeyframeSettings:
         object well short of the 1.57 rad end, so the close threshold sits low.
     stop_speed_rad_s: a joint slower than this counts as still (servo noise is about 0.02 rad/s
         after differencing at 30 Hz; MoveIt's default 0.1 velocity scaling moves at 0.1 rad/s).
-    stop_buffer_frames: the least number of frames of arm motion a stop keyframe ends (PerAct2's stop
-        buffer: 4).
+    stop_buffer_s: the least arm motion (s) a stop keyframe ends: PerAct2's stop buffer of 4 frames,
+        as a duration (each moving frame counts the interval since the frame before). 0.35 s takes
+        4 frames at 10 Hz (as the frame count did), 2 at 5 Hz, 11 at 30 Hz.
     """
 
     gripper_close_rad: float = 0.4
     gripper_open_rad: float = 0.25
     stop_speed_rad_s: float = 0.05
-    stop_buffer_frames: int = 4
+    stop_buffer_s: float = 0.35
 
     def __post_init__(self) -> None:
         if not self.gripper_open_rad < self.gripper_close_rad:
@@ -55,8 +57,8 @@ class KeyframeSettings:
             )
         if not self.stop_speed_rad_s > 0:
             raise ValueError(f"stop_speed_rad_s must be positive, got {self.stop_speed_rad_s}")
-        if isinstance(self.stop_buffer_frames, bool) or not isinstance(self.stop_buffer_frames, int) or self.stop_buffer_frames < 1:
-            raise ValueError(f"stop_buffer_frames must be an integer >= 1, got {self.stop_buffer_frames!r}")
+        if not self.stop_buffer_s > 0:
+            raise ValueError(f"stop_buffer_s must be positive, got {self.stop_buffer_s!r}")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -118,18 +120,18 @@ def discover_keyframes(
 
     last = len(times_s) - 1
     keyframes: list[Keyframe] = []
-    arm_motion = 0  # frames with an arm joint moving since the arms were last still or a gripper keyframe
+    arm_motion_s = 0.0  # time with an arm joint moving since the arms were last still or a gripper keyframe
     for frame in range(1, last + 1):
         reasons = []
         if np.any(closed[frame] != closed[frame - 1]):
             reasons.append("gripper")
-            arm_motion = 0
+            arm_motion_s = 0.0
         if still[frame]:
-            if arm_motion >= settings.stop_buffer_frames and frame < last - 1:
+            if arm_motion_s >= settings.stop_buffer_s and frame < last - 1:
                 reasons.append("stopped")
-            arm_motion = 0
+            arm_motion_s = 0.0
         elif arm_moving[frame]:
-            arm_motion += 1
+            arm_motion_s += times_s[frame] - times_s[frame - 1]
         if frame == last:
             reasons.append("last")
         if reasons:

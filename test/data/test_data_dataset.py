@@ -70,7 +70,7 @@ def test_a_full_build_writes_a_manifest_and_shards_that_load_back(demos, tmp_pat
     assert manifest["cell"]["sha256"] == hashlib.sha256(cell.source.read_bytes()).hexdigest()
     assert manifest["cameras"] == ["front"]
     assert manifest["settings"]["keyframes"] == {
-        "gripper_close_rad": 0.4, "gripper_open_rad": 0.25, "stop_speed_rad_s": 0.05, "stop_buffer_frames": 4,
+        "gripper_close_rad": 0.4, "gripper_open_rad": 0.25, "stop_speed_rad_s": 0.05, "stop_buffer_s": 0.35,
     }
     assert manifest["shards"] == [
         {"file": "shard_0000.npz", "samples": 3},

@@ -67,7 +67,7 @@ def test_the_stop_buffer_and_recorded_velocities():
     velocities[24:27, LEFT_GRIP] = 2.0  # gripper motion alone never makes a stop keyframe
     keyframes = discover_keyframes(times, positions, velocities=velocities)
     assert [(k.frame, k.reasons) for k in keyframes] == [(9, ("stopped",)), (22, ("stopped",)), (29, ("last",))]
-    longer_buffer = discover_keyframes(times, positions, KeyframeSettings(stop_buffer_frames=5), velocities)
+    longer_buffer = discover_keyframes(times, positions, KeyframeSettings(stop_buffer_s=0.45), velocities)
     assert [k.frame for k in longer_buffer] == [9, 29]
     assert [k.frame for k in discover_keyframes(times, positions)] == [29]  # no velocities: nothing moves
 
@@ -101,7 +101,7 @@ def test_gripper_change_and_stop_on_one_frame_give_one_keyframe():
     [
         (dict(gripper_open_rad=0.5, gripper_close_rad=0.4), "gripper_open_rad"),
         (dict(stop_speed_rad_s=0.0), "stop_speed_rad_s"),
-        (dict(stop_buffer_frames=0), "stop_buffer_frames"),
+        (dict(stop_buffer_s=0.0), "stop_buffer_s"),
     ],
 )
 def test_bad_settings_are_refused(settings, message):
@@ -114,3 +114,17 @@ def test_bad_trajectories_are_refused():
         discover_keyframes(np.arange(5.0), np.zeros((5, 6)))
     with pytest.raises(ValueError, match="strictly increase"):
         discover_keyframes(np.array([0.0, 0.1, 0.1]), np.zeros((3, 12)))
+
+
+@pytest.mark.parametrize("rate_hz", [5.0, 10.0, 30.0])
+def test_the_stop_buffer_is_a_duration_whatever_the_frame_rate(rate_hz):
+    # A 0.6 s reach, a pause, a 0.2 s twitch (shorter than the buffer), still to the end: one stop
+    # keyframe, when the reach ends, at every rate (4 frames missed the reach at 5 Hz and took the
+    # twitch for a motion at 30 Hz).
+    times = np.arange(int(4.0 * rate_hz)) / rate_hz
+    velocities = np.zeros((len(times), 12))
+    velocities[(times > 0) & (times <= 0.6), LEFT_J1] = 0.3
+    velocities[(times > 2.0) & (times <= 2.2), RIGHT_J1] = 0.3
+    keyframes = discover_keyframes(times, np.zeros((len(times), 12)), velocities=velocities)
+    assert [k.reasons for k in keyframes] == [("stopped",), ("last",)]
+    assert times[keyframes[0].frame] == pytest.approx(0.6 + 1.0 / rate_hz)
