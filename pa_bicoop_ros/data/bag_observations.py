@@ -34,7 +34,7 @@ from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics
 from pa_bicoop_ros.messages.camera_info import intrinsics_from_camera_info
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
-from pa_bicoop_ros.messages.joint_state import ArmJointNames, joint_state_to_arms
+from pa_bicoop_ros.messages.joint_state import cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.types import message_class
 from pa_bicoop_ros.perception.point_cloud import CameraFrame
 
@@ -125,7 +125,7 @@ def read_timeline(
     unknown = [name for name in topics.cameras if name not in cell.cameras]
     if unknown:
         raise ValueError(f"camera(s) {', '.join(unknown)} are not in the cell {cell.name} ({', '.join(cell.cameras)})")
-    names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
+    names = cell_joint_names(cell)
     stamps: dict[str, list[int]] = {}
     joint_rows: list[tuple[np.ndarray, np.ndarray | None]] = []
     intrinsics: dict[str, list[PinholeIntrinsics]] = {name: [] for name in topics.cameras}

@@ -58,10 +58,13 @@ def _measure(folder: Path, duration_s: float) -> dict:
     )
     rclpy.init()
     node = rclpy.create_node("record_benchmark_publisher")
-    # One second of history: a recorder that briefly falls behind catches up instead of losing.
-    qos = QoSProfile(depth=30, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-    image_publishers = [node.create_publisher(Image, topic, qos) for topic in IMAGE_TOPICS]
-    joint_publisher = node.create_publisher(JointState, JOINT_TOPIC, qos)
+    # One second of history per stream: a recorder that briefly falls behind catches up instead of
+    # losing (30 samples were 0.3 s of joint states, overrun on a loaded machine).
+    def one_second_of(rate_hz: float) -> QoSProfile:
+        return QoSProfile(depth=int(rate_hz), history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+
+    image_publishers = [node.create_publisher(Image, topic, one_second_of(IMAGE_RATE_HZ)) for topic in IMAGE_TOPICS]
+    joint_publisher = node.create_publisher(JointState, JOINT_TOPIC, one_second_of(JOINT_RATE_HZ))
     published = {topic: 0 for topic in (*IMAGE_TOPICS, JOINT_TOPIC)}
     try:
         deadline = time.monotonic() + 30.0

@@ -17,14 +17,14 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
+from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.data.bag_observations import STRING_TYPE, ObservationTopics
 from pa_bicoop_ros.data.episodes import EpisodeMetadata
 from pa_bicoop_ros.data.recorder import EpisodeRecorder
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics
 from pa_bicoop_ros.messages.camera_info import camera_info_from_intrinsics
 from pa_bicoop_ros.messages.image import numpy_to_image
-from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state
+from pa_bicoop_ros.messages.joint_state import arms_to_joint_state, cell_joint_names
 from pa_bicoop_ros.perception.synthetic_depth import plane_depth_image
 
 _NS = 1_000_000_000
@@ -69,7 +69,7 @@ def write_synthetic_episode(
     """
     topics = ObservationTopics.from_cell(cell)
     recorder = EpisodeRecorder(directory, {**topics.required(), topics.instruction: STRING_TYPE})
-    names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
+    names = cell_joint_names(cell)
     cameras = []
     for name, camera in cell.cameras.items():
         intrinsics = scaled_intrinsics(camera.intrinsics, image_width)

@@ -35,10 +35,10 @@ def node_benchmark(args: argparse.Namespace) -> dict:
     from std_msgs.msg import String
     from trajectory_msgs.msg import JointTrajectory
 
-    from pa_bicoop_ros.cell import load_cell
+    from pa_bicoop_ros.cell import ARM_SIDES, load_cell
     from pa_bicoop_ros.messages.camera_info import camera_info_from_intrinsics
     from pa_bicoop_ros.messages.image import numpy_to_image
-    from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state
+    from pa_bicoop_ros.messages.joint_state import arms_to_joint_state, cell_joint_names
     from pa_bicoop_ros.model.checkpoint import SceneSpec, save_checkpoint
     from pa_bicoop_ros.model.config import load_model_config
     from pa_bicoop_ros.policy import Policy, synthetic_observation
@@ -78,7 +78,7 @@ def node_benchmark(args: argparse.Namespace) -> dict:
         node.create_subscription(JointTrajectory, "/pa_bicoop/keyframe", on_keyframe, 10)
         spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
         spinner.start()
-        names = (ArmJointNames(cell.arms["left"].joint_names), ArmJointNames(cell.arms["right"].joint_names))
+        names = tuple(cell_joint_names(cell)[side] for side in ARM_SIDES)
         latencies = []
         try:
             deadline = time.monotonic() + 120.0

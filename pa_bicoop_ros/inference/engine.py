@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
+from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.inference.frame_sync import RGBDSynchroniser
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
 from pa_bicoop_ros.messages.camera_info import CameraInfoError, intrinsics_from_camera_info
-from pa_bicoop_ros.messages.joint_state import ArmJointNames, JointStateError, joint_state_to_arms
+from pa_bicoop_ros.messages.joint_state import JointStateError, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.policy import (
     KeyframePrediction,
     Observation,
@@ -52,7 +52,7 @@ class InferenceEngine:
         self.cell = cell
         self.joint_state_timeout_s = joint_state_timeout_s
         self.synchronisers = {name: RGBDSynchroniser() for name in cell.cameras}
-        self.names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
+        self.names = cell_joint_names(cell)
         self.dropped: Counter[str] = Counter()  # reason -> count
         self.last_problem = ""
         self._instruction = ""

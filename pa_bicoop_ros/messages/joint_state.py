@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from pa_bicoop_ros.cell.config import ARM_JOINTS
+from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, CellConfig
 
 JOINTS_PER_ARM = len(ARM_JOINTS)  # the arm joints, then the gripper
 
@@ -45,6 +45,11 @@ class ArmJointNames(tuple[str, ...]):
     def with_prefix(cls, prefix: str) -> ArmJointNames:
         """``prefix`` + arm_joint1..5 and ``prefix`` + grip_joint, the DoFbot URDF's naming."""
         return cls(prefix + joint for joint in ARM_JOINTS)
+
+
+def cell_joint_names(cell: CellConfig) -> dict[str, ArmJointNames]:
+    """Each arm's joint names as the cell file names them, by side."""
+    return {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
 
 
 # eq=False: the generated __eq__ would compare numpy arrays, which have no single truth value.

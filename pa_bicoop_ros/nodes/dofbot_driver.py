@@ -34,7 +34,7 @@ from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
 from pa_bicoop_ros.hardware import DofbotArm, I2CBus, SerialBus, ServoBus, ServoBusError, SimulatedServoBus
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.messages.joint_state import ArmJointNames, JointStateError, arms_to_joint_state, joint_state_to_arms
+from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 
@@ -66,7 +66,7 @@ class DofbotDriverNode(Node):
         self.kinematics = CellKinematics(cell)
         safety = SafetyLayer(cell, self.kinematics, SafetyParameters(control_period_s=1.0 / rate_hz))
         self.driver = BimanualDriver(self._servo_arms(cell) if make_arms is None else make_arms(cell), safety)
-        self.names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ARM_SIDES}
+        self.names = cell_joint_names(cell)
         self.counters = {"dropped_commands": 0, "bus_errors": 0}
 
         self.create_subscription(JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"),

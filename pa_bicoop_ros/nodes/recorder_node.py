@@ -136,12 +136,20 @@ class RecorderNode(Node):
 
 
 def _matching_qos(publishers) -> QoSProfile:
-    """Reliable when every publisher is (nothing lost), else best effort (matches any publisher)."""
+    """Reliable when every publisher is (nothing lost), else best effort (matches any publisher).
+
+    Reliable subscriptions keep all samples: with a bounded history a recorder that fell behind
+    (a loaded machine, a slow disk) would overwrite samples it had already acknowledged, losing
+    them silently; keeping all, it acknowledges only what it has room for, and the publisher's
+    own history holds the rest until it catches up."""
     reliable = all(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE for info in publishers)
+    if reliable:
+        return QoSProfile(
+            depth=100, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
     return QoSProfile(
-        depth=100,
-        history=HistoryPolicy.KEEP_LAST,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.VOLATILE,
     )
 

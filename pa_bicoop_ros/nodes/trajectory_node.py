@@ -26,7 +26,7 @@ from pa_bicoop_ros.control.keyframe_solver import DEFAULT_MAX_PITCH_CHANGE_DEG, 
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.messages.joint_state import ArmJointNames, JointStateError, arms_to_joint_state, joint_state_to_arms
+from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
@@ -57,7 +57,7 @@ class TrajectoryNode(Node):
             CellTrajectoryPlanner(cell),
             SafetyLayer(cell, kinematics, safety),
         )
-        self.names = {side: ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")}
+        self.names = cell_joint_names(cell)
         self.dropped = {"keyframe": 0, "joint_states": 0}
 
         self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"),

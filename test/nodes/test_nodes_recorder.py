@@ -1,0 +1,59 @@
+"""recorder_node under real rclpy: a recorder that falls behind loses nothing of a reliable stream."""
+
+import time
+
+import numpy as np
+import pytest
+
+from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state
+
+TOPIC = "/recorder_test/joint_states"
+BURST = 300  # three times the subscription's depth
+
+
+@pytest.fixture
+def rclpy_context():
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.shutdown()
+
+
+def test_a_recorder_that_falls_behind_keeps_every_reliable_message(tmp_path, rclpy_context):
+    """The recorder's executor does not run while 300 joint states arrive (a loaded machine, a slow
+    disk): when it runs again, every one of them reaches the bag. With a bounded subscription
+    history the newest 100 would have overwritten the rest, already acknowledged to the publisher."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings
+
+    rclpy = rclpy_context
+    publisher_node = rclpy.create_node("recorder_test_publisher")
+    qos = QoSProfile(depth=BURST, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+    publisher = publisher_node.create_publisher(JointState, TOPIC, qos)
+    recorder = RecorderNode(RecorderSettings(output_dir=str(tmp_path), topics=[f"{TOPIC}:sensor_msgs/msg/JointState"],
+                                             autostart=True))
+    executor = SingleThreadedExecutor()
+    executor.add_node(recorder)
+    try:
+        deadline = time.monotonic() + 20.0
+        while publisher.get_subscription_count() == 0:  # the recorder subscribes once it sees the publisher
+            assert time.monotonic() < deadline, "the recorder did not subscribe"
+            executor.spin_once(timeout_sec=0.05)
+        names = (ArmJointNames.with_prefix("left_"), ArmJointNames.with_prefix("right_"))
+        for index in range(BURST):
+            q = np.full(6, index / BURST)
+            publisher.publish(arms_to_joint_state(q, q, *names))
+        time.sleep(1.0)  # the burst is delivered to the subscription while nothing takes from it
+        while recorder.recorder.status().topics[TOPIC].received < BURST and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        counts = recorder.recorder.status().topics[TOPIC]
+        recorder.recorder.stop(success=True)
+    finally:
+        executor.shutdown()
+        recorder.destroy_node()
+        publisher_node.destroy_node()
+    assert (counts.received, counts.recorded, counts.dropped) == (BURST, BURST, 0)
