@@ -2,7 +2,8 @@
 # The evaluation suite behind models/pa_bicoop_cpu.md's results table, end to end:
 #   demonstrations (25 seeds per task through the real recorder; the first 20 successful ones train)
 #   -> one dataset -> PA-BiCoop and its three ablations, one budget each (config/train/suite.yaml)
-#   -> closed-loop evaluation on 25 seeds per task disjoint from the training seeds -> the table.
+#   -> closed-loop evaluation on 25 seeds per task disjoint from the training seeds -> the table
+#   -> each checkpoint's open-loop fit of its own training samples (tools/fit_report.py).
 # Run from the project root after `make test` has built .venv:  tools/run_suite.sh WORK_DIR [JOBS]
 # JOBS trainings (and evaluations) run at once, each with 2/JOBS torch threads (default 2 on a
 # 2-core machine: one thread each). Every ROS process stays on this host, in a domain of its own.
@@ -64,4 +65,9 @@ for step in train_variant eval_variant; do
 done
 .venv/bin/python tools/suite_table.py --dataset "$work/dataset" --runs "$work/runs" --eval "$work/eval" \
     --json "$work/results.json" > "$work/results.md"
+mkdir -p "$work/fit"  # open loop, each checkpoint on its own training samples: how far off it still is
+for variant in "${variants[@]}"; do
+    .venv/bin/python tools/fit_report.py "$work/runs/$variant/checkpoints/last.pt" "$work/dataset" \
+        --json "$work/fit/$variant.json" > "$work/fit/$variant.md"
+done
 cat "$work/results.md"
