@@ -8,12 +8,6 @@ whole. Each cycle: the trajectory's setpoint at this instant through the full sa
 (limits, step, velocity, acceleration, jerk, watchdog, e-stop). After arrival the final setpoint
 keeps being commanded, as a trajectory controller holds position.
 
-Interruptions: when the watchdog held the arms mid-motion, or a control cycle comes more than
-`LATE_CYCLES` periods after the one before (the node starved of CPU, a blocked callback), the
-servos have stood at their last command while the motion's clock ran on. The rest of the motion is
-then planned again from where the arms are, to the same goal: jumping to where the old plan had
-got to is a step the safety layer refuses.
-
 Status: idle (no keyframe yet), moving, arrived, refused (with the reason; a refusal also ends
 the motion in progress and the safety layer holds the arms where they are), stopped (e-stop
 engaged, until released; then idle).
@@ -28,7 +22,7 @@ import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_JOINTS, GRIPPER_INDEX
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
-from pa_bicoop_ros.control.safety import LATE_CYCLES, JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
+from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
 from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlanner, MotionState, TrajectoryError
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 
@@ -77,7 +71,6 @@ class KeyframeExecutor:
         self._goal: np.ndarray | None = None  # the joint targets of the current keyframe
         self._from_rest = False  # the current motion was planned with the arms at rest
         self._held_mid_motion = False  # the watchdog held the arms during the current motion
-        self._last_cycle_s: float | None = None  # when step() last ran
 
     @property
     def trajectory(self) -> CellTrajectory | None:
@@ -100,9 +93,6 @@ class KeyframeExecutor:
             return self._set(ExecutorState.STOPPED, "e-stop engaged: keyframe ignored", stamp)
         if self._trajectory is None and self._setpoint is not None:
             self._restart_where_the_arms_are()
-        if self._stalled(now_s):  # the state "at this instant" is where the arms never got to
-            self._trajectory = None
-            self.safety.restart_from(self._measured, _REPLAN_TOLERANCE_RAD)
         start = self._motion_state(now_s)
         if start is None:
             return self._refuse("no joint state received yet", stamp)
@@ -125,29 +115,18 @@ class KeyframeExecutor:
         self._setpoint = None
         return self._set(ExecutorState.MOVING, "", stamp)
 
-    def _resume_after_an_interruption(self, now_s: float) -> str | None:
-        """The watchdog held the arms mid-motion (the joint states stalled), or this cycle comes
-        long after the last one: the motion's time ran on while the arms stood, so the rest of it
-        is planned again, from where they are to the same goal, instead of jumping ahead to where
-        the old plan had got to."""
-        stalled = self._stalled(now_s)
-        if not (self._held_mid_motion or stalled):
+    def _resume_after_a_hold(self) -> str | None:
+        """The watchdog held the arms mid-motion (the joint states stalled): the motion's time ran
+        on while they stood, so the rest of it is planned again, from where they are to the same
+        goal, instead of jumping ahead to where the old plan had got to."""
+        if not self._held_mid_motion:
             return None
         self._held_mid_motion = False
         trajectory, problem = self._plan_from_where_the_arms_are()
         if trajectory is not None:
             self._trajectory, self._trajectory_start_s, self._from_rest = trajectory, None, True
-            if stalled:  # the commands before the gap say nothing about the motion after it
-                self.safety.restart_from(self._measured, _REPLAN_TOLERANCE_RAD)
-            else:
-                self.safety.release_hold()
+            self.safety.release_hold()
         return problem
-
-    def _stalled(self, now_s: float) -> bool:
-        """A motion is under way and the control cycles stopped for longer than LATE_CYCLES periods."""
-        if self._trajectory is None or self._trajectory_start_s is None or self._last_cycle_s is None:
-            return False
-        return now_s - self._last_cycle_s > LATE_CYCLES * self.safety.parameters.control_period_s
 
     def _replan_if_the_arms_moved(self) -> str | None:
         """Before the first command of a motion from rest: if the arms are no longer where it was
@@ -174,8 +153,7 @@ class KeyframeExecutor:
 
     def step(self, now_s: float) -> CycleOutput:
         """The command of this control cycle, judged by the safety layer."""
-        problem = self._resume_after_an_interruption(now_s) or self._replan_if_the_arms_moved()
-        self._last_cycle_s = now_s
+        problem = self._resume_after_a_hold() or self._replan_if_the_arms_moved()
         if problem is not None:
             self._refuse(problem, self.status.keyframe_stamp_ns)
         command = self._command(now_s)

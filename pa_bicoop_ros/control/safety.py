@@ -96,7 +96,7 @@ class VerdictKind(Enum):
     STOPPED = "stopped"
 
 
-LATE_CYCLES = 3.0  # how many control periods late a command may be and still step in proportion
+_LATE_CYCLES = 3.0  # how many control periods late a command may be and still step in proportion
 
 
 class SafetyReason(Enum):
@@ -484,11 +484,11 @@ class SafetyLayer:
         history = self._history
         step = positions - (history[-1].positions if history else self._reference_without_history())
         # The step limit is per control period: a command that comes a little late (a busy
-        # machine, a delayed message) has moved on by as much more, up to LATE_CYCLES periods.
+        # machine, a delayed message) has moved on by as much more, up to _LATE_CYCLES periods.
         # Velocity is judged over the real interval below; after a hold there is no interval.
         cycles = 1.0
         if history:
-            cycles = min(max((stamp_s - history[-1].stamp_s) / self.parameters.control_period_s, 1.0), LATE_CYCLES)
+            cycles = min(max((stamp_s - history[-1].stamp_s) / self.parameters.control_period_s, 1.0), _LATE_CYCLES)
         checks = [(SafetyReason.STEP_LIMIT, step, self._max_step * cycles, "would step in one cycle by", "rad")]
         if velocities is not None:
             checks.append((SafetyReason.VELOCITY_LIMIT, velocities, max_velocity, "is commanded at", "rad/s"))

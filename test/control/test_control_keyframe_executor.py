@@ -257,37 +257,3 @@ def test_a_watchdog_hold_mid_motion_resumes_from_where_the_arms_stopped(cell, ki
     assert after[-1][1].status.state is ExecutorState.ARRIVED
     final = after[-1][1].verdict.target
     np.testing.assert_allclose(final[:5], REACH_LEFT[:5], atol=1e-6)
-
-
-def _stall_mid_motion(cell, kinematics, executor, gap_s):
-    """A motion under way, then no control cycle for gap_s: the servos stood at the last command."""
-    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
-    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
-    before = run(executor, cell.home, 0.0, 0.8)
-    stood = before[-1][1].verdict.target
-    t = before[-1][0] + gap_s
-    executor.observe_joint_state(stood, t)
-    return stood, t
-
-
-def test_a_control_loop_stall_mid_motion_resumes_from_where_the_arms_stood(cell, kinematics, executor):
-    """The node gets no CPU for 0.4 s mid-motion (20 periods): the motion goes on from where the
-    arms stood instead of jumping to where the plan's clock had got to (a 0.3 rad step)."""
-    stood, t = _stall_mid_motion(cell, kinematics, executor, gap_s=0.4)
-    after = run(executor, cell.home, t, t + 6.0)
-    rejected = [o.verdict.message for _, o in after if not o.verdict.accepted]
-    assert not rejected, rejected[:1]
-    np.testing.assert_allclose(after[0][1].verdict.target, stood, atol=1e-9)
-    assert after[-1][1].status.state is ExecutorState.ARRIVED
-    np.testing.assert_allclose(after[-1][1].verdict.target[:5], REACH_LEFT[:5], atol=1e-6)
-
-
-def test_a_keyframe_after_a_stall_is_planned_from_where_the_arms_stood(cell, kinematics, executor):
-    stood, t = _stall_mid_motion(cell, kinematics, executor, gap_s=0.4)
-    other = target_from_joints(kinematics, {"left": REACH_LEFT * 0.8, "right": REACH_RIGHT * 0.8})
-    assert executor.on_keyframe(keyframe(other, stamp=2), t).state is ExecutorState.MOVING
-    after = run(executor, cell.home, t, t + 6.0)
-    rejected = [o.verdict.message for _, o in after if not o.verdict.accepted]
-    assert not rejected, rejected[:1]
-    np.testing.assert_allclose(after[0][1].verdict.target, stood, atol=1e-9)
-    np.testing.assert_allclose(after[-1][1].verdict.target[:5], 0.8 * REACH_LEFT[:5], atol=1e-6)
