@@ -348,5 +348,5 @@ def test_segment_distances_match_brute_force(values):
     sampled = brute_force_distance(p0, p1, q0, q1)
     # The sampled minimum is an upper bound, at most half a sample spacing along each segment above.
     spacing = (np.linalg.norm(p1 - p0) + np.linalg.norm(q1 - q0)) / 200
-    assert exact <= sampled + 1e-12
+    assert exact <= sampled + 1e-9  # nanometres of rounding on degenerate (zero-length) segments
     assert sampled - exact <= spacing / 2 + 1e-12
