@@ -78,6 +78,11 @@ class ArmChain:
     lower: np.ndarray  # (5,) position limits of IK_JOINTS
     upper: np.ndarray
 
+    def limit_margin(self, q: np.ndarray) -> float:
+        """How far (rad) the arm joints of `q` (IK_JOINTS first) stay inside their nearest limit."""
+        q = np.asarray(q, dtype=np.float64)[: len(IK_JOINTS)]
+        return float(np.min(np.minimum(q - self.lower, self.upper - q)))
+
     @classmethod
     def from_model(cls, kinematics: CellKinematics, side: str) -> ArmChain:
         """Read the chain off the model, refusing a model the closed form does not describe."""

@@ -38,7 +38,7 @@ from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
 from pa_bicoop_ros.geometry.se3 import make_transform, pose_from_transform
 from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.kinematics.ik import IK_JOINTS, ArmIK
+from pa_bicoop_ros.kinematics.ik import ArmIK
 from pa_bicoop_ros.sim.episode import PolicyGaveUp
 from pa_bicoop_ros.sim.mjcf import FingerGeometry
 from pa_bicoop_ros.sim.simulation import CellSimulation
@@ -118,11 +118,7 @@ class ScriptedExpert(ABC):
     def _joint_margin(self, side: str, pose: np.ndarray) -> float:
         """How far (rad) the IK solution stays inside the nearest joint limit; -inf when unreachable."""
         result = self.ik[side].solve(pose, self.cell.home)
-        if not result.success:
-            return -math.inf
-        q = result.q[: len(IK_JOINTS)]
-        chain = self.ik[side].chain
-        return float(np.min(np.minimum(q - chain.lower, chain.upper - q)))
+        return self.ik[side].chain.limit_margin(result.q) if result.success else -math.inf
 
     def reachable_pose(self, side: str, position: np.ndarray, closing: np.ndarray | None = None) -> np.ndarray:
         return self.reachable_poses(side, [position], closing)[0]

@@ -10,7 +10,7 @@ import pa_bicoop_ros.sim  # noqa: F401  (sets the MUJOCO_GL default before mujoc
 from pa_bicoop_ros.cell import ARM_SIDES
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.se3 import transform_from_pose
-from pa_bicoop_ros.kinematics.ik import IK_JOINTS, ArmIK
+from pa_bicoop_ros.kinematics.ik import ArmIK
 from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
 from pa_bicoop_ros.sim.experts import READY_JOINTS, make_expert
@@ -79,8 +79,7 @@ def _joint_margin(ik: ArmIK, target, cell) -> float:
     """How far inside its nearest joint limit (rad) the arm solves `target` from home."""
     result = ik.solve(transform_from_pose(target.position, target.quaternion_xyzw), cell.home)
     assert result.success, result.reason
-    q = result.q[: len(IK_JOINTS)]
-    return float(np.min(np.minimum(q - ik.chain.lower, ik.chain.upper - q)))
+    return ik.chain.limit_margin(result.q)
 
 
 def test_the_experts_keyframes_keep_clear_of_the_joint_limits(scene, cell, kinematics):
