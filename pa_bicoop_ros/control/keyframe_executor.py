@@ -1,34 +1,53 @@
 """The trajectory node's core: keyframes in, one safe joint command of both arms per control cycle out.
 
-On a keyframe: IK for both arms (KeyframeSolver), one synchronised Ruckig trajectory from the
-present motion state (so a keyframe arriving mid-motion re-plans without a jump), and a check of
-every sample of that trajectory against the safety layer's geometry rules (table, workspace, the
-two arms' distance) before anything moves: a keyframe that would collide on the way is refused
-whole. Each cycle: the trajectory's setpoint at this instant through the full safety check
-(limits, step, velocity, acceleration, jerk, watchdog, e-stop). After arrival the final setpoint
-keeps being commanded, as a trajectory controller holds position.
+A keyframe is planned (IK for both arms with KeyframeSolver, one synchronised Ruckig trajectory,
+every sample checked against the safety layer's geometry rules at once) from the state the arms
+are *commanded* to be in, never from where they are measured while moving (a servo lags its
+command by about 0.1 s x velocity, so that would be a jump back):
 
-Status: idle (no keyframe yet), moving, arrived, refused (with the reason; a refusal also ends
-the motion in progress and the safety layer holds the arms where they are), stopped (e-stop
-engaged, until released; then idle).
+- mid-motion: the state of the current trajectory at a splice time a little in the future; the
+  new plan takes over at the first cycle at or after it, continuous in position, velocity and
+  acceleration. Planning may run on another thread (`begin_plan`, `plan`, `finish_plan`) while
+  the cycles go on; a plan that finishes after its splice time has passed is planned again.
+- at rest: the final setpoint of the last motion, or the last accepted command;
+- from where the arms are measured only at the first start, after the e-stop is released, after
+  teach mode and after a fault the driver reported (`restart_from_measured`).
+
+Each cycle samples the trajectory at the real time and judges the command with the full safety
+check. Time as a trajectory controller treats it: when no command went out for longer than the
+command gap G (the safety parameters' command_timeout_s: a stalled machine, a watchdog hold),
+the rest of the motion is planned again from the last command, at rest, to the same goal, so
+that neither this node's safety layer nor the driver's (which judge the same stream the same
+way) sees a discontinuity.
+
+Status (ros2_control's JointTrajectoryController semantics): idle (no keyframe yet), moving,
+arrived (the measured joints are within the goal tolerance of the goal, at most goal_time_s after
+the motion's planned end; a gripper closing, which may stop on an object, is exempt), aborted
+(the goal was not reached in time, or the arms fell further behind their commands than the path
+tolerance: the joint and the error), refused (a keyframe that cannot be planned safely, a
+command the safety layer refused, or a fault the driver reported; the reason), stopped (e-stop
+engaged, until released; then idle). After arrived or aborted the final setpoint keeps being
+commanded; after refused and stopped nothing is, and the next motion starts only after G, from
+rest.
 """
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 
-from pa_bicoop_ros.cell.config import ARM_JOINTS, GRIPPER_INDEX
+from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS, GRIPPER_DOFS
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
 from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlanner, MotionState, TrajectoryError
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 
 
-# How far (rad) the arms may be from where a motion from rest was planned to start (the held
-# setpoint, or the measured joints at planning) before it is planned again from where they are.
+# How far (rad) the arms may be from where a motion from the measured joints was planned to start
+# before its first command; beyond, it is planned again from where they are.
 _REPLAN_TOLERANCE_RAD = 0.01
 
 
@@ -36,8 +55,24 @@ class ExecutorState(Enum):
     IDLE = "idle"
     MOVING = "moving"
     ARRIVED = "arrived"
+    ABORTED = "aborted"
     REFUSED = "refused"
     STOPPED = "stopped"
+
+
+# The states after which a new keyframe is wanted (inference_node asks the policy again).
+READY_STATES = (ExecutorState.IDLE, ExecutorState.ARRIVED, ExecutorState.ABORTED, ExecutorState.REFUSED)
+
+
+@dataclass(frozen=True)
+class ExecutionTolerances:
+    """When a motion has arrived, and when it is aborted (per joint, radians and seconds)."""
+
+    goal_rad: float = 0.05  # measured within this of the goal: arrived (servo deadband ~1 deg)
+    goal_time_s: float = 1.0  # after the planned end; then aborted
+    # Measured behind the command (at the measured stamp) by more than this mid-motion: aborted.
+    # A servo lags by about 0.11 s x velocity, at most ~0.2 rad at the grippers' 2 rad/s.
+    path_rad: float = 0.35
 
 
 @dataclass(frozen=True)
@@ -55,27 +90,75 @@ class CycleOutput:
     status: ExecutorStatus
 
 
+@dataclass(frozen=True, eq=False)
+class PlanRequest:
+    """A keyframe to plan from `start`, taking over at `splice_s` (None: at its first command)."""
+
+    keyframe: BimanualKeyframe
+    start: MotionState
+    splice_s: float | None
+    generation: int  # the executor's motion generation it was made for (stale once that changes)
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    request: PlanRequest
+    trajectory: CellTrajectory | None  # None: refused, see `problem`
+    goal: np.ndarray | None
+    problem: str | None = None
+
+
+@dataclass(eq=False)
+class _Motion:
+    trajectory: CellTrajectory
+    goal: np.ndarray
+    start_s: float | None  # when its time 0 is (None: at its first command)
+    gripper_closing: np.ndarray  # (2,) bool per gripper: exempt from the goal and path tolerances
+
+    def elapsed(self, now_s: float) -> float:
+        if self.start_s is None:
+            return 0.0
+        return min(max(now_s - self.start_s, 0.0), self.trajectory.duration)
+
+    def state(self, now_s: float) -> MotionState:
+        return self.trajectory.state_at(self.elapsed(now_s))
+
+    def end_s(self) -> float | None:
+        return None if self.start_s is None else self.start_s + self.trajectory.duration
+
+
 class KeyframeExecutor:
-    def __init__(self, solver: KeyframeSolver, planner: CellTrajectoryPlanner, safety: SafetyLayer) -> None:
+    """Thread-safe: `plan` may run on a planning thread while `step` runs on the control thread."""
+
+    def __init__(
+        self,
+        solver: KeyframeSolver,
+        planner: CellTrajectoryPlanner,
+        safety: SafetyLayer,
+        tolerances: ExecutionTolerances = ExecutionTolerances(),
+    ) -> None:
         self.solver = solver
         self.planner = planner
         self.safety = safety
+        self.tolerances = tolerances
+        self.gap_s = safety.parameters.command_timeout_s
         self.status = ExecutorStatus(ExecutorState.IDLE)
-        self._trajectory: CellTrajectory | None = None
-        # When the first command of the trajectory went out: None until then. The arms are held
-        # still between planning and that first command, so the trajectory starts from there (a
-        # late first cycle must not skip ahead into the motion).
-        self._trajectory_start_s: float | None = None
-        self._setpoint: np.ndarray | None = None  # what is commanded once a trajectory has ended
+        self._lock = threading.RLock()
+        self._motion: _Motion | None = None
+        self._next: tuple[_Motion, float] | None = None  # a plan waiting for its splice time
+        self._setpoint: np.ndarray | None = None  # commanded at rest after arrived or aborted
+        self._last_command: JointCommand | None = None  # the newest accepted command
+        self._from_measured = True  # the next motion from rest starts where the arms are measured
+        self._quiet_until_s = -np.inf  # after a refusal no command goes out until then
         self._measured: np.ndarray | None = None
-        self._goal: np.ndarray | None = None  # the joint targets of the current keyframe
-        self._from_rest = False  # the current motion was planned with the arms at rest
-        self._held_mid_motion = False  # the watchdog held the arms during the current motion
+        self._measured_stamp = -np.inf
+        self._generation = 0
 
     @property
     def trajectory(self) -> CellTrajectory | None:
-        """The trajectory being executed (None when idle, refused or stopped)."""
-        return self._trajectory
+        """The trajectory being executed (None when not moving)."""
+        with self._lock:
+            return None if self._motion is None else self._motion.trajectory
 
     @property
     def has_joint_state(self) -> bool:
@@ -83,151 +166,232 @@ class KeyframeExecutor:
         return self._measured is not None
 
     def observe_joint_state(self, positions: np.ndarray, stamp_s: float) -> None:
-        if self.safety.observe_joint_state(positions, stamp_s):
-            self._measured = np.asarray(positions, dtype=np.float64).copy()
+        """A measured joint state of both arms, stamped when it was measured."""
+        with self._lock:
+            if self.safety.observe_joint_state(positions, stamp_s):
+                self._measured = np.asarray(positions, dtype=np.float64).copy()
+                self._measured_stamp = float(stamp_s)
+
+    # --- keyframes -------------------------------------------------------------------------
 
     def on_keyframe(self, keyframe: BimanualKeyframe, now_s: float) -> ExecutorStatus:
-        """Plan the keyframe from the present state; refuse it whole if any part cannot be done."""
-        stamp = keyframe.stamp_ns
-        if self.safety.estopped:
-            return self._set(ExecutorState.STOPPED, "e-stop engaged: keyframe ignored", stamp)
-        if self._trajectory is None and self._setpoint is not None:
-            self._restart_where_the_arms_are()
-        start = self._motion_state(now_s)
-        if start is None:
-            return self._refuse("no joint state received yet", stamp)
+        """Plan and take on a keyframe in one go (the caller's thread is the control thread)."""
+        request = self.begin_plan(keyframe, now_s)
+        if isinstance(request, ExecutorStatus):
+            return request
+        status = self.finish_plan(self.plan(request))
+        assert status is not None, "a plan made within one instant cannot be stale"
+        return status
+
+    def begin_plan(self, keyframe: BimanualKeyframe, now_s: float, lead_s: float = 0.0) -> PlanRequest | ExecutorStatus:
+        """The state to plan a keyframe from, taking over `lead_s` after now (or the last command),
+        or the status if it cannot be planned at all."""
+        with self._lock:
+            stamp = keyframe.stamp_ns
+            if self.safety.estopped:
+                return self._set(ExecutorState.STOPPED, "e-stop engaged: keyframe ignored", stamp)
+            if self._motion is not None:
+                last = self._last_command.stamp_s if self._last_command is not None else now_s
+                splice = max(now_s, last) + lead_s
+                motion = self._motion
+                if self._next is not None:  # a plan waiting to take over: the new one follows it
+                    motion, splice = self._next[0], max(splice, self._next[1])
+                return PlanRequest(keyframe, motion.state(splice), splice if motion.start_s is not None else None,
+                                   self._generation)
+            start = self._rest_position()
+            if start is None:
+                return self._refuse("no joint state received yet", stamp)
+            return PlanRequest(keyframe, MotionState.at_rest(start), None, self._generation)
+
+    def plan(self, request: PlanRequest) -> Plan:
+        """IK, the trajectory and the check of every sample; touches no state (any thread)."""
         try:
-            solution = self.solver.solve(keyframe, start.position)
-            trajectory = self.planner.plan(start, solution.target)
+            solution = self.solver.solve(request.keyframe, request.start.position)
+            trajectory = self.planner.plan(request.start, solution.target)
         except (KeyframeRefused, TrajectoryError) as error:
-            return self._refuse(str(error), stamp)
+            return Plan(request, None, None, str(error))
         problem = self._first_unsafe_sample(trajectory)
         if problem is not None:
-            return self._refuse(problem, stamp)
-        moving = self._trajectory is not None
-        self._from_rest = not moving and self._setpoint is None
-        if self._from_rest:
-            self.safety.release_hold()  # the motion starts from the measured joints, not a stale hold
-        # Mid-motion the new trajectory starts from the state at this instant and runs on from it;
-        # from rest it starts at its first command (a late first cycle must not skip into it).
-        start_s = now_s if moving else None
-        self._trajectory, self._trajectory_start_s, self._goal = trajectory, start_s, solution.target
-        self._setpoint = None
-        return self._set(ExecutorState.MOVING, "", stamp)
+            return Plan(request, None, None, problem)
+        return Plan(request, trajectory, solution.target)
 
-    def _resume_after_a_hold(self) -> str | None:
-        """The watchdog held the arms mid-motion (the joint states stalled): the motion's time ran
-        on while they stood, so the rest of it is planned again, from where they are to the same
-        goal, instead of jumping ahead to where the old plan had got to."""
-        if not self._held_mid_motion:
-            return None
-        self._held_mid_motion = False
-        trajectory, problem = self._plan_from_where_the_arms_are()
-        if trajectory is not None:
-            self._trajectory, self._trajectory_start_s, self._from_rest = trajectory, None, True
-            self.safety.release_hold()
-        return problem
+    def finish_plan(self, plan: Plan) -> ExecutorStatus | None:
+        """Take on a finished plan; None if it is stale (its splice time passed, or the motion was
+        planned again meanwhile): begin again, with a longer lead."""
+        with self._lock:
+            request = plan.request
+            stamp = request.keyframe.stamp_ns
+            if request.generation != self._generation:
+                return None
+            if request.splice_s is not None and self._last_command is not None \
+                    and self._last_command.stamp_s > request.splice_s:
+                return None
+            if plan.trajectory is None:
+                return self._refuse(plan.problem, stamp)
+            closing = np.array([request.keyframe.arm(side).gripper_closed for side in ("left", "right")])
+            motion = _Motion(plan.trajectory, plan.goal, request.splice_s, closing)
+            self._generation += 1
+            if self._motion is not None and request.splice_s is not None:
+                self._next = (motion, request.splice_s)
+            else:
+                self._motion, self._next, self._setpoint = motion, None, None
+            return self._set(ExecutorState.MOVING, "", stamp)
 
-    def _replan_if_the_arms_moved(self) -> str | None:
-        """Before the first command of a motion from rest: if the arms are no longer where it was
-        planned from (still settling, or moved by hand), plan again from where they are."""
-        if self._trajectory is None or self._trajectory_start_s is not None or not self._from_rest:
-            return None
-        start = self._trajectory.state_at(0.0).position
-        if np.max(np.abs(self._measured - start)) <= _REPLAN_TOLERANCE_RAD:
-            return None
-        trajectory, problem = self._plan_from_where_the_arms_are()
-        if trajectory is not None:
-            self._trajectory = trajectory
-        return problem
-
-    def _plan_from_where_the_arms_are(self) -> tuple[CellTrajectory | None, str | None]:
-        """The current goal planned from the measured joints at rest, every sample checked:
-        (trajectory, None), or (None, why not)."""
-        try:
-            trajectory = self.planner.plan(MotionState.at_rest(self._measured), self._goal)
-        except TrajectoryError as error:
-            return None, str(error)
-        problem = self._first_unsafe_sample(trajectory)
-        return (None, problem) if problem is not None else (trajectory, None)
+    # --- the control cycle -----------------------------------------------------------------
 
     def step(self, now_s: float) -> CycleOutput:
         """The command of this control cycle, judged by the safety layer."""
-        problem = self._resume_after_a_hold() or self._replan_if_the_arms_moved()
-        if problem is not None:
-            self._refuse(problem, self.status.keyframe_stamp_ns)
-        command = self._command(now_s)
-        verdict = self.safety.check(command, now_s)
-        if verdict.kind is VerdictKind.STOPPED:
-            self._trajectory, self._setpoint = None, None
-            self._set(ExecutorState.STOPPED, verdict.message, self.status.keyframe_stamp_ns)
-        elif verdict.kind is VerdictKind.REFUSED:
-            self._refuse(f"{verdict.reason.value}: {verdict.message}", self.status.keyframe_stamp_ns)
-        elif verdict.kind is VerdictKind.HOLD and self._trajectory is not None:
-            self._held_mid_motion = True  # e.g. joint states stopped coming for a moment
-        elif self._trajectory is not None and self._elapsed(now_s) >= self._trajectory.duration:
-            self._setpoint = self._trajectory.state_at(self._trajectory.duration).position
-            self._trajectory = None
-            self._set(ExecutorState.ARRIVED, "", self.status.keyframe_stamp_ns)
-        return CycleOutput(verdict, self.status)
+        with self._lock:
+            self._take_over_spliced_plan(now_s)
+            self._replan_after_a_gap(now_s)
+            self._replan_if_the_arms_moved()
+            command = self._command(now_s)
+            verdict = self.safety.check(command, now_s)
+            if verdict.accepted:
+                self._last_command = JointCommand(verdict.target, command.stamp_s, command.velocities)
+            if verdict.kind is VerdictKind.STOPPED:
+                self._stop_motion()
+                self._from_measured = True
+                self._set(ExecutorState.STOPPED, verdict.message, self.status.keyframe_stamp_ns)
+            elif verdict.kind is VerdictKind.REFUSED:
+                self._refuse(f"{verdict.reason.value}: {verdict.message}", self.status.keyframe_stamp_ns)
+            elif verdict.accepted and self._motion is not None:
+                self._judge_progress(now_s)
+            return CycleOutput(verdict, self.status)
 
     def engage_estop(self, reason: str = "e-stop") -> None:
-        self.safety.engage_estop(reason)
-        self._trajectory, self._setpoint = None, None
-        self._set(ExecutorState.STOPPED, reason, self.status.keyframe_stamp_ns)
+        with self._lock:
+            self.safety.engage_estop(reason)
+            self._stop_motion()
+            self._from_measured = True
+            self._set(ExecutorState.STOPPED, reason, self.status.keyframe_stamp_ns)
 
     def release_estop(self) -> None:
-        self.safety.release_estop()
-        self._set(ExecutorState.IDLE, "e-stop released", 0)
+        with self._lock:
+            self.safety.release_estop()
+            self._set(ExecutorState.IDLE, "e-stop released", 0)
+
+    def restart_from_measured(self, reason: str) -> None:
+        """A fault (the driver refused a command, teach mode): end the motion as refused; the
+        next one starts from rest where the arms are measured."""
+        with self._lock:
+            self._stop_motion()
+            self._from_measured = True
+            self.safety.forget_commands()
+            self._set(ExecutorState.REFUSED, reason, self.status.keyframe_stamp_ns)
+
+    # --- inside ----------------------------------------------------------------------------
+
+    def _take_over_spliced_plan(self, now_s: float) -> None:
+        if self._next is not None and now_s >= self._next[1]:
+            self._motion, self._next = self._next[0], None
+
+    def _replan_after_a_gap(self, now_s: float) -> None:
+        """No command went out for longer than G mid-motion: the arms were held at the last one,
+        so the rest of the motion starts there, at rest, now."""
+        last = self._last_command
+        if self._motion is None or last is None or now_s - last.stamp_s <= self.gap_s:
+            return
+        motion = self._next[0] if self._next is not None else self._motion
+        if motion.start_s is not None:
+            self._replan_from_rest(motion, last.positions, f"re-planning after a {now_s - last.stamp_s:.3f} s gap")
+
+    def _replan_if_the_arms_moved(self) -> None:
+        """Before the first command of a motion planned from the measured joints (first start,
+        e-stop, fault): if the arms are no longer there (still settling, moved by hand), plan again
+        from where they are."""
+        motion = self._motion
+        if motion is None or motion.start_s is not None or not self._from_measured or self._measured is None:
+            return
+        if np.max(np.abs(self._measured - motion.trajectory.state_at(0.0).position)) > _REPLAN_TOLERANCE_RAD:
+            self._replan_from_rest(motion, self._measured, "re-planning from where the arms are")
+
+    def _replan_from_rest(self, motion: _Motion, position: np.ndarray, why: str) -> None:
+        """The motion's goal from rest at `position`, starting at its first command; refused if unsafe."""
+        try:
+            trajectory = self.planner.plan(MotionState.at_rest(np.asarray(position, dtype=np.float64)), motion.goal)
+            problem = self._first_unsafe_sample(trajectory)
+        except TrajectoryError as error:
+            problem = str(error)
+        if problem is not None:
+            self._refuse(f"{why}: {problem}", self.status.keyframe_stamp_ns)
+            return
+        self._generation += 1
+        self._motion, self._next = _Motion(trajectory, motion.goal, None, motion.gripper_closing), None
 
     def _command(self, now_s: float) -> JointCommand | None:
-        if self._trajectory is not None:
-            if self._trajectory_start_s is None:
-                self._trajectory_start_s = now_s
-            state = self._trajectory.state_at(self._elapsed(now_s))
+        if self._motion is not None:
+            if self._motion.start_s is None:
+                if now_s <= self._quiet_until_s:
+                    return None  # after a refusal: silent for G, so both layers see a motion from rest
+                self._motion.start_s = now_s
+                self._from_measured = False
+            state = self._motion.state(now_s)
             return JointCommand(state.position, now_s, state.velocity)
         if self._setpoint is not None:
             return JointCommand(self._setpoint, now_s, np.zeros_like(self._setpoint))
-        return None  # idle, refused or stopped: the safety layer holds the arms where they are
+        return None  # idle, refused or stopped: the safety layer holds the arms
 
-    def _motion_state(self, now_s: float) -> MotionState | None:
-        if self._trajectory is not None:
-            return self._trajectory.state_at(self._elapsed(now_s))
-        if self._setpoint is not None:
-            return MotionState.at_rest(self._setpoint)
-        return None if self._measured is None else MotionState.at_rest(self._measured)
-
-    def _restart_where_the_arms_are(self) -> None:
-        """At rest on a setpoint whose arm joints the arms have left by more than a cycle's step (a
-        simulator reset, a hand in teach mode, an arm pushed back by what it touches): start the next
-        motion from the measured arm joints, so that its first command is no jump. The grippers keep their setpoint: one
-        closed on an object never reaches it, and opening it to where it stopped would let go."""
-        arm_joints = np.ones(len(self._setpoint), dtype=bool)
-        arm_joints[GRIPPER_INDEX::len(ARM_JOINTS)] = False
-        # Within one cycle's step the arms are still settling onto the setpoint (servos lag their
-        # commands): the motion goes on from the setpoint, as the command stream did.
-        step = np.tile(np.asarray(self.safety.parameters.max_step_rad), 2)
-        if np.all((np.abs(self._measured - self._setpoint) <= step)[arm_joints]):
+    def _judge_progress(self, now_s: float) -> None:
+        """Arrived, aborted, or still moving, by the measured joints (JTC semantics)."""
+        motion, tolerances = self._motion, self.tolerances
+        exempt = np.zeros(len(motion.goal), dtype=bool)
+        exempt[GRIPPER_DOFS[motion.gripper_closing]] = True
+        if self._measured is None:
             return
-        self._setpoint = np.where(arm_joints, self._measured, self._setpoint)
-        self.safety.restart_from(self._setpoint, _REPLAN_TOLERANCE_RAD)
+        end_s = motion.end_s()
+        if end_s is not None and self._measured_stamp >= end_s:
+            error = np.where(exempt, 0.0, np.abs(self._measured - motion.goal))
+            if error.max() <= tolerances.goal_rad:
+                self._end_motion(ExecutorState.ARRIVED, "")
+            elif now_s - end_s > tolerances.goal_time_s:
+                self._end_motion(ExecutorState.ABORTED, self._joint_error(
+                    error, "from its goal", tolerances.goal_rad, f" {tolerances.goal_time_s:g} s after the motion's end"))
+            return
+        if motion.start_s is not None and self._measured_stamp >= motion.start_s:
+            # The command at the measured instant: the servos' lag, not the message delays, is compared.
+            commanded = motion.state(self._measured_stamp).position
+            error = np.where(exempt | ~ARM_JOINT_DOFS, 0.0, np.abs(self._measured - commanded))
+            if error.max() > tolerances.path_rad:
+                self._end_motion(ExecutorState.ABORTED, self._joint_error(
+                    error, "behind its command", tolerances.path_rad, " mid-motion"))
 
-    def _elapsed(self, now_s: float) -> float:
-        """Time into the current trajectory (0 before its first command), at most its duration."""
-        if self._trajectory_start_s is None:
-            return 0.0
-        return min(max(now_s - self._trajectory_start_s, 0.0), self._trajectory.duration)
+    def _joint_error(self, error: np.ndarray, what: str, tolerance: float, when: str) -> str:
+        i = int(np.argmax(error))
+        return f"{self.safety.limits.names[i]} is {error[i]:.4f} rad {what} (tolerance {tolerance:g} rad){when}"
+
+    def _end_motion(self, state: ExecutorState, reason: str) -> None:
+        self._setpoint = self._motion.goal.copy()
+        self._motion, self._next = None, None
+        self._set(state, reason, self.status.keyframe_stamp_ns)
+
+    def _stop_motion(self) -> None:
+        """No motion and no setpoint: nothing is commanded. The stream that broke off resumes only
+        after the gap G, from rest, as both safety layers then expect."""
+        self._motion, self._next, self._setpoint = None, None, None
+        self._generation += 1
+        if self._last_command is not None:
+            self._quiet_until_s = self._last_command.stamp_s + self.gap_s
+
+    def _rest_position(self) -> np.ndarray | None:
+        """Where a motion from rest starts: the setpoint held, or the last accepted command, or
+        (first start, e-stop, fault) the measured joints."""
+        if self._setpoint is not None:
+            return self._setpoint
+        if self._last_command is not None and not self._from_measured:
+            return np.asarray(self._last_command.positions, dtype=np.float64)
+        return self._measured
 
     def _first_unsafe_sample(self, trajectory: CellTrajectory) -> str | None:
         samples = trajectory.sample(self.safety.parameters.control_period_s)
-        for time_s, positions in zip(samples.times, samples.positions):
-            refusal = self.safety.check_configuration(positions)
-            if refusal is not None:
-                return f"{refusal.reason.value} at t = {time_s:.2f} s of the planned motion: {refusal.message}"
-        return None
+        found = self.safety.check_configurations(samples.positions)
+        if found is None:
+            return None
+        index, refusal = found
+        return f"{refusal.reason.value} at t = {samples.times[index]:.2f} s of the planned motion: {refusal.message}"
 
     def _refuse(self, reason: str, stamp_ns: int) -> ExecutorStatus:
-        self._trajectory, self._setpoint = None, None
+        self._stop_motion()
         return self._set(ExecutorState.REFUSED, reason, stamp_ns)
 
     def _set(self, state: ExecutorState, reason: str, stamp_ns: int) -> ExecutorStatus:

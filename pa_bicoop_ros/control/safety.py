@@ -9,23 +9,35 @@ send now:
 - HOLD: the watchdog fired: joint states stale or missing, or no fresh command.
 - STOPPED: the e-stop is engaged (`engage_estop` ... `release_estop`).
 
-Every verdict but ACCEPTED carries a hold target for both arms: the last finite measured position
-(clamped into the limits), latched when holding begins, so the arms stop where they are and do not
-creep after a drifting measurement; it is None only while no joint state has ever arrived (send
-nothing then). After any hold the next command is measured from that hold target, so a motion
-can resume only from where the arms were stopped (the trajectory planner re-plans from there).
+Every verdict but ACCEPTED carries a hold target for both arms, so they stop where they were
+told to be: the last accepted command (a servo lags its command, so its measured position is
+behind it while moving, and holding there would be a jump back); the last finite measured
+position (clamped into the limits) when no command was ever accepted or after the e-stop, latched
+when holding begins so the arms do not creep after a drifting measurement. It is None only while
+no joint state has ever arrived (send nothing then).
+
+Time, as a trajectory controller treats it: every command is judged against the last accepted
+command over their real stamp interval. Up to the command gap G (`command_timeout_s`) a late
+command is a longer interval, not a discontinuity: its step may be as many periods' worth as the
+interval holds, and velocity, acceleration and jerk are divided differences over the real stamps.
+After a longer gap (a stalled producer, a hold, a refusal) the next command is judged as a
+motion from rest: at the last accepted command, or at the measured position (a stop where the
+arms are is never unsafe), whichever it is nearer; so a motion re-planned from rest passes and
+one that resumes at speed is refused.
 
 Rules, in order: shape, finite values, joint limits (clamped within `limit_tolerance_rad`, refused
-beyond), maximum step per control period (in proportion for a command up to 3 periods late), velocity, acceleration and jerk by divided differences of the
-distinct commands over their own stamps (limits from the cell plus `dynamics_margin`), both tools
-and all links above the table, both tools inside the workspace, and a minimum distance between the
-two arms' link capsules. Acceleration and jerk are judged over commanded samples only: a
-difference with a measured position would turn one count of servo noise into a jerk of hundreds of
-rad/s^3; until there are enough commanded samples, the step and velocity limits bound the motion.
+beyond), the step over the interval, velocity, acceleration and jerk (limits from the cell plus
+`dynamics_margin`), both tools and all links above the table, both tools inside the workspace,
+and a minimum distance between the two arms' link capsules. Acceleration and jerk are judged over
+commanded samples only: a difference with a measured position would turn one count of servo
+noise into a jerk of hundreds of rad/s^3.
+
+Freshness: a command is judged fresh by when it was received (`JointCommand.received_s`, for a
+driver that drains its queue before judging), else by its stamp; a joint state by its stamp.
 
 `check_configuration` applies the rules that hold for one configuration on its own (values, limits,
-table, workspace, arm distance) without touching any state: a planner checks every sample of a
-motion with it before the motion starts. Capsules are checked at the sampled configurations, not
+table, workspace, arm distance) without touching any state; `check_configurations` applies them
+to every sample of a planned motion at once (vectorised), before the motion starts. Capsules are checked at the sampled configurations, not
 swept between them; at the step limit a link moves at most a few millimetres per cycle.
 """
 
@@ -68,7 +80,9 @@ class SafetyParameters:
     # The fingers have no collision geometry in the URDF: a capsule of this radius covers them.
     gripper_radius_m: float = 0.025
     joint_state_timeout_s: float = 0.25
-    command_timeout_s: float = 0.1
+    # The command watchdog, and the gap G beyond which a command is judged as a motion from rest
+    # (one value for trajectory_node and the driver, so both see the same stream the same way).
+    command_timeout_s: float = 0.2
 
     def __post_init__(self) -> None:
         for field in fields(self):
@@ -96,9 +110,6 @@ class VerdictKind(Enum):
     STOPPED = "stopped"
 
 
-_LATE_CYCLES = 3.0  # how many control periods late a command may be and still step in proportion
-
-
 class SafetyReason(Enum):
     MALFORMED = "malformed"
     NON_FINITE = "non_finite"
@@ -123,6 +134,7 @@ class JointCommand:
     positions: ArrayLike
     stamp_s: float  # on the same monotonic clock as the `now_s` given to `check`
     velocities: ArrayLike | None = None
+    received_s: float | None = None  # when the consumer took it from its queue (freshness); None: stamp_s
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,12 +265,14 @@ def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nda
 
 
 class PlacedCapsules(NamedTuple):
-    ends: np.ndarray  # (n, 2, 3): both segment ends of every capsule in the cell frame
-    tools: np.ndarray  # (2, 3): each arm's tool (gripping point) in ARM_SIDES order
+    """Capsules and tools in the cell frame, for one configuration or (with a leading axis) many."""
+
+    ends: np.ndarray  # (..., n, 2, 3): both segment ends of every capsule
+    tools: np.ndarray  # (..., 2, 3): each arm's tool (gripping point) in ARM_SIDES order
 
 
 class CellCapsules:
-    """Both arms' capsules, placed in the cell frame for a configuration with the cell's Pinocchio model."""
+    """Both arms' capsules, placed in the cell frame for configurations with the cell's Pinocchio model."""
 
     def __init__(self, kinematics: CellKinematics, gripper_radius_m: float) -> None:
         self.kinematics = kinematics
@@ -272,23 +286,77 @@ class CellCapsules:
         arm_index = np.repeat(np.arange(len(ARM_SIDES)), [len(per_arm[side]) for side in ARM_SIDES])
         self.left = np.flatnonzero(arm_index == 0)
         self.right = np.flatnonzero(arm_index == 1)
-        self._joint_ids = sorted({c.joint_id for c in self.capsules})
-        self._joint_of_capsule = np.array([self._joint_ids.index(c.joint_id) for c in self.capsules])
+        tools = [self.model.frames[kinematics.tool_frame_ids[side]] for side in ARM_SIDES]
+        self._joint_of_capsule = np.array([c.joint_id for c in self.capsules])
         self._local_ends = np.array([[c.start, c.end] for c in self.capsules])
-        self._tool_frame_ids = [kinematics.tool_frame_ids[side] for side in ARM_SIDES]
+        self._joint_of_tool = np.array([int(t.parentJoint) for t in tools])
+        self._local_tools = np.array([t.placement.translation for t in tools])
+        self._chain = _RevoluteChain(self.model, int(max(self._joint_of_capsule.max(), self._joint_of_tool.max())))
 
     def place(self, q_cell: np.ndarray) -> PlacedCapsules:
         """Every capsule and both tools in the cell frame, for the twelve cell joints."""
-        q = self.kinematics.configuration(q_cell[: len(ARM_JOINTS)], q_cell[len(ARM_JOINTS) :])
-        pin.forwardKinematics(self.model, self._data, q)
-        placements = [self._data.oMi[joint_id] for joint_id in self._joint_ids]
-        rotations = np.array([m.rotation for m in placements])[self._joint_of_capsule]
-        translations = np.array([m.translation for m in placements])[self._joint_of_capsule]
-        ends = np.einsum("nij,nkj->nki", rotations, self._local_ends) + translations[:, None, :]
-        tools = np.array(
-            [pin.updateFramePlacement(self.model, self._data, f).translation for f in self._tool_frame_ids]
-        )
+        placed = self.place_all(np.asarray(q_cell)[None])
+        return PlacedCapsules(placed.ends[0], placed.tools[0])
+
+    def place_all(self, q_cells: np.ndarray) -> PlacedCapsules:
+        """`place` for (k, 12) configurations at once, vectorised over them."""
+        q_cells = np.asarray(q_cells, dtype=np.float64)
+        joints = len(ARM_JOINTS)
+        q = np.stack([self.kinematics.configuration(q[:joints], q[joints:]) for q in q_cells])
+        rotations, translations = self._chain.world_placements(q)
+        r, t = rotations[:, self._joint_of_capsule], translations[:, self._joint_of_capsule]
+        ends = np.einsum("knij,nej->knei", r, self._local_ends) + t[:, :, None, :]
+        r, t = rotations[:, self._joint_of_tool], translations[:, self._joint_of_tool]
+        tools = np.einsum("knij,nj->kni", r, self._local_tools) + t
         return PlacedCapsules(ends, tools)
+
+
+_JOINT_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+class _RevoluteChain:
+    """Forward kinematics of a Pinocchio model's revolute joints for many configurations at once.
+
+    Pinocchio answers one configuration per call, and reading its placements back costs more than
+    computing them: a planned motion's 150-200 samples took 10 ms that way, 1 ms in one batch.
+    Equal to `pinocchio.forwardKinematics` (the tests compare them).
+    """
+
+    def __init__(self, model: pin.Model, last_joint: int) -> None:
+        self.parents = [int(model.parents[j]) for j in range(last_joint + 1)]
+        self.local_placements = [model.jointPlacements[j].homogeneous for j in range(last_joint + 1)]
+        self.q_index, self.axes = [0], [np.zeros(3)]
+        for j in range(1, last_joint + 1):
+            joint = model.joints[j]
+            name = joint.shortname()
+            if name in _JOINT_AXES:
+                axis = np.array(_JOINT_AXES[name])
+            elif name == "JointModelRevoluteUnaligned":
+                axis = np.array(joint.axis, dtype=np.float64)
+            else:
+                raise ValueError(f"joint {model.names[j]} is a {name}: only revolute joints are supported")
+            self.q_index.append(int(joint.idx_q))
+            self.axes.append(axis / np.linalg.norm(axis))
+
+    def world_placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(k, joints, 3, 3) rotations and (k, joints, 3) translations of every joint frame in the world."""
+        k = len(q)
+        world = np.empty((k, len(self.parents), 4, 4))
+        world[:, 0] = np.eye(4)
+        for j in range(1, len(self.parents)):
+            local = np.broadcast_to(self.local_placements[j], (k, 4, 4)) @ _rotations_about(self.axes[j], q[:, self.q_index[j]])
+            world[:, j] = world[:, self.parents[j]] @ local
+        return world[..., :3, :3], world[..., :3, 3]
+
+
+def _rotations_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(k, 4, 4) homogeneous rotations about the unit `axis` by each of the (k,) angles (Rodrigues)."""
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    sin, cos = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    out = np.zeros((len(angles), 4, 4))
+    out[:, :3, :3] = np.eye(3) + sin * cross + (1.0 - cos) * (cross @ cross)
+    out[:, 3, 3] = 1.0
+    return out
 
 
 # --- the layer -------------------------------------------------------------------------------
@@ -315,6 +383,15 @@ def _finite_derivatives(samples: list[_Sample]) -> list[np.ndarray]:
     return derivatives
 
 
+class _Geometry(NamedTuple):
+    """What the geometry rules look at, for k configurations."""
+
+    tools: np.ndarray  # (k, 2, 3) both tools in the cell frame
+    lowest: np.ndarray  # (k, n) each capsule's lowest surface point (inf: may touch the table)
+    tools_inside: np.ndarray  # (k, 2) whether each tool lies inside the workspace
+    clearance: np.ndarray  # (k, left, right) surface distances between the arms' capsules
+
+
 class SafetyLayer:
     """Checks every joint command of both arms; holds and stops them when it must."""
 
@@ -328,8 +405,10 @@ class SafetyLayer:
         self._max_step = np.tile(np.asarray(self.parameters.max_step_rad, dtype=np.float64), 2)
         self._measured: np.ndarray | None = None
         self._measured_stamp = -math.inf
-        self._hold_target: np.ndarray | None = None
-        self._history: list[_Sample] = []  # distinct accepted commands since the last hold, newest last
+        self._latched_measured: np.ndarray | None = None  # the hold target when no command applies
+        # Accepted commands with distinct stamps, newest last (a motion from rest starts with
+        # samples at rest before it); empty before the first and after the e-stop.
+        self._history: list[_Sample] = []
         self._estop_reason: str | None = None
 
     # --- inputs ----------------------------------------------------------------------------
@@ -346,42 +425,26 @@ class SafetyLayer:
         return True
 
     def engage_estop(self, reason: str = "e-stop") -> None:
-        """Every following verdict is STOPPED, both arms holding, until `release_estop`."""
+        """Every following verdict is STOPPED, both arms holding where they are, until `release_estop`."""
         self._estop_reason = reason
-
-    def release_hold(self) -> None:
-        """Forget the latched hold target and the commands before: the next command is judged from
-        the measured position.
-
-        For a planner that starts a new motion from where the arms are: anything that moved them
-        while they were held (a hand in teach mode, a simulator reset, a contact) is then no jump.
-        """
-        self._hold_target = None
-
-    def restart_from(self, positions: np.ndarray, tolerance_rad: float) -> None:
-        """Judge the next command from `positions`, a motion's start at rest, instead of the last
-        command: for a planner that starts from where the arms are when they are no longer at the
-        setpoint it held (a simulator reset, a hand in teach mode, a contact). Each joint must be
-        at its measured position or its last accepted command (within tolerance_rad): the reference
-        may move to where the arms are, never anywhere else."""
-        positions = np.asarray(positions, dtype=np.float64)
-        last = self._history[-1].positions if self._history else self._reference_without_history()
-        if self._measured is None or last is None:
-            raise ValueError("restart_from needs a joint state")
-        allowed = (np.abs(positions - self._measured) <= tolerance_rad) | (np.abs(positions - last) <= tolerance_rad)
-        if not allowed.all():
-            joints = ", ".join(self.limits.names[i] for i in np.flatnonzero(~allowed))
-            raise ValueError(f"restart_from: {joints} neither measured nor last commanded")
-        stamp = self._history[-1].stamp_s if self._history else self._measured_stamp
-        self._history = [_Sample(positions.copy(), stamp)]
-        self._hold_target = None
 
     def release_estop(self) -> None:
         self._estop_reason = None
 
+    def forget_commands(self) -> None:
+        """Judge the next command as a motion from rest where the arms are measured: after teach
+        mode or anything else that moved them while no command applied."""
+        self._history = []
+        self._latched_measured = None
+
     @property
     def estopped(self) -> bool:
         return self._estop_reason is not None
+
+    @property
+    def last_accepted(self) -> np.ndarray | None:
+        """The newest accepted command's positions (None: none since the start or the e-stop)."""
+        return self._history[-1].positions.copy() if self._history else None
 
     # --- the check -------------------------------------------------------------------------
 
@@ -389,6 +452,7 @@ class SafetyLayer:
         """The verdict on the newest command (None: none has arrived) at time `now_s`."""
         p = self.parameters
         if self._estop_reason is not None:
+            self._history = []  # the arms stop where they are: no command of before applies
             message = f"{self._estop_reason}: both arms stopped until released"
             return self._hold(VerdictKind.STOPPED, SafetyReason.ESTOP, message)
         if self._measured is None:
@@ -399,38 +463,39 @@ class SafetyLayer:
             return self._hold(VerdictKind.HOLD, SafetyReason.STALE_JOINT_STATE, message)
         if command is None:
             return self._hold(VerdictKind.HOLD, SafetyReason.NO_FRESH_COMMAND, "no command received yet")
-        command_age = now_s - command.stamp_s
+        received = command.stamp_s if command.received_s is None else command.received_s
+        command_age = now_s - received
         if command_age > p.command_timeout_s:
             message = f"the newest command is {command_age:.3f} s old (timeout {p.command_timeout_s:g} s)"
             return self._hold(VerdictKind.HOLD, SafetyReason.NO_FRESH_COMMAND, message)
         outcome = self._judge(command)
         if isinstance(outcome, SafetyRefusal):
             return self._hold(VerdictKind.REFUSED, outcome.reason, outcome.message)
-        positions, clamped = outcome
-        if not self._history or command.stamp_s > self._history[-1].stamp_s:
-            self._history = (self._history + [_Sample(positions, float(command.stamp_s))])[-3:]
-        self._hold_target = None
+        positions, clamped, history = outcome
+        self._history = history
+        self._latched_measured = None
         message = "accepted"
         if clamped:
             message += "; clamped into the joint limits: " + ", ".join(clamped)
         return SafetyVerdict(VerdictKind.ACCEPTED, positions.copy(), None, message, clamped)
 
     def _hold(self, kind: VerdictKind, reason: SafetyReason, message: str) -> SafetyVerdict:
-        if self._hold_target is None and self._measured is not None:
-            self._hold_target = np.clip(self._measured, self.limits.lower, self.limits.upper)
-        self._history = []
-        if self._hold_target is None:
+        if self._history:
+            target, where = self._history[-1].positions, "the last accepted command"
+        else:
+            if self._latched_measured is None and self._measured is not None:
+                self._latched_measured = np.clip(self._measured, self.limits.lower, self.limits.upper)
+            target, where = self._latched_measured, "the last measured position"
+        if target is None:
             return SafetyVerdict(kind, None, reason, f"{message}; no position known, send nothing")
-        target = self._hold_target.copy()
-        return SafetyVerdict(kind, target, reason, f"{message}; holding at the last measured position")
+        return SafetyVerdict(kind, target.copy(), reason, f"{message}; holding at {where}")
 
     def check_configuration(self, positions: ArrayLike) -> SafetyRefusal | None:
         """The rules one configuration of both arms must pass on its own, whatever came before.
 
         Shape, finite values, joint limits (within the tolerance is fine: a command would be
         clamped), both tools and all links above the table, both tools in the workspace, the
-        minimum distance between the arms. For checking every sample of a planned motion before
-        it starts; None when all pass. Changes no state.
+        minimum distance between the arms. None when all pass. Changes no state.
         """
         positions = np.array(positions, dtype=np.float64)
         refusal = self._check_values("position", positions) or self._check_joint_limits(positions)
@@ -438,7 +503,25 @@ class SafetyLayer:
             return refusal
         return self._check_geometry(np.clip(positions, self.limits.lower, self.limits.upper))
 
-    def _judge(self, command: JointCommand) -> SafetyRefusal | tuple[np.ndarray, tuple[str, ...]]:
+    def check_configurations(self, positions: ArrayLike) -> tuple[int, SafetyRefusal] | None:
+        """`check_configuration` for every row of (k, 12) samples at once (a planned motion):
+        None when all pass, else the first failing sample's index and its refusal."""
+        positions = np.asarray(positions, dtype=np.float64)
+        if positions.ndim != 2 or positions.shape[1] != CELL_JOINTS:
+            return 0, SafetyRefusal(SafetyReason.MALFORMED, f"samples must have shape (k, {CELL_JOINTS}), got {positions.shape}")
+        tolerance = self.parameters.limit_tolerance_rad
+        bad = ~np.isfinite(positions).all(axis=1)
+        bad |= ((positions < self.limits.lower - tolerance) | (positions > self.limits.upper + tolerance)).any(axis=1)
+        clipped = np.clip(np.nan_to_num(positions), self.limits.lower, self.limits.upper)
+        bad |= self._geometry_violations(self._measure_geometry(clipped))
+        if not bad.any():
+            return None
+        first = int(np.argmax(bad))
+        return first, self.check_configuration(positions[first])  # the same rule, with its message
+
+    # --- the rules -------------------------------------------------------------------------
+
+    def _judge(self, command: JointCommand) -> SafetyRefusal | tuple[np.ndarray, tuple[str, ...], list[_Sample]]:
         positions = np.array(command.positions, dtype=np.float64)
         velocities = None if command.velocities is None else np.array(command.velocities, dtype=np.float64)
         refusal = self._check_values("position", positions)
@@ -451,8 +534,11 @@ class SafetyLayer:
         clamped_mask = (positions < self.limits.lower) | (positions > self.limits.upper)
         clamped = tuple(self.limits.names[i] for i in np.flatnonzero(clamped_mask))
         positions = np.clip(positions, self.limits.lower, self.limits.upper)
-        refusal = self._check_motion(positions, velocities, float(command.stamp_s)) or self._check_geometry(positions)
-        return refusal if refusal is not None else (positions, clamped)
+        outcome = self._check_motion(positions, velocities, float(command.stamp_s))
+        if isinstance(outcome, SafetyRefusal):
+            return outcome
+        refusal = self._check_geometry(positions)
+        return refusal if refusal is not None else (positions, clamped, outcome)
 
     def _check_values(self, label: str, values: np.ndarray) -> SafetyRefusal | None:
         if values.shape != (CELL_JOINTS,):
@@ -477,72 +563,98 @@ class SafetyLayer:
             f"by {excess[i]:.4f} rad (tolerance {tolerance:g} rad)",
         )
 
-    def _check_motion(self, positions: np.ndarray, velocities: np.ndarray | None, stamp_s: float) -> SafetyRefusal | None:
-        scale = 1.0 + self.parameters.dynamics_margin
+    def _check_motion(
+        self, positions: np.ndarray, velocities: np.ndarray | None, stamp_s: float
+    ) -> SafetyRefusal | list[_Sample]:
+        """The step and the dynamics of this command after the accepted ones; the new history."""
+        p = self.parameters
+        period = p.control_period_s
+        scale = 1.0 + p.dynamics_margin
         limits = self.limits
-        max_velocity = limits.velocity * scale
         history = self._history
-        step = positions - (history[-1].positions if history else self._reference_without_history())
-        # The step limit is per control period: a command that comes a little late (a busy
-        # machine, a delayed message) has moved on by as much more, up to _LATE_CYCLES periods.
-        # Velocity is judged over the real interval below; after a hold there is no interval.
-        cycles = 1.0
-        if history:
-            cycles = min(max((stamp_s - history[-1].stamp_s) / self.parameters.control_period_s, 1.0), _LATE_CYCLES)
-        checks = [(SafetyReason.STEP_LIMIT, step, self._max_step * cycles, "would step in one cycle by", "rad")]
+        interval = stamp_s - history[-1].stamp_s if history else math.inf
+        if interval > p.command_timeout_s:
+            # A motion from rest, at the last accepted command or where the arms are measured.
+            history = self._rest_before(positions, stamp_s)
+            interval = period
+        elif interval <= 0:
+            # Seen before (a consumer whose cycle is not in step with its producer): one period's step.
+            interval, history = period, history[:-1] + [_Sample(history[-1].positions, stamp_s - period)]
+        # The step limit is per control period: a late command has moved on by as many periods'
+        # worth as its interval holds (up to the gap G; velocity is judged over it below).
+        step = positions - history[-1].positions
+        checks = [(SafetyReason.STEP_LIMIT, step, self._max_step * max(interval / period, 1.0),
+                   "would step in one cycle by", "rad")]
+        max_velocity = limits.velocity * scale
         if velocities is not None:
             checks.append((SafetyReason.VELOCITY_LIMIT, velocities, max_velocity, "is commanded at", "rad/s"))
-        if not history:
-            nominal_velocity = step / self.parameters.control_period_s
-            checks.append((SafetyReason.VELOCITY_LIMIT, nominal_velocity, max_velocity, "would move at", "rad/s"))
-        elif stamp_s > history[-1].stamp_s:
-            # Finite differences over the commands' own stamps: a cycle that runs late, or a
-            # command seen twice by a driver whose cycle is not in step with its producer, does not
-            # read as a burst of acceleration.
-            derivatives = _finite_derivatives(history[-3:] + [_Sample(positions, stamp_s)])
-            named = (
-                (SafetyReason.VELOCITY_LIMIT, max_velocity, "would move at", "rad/s"),
-                (SafetyReason.ACCELERATION_LIMIT, limits.acceleration * scale, "would accelerate at", "rad/s^2"),
-                (SafetyReason.JERK_LIMIT, limits.jerk * scale, "would jerk at", "rad/s^3"),
-            )
-            for (reason, bound, verb, unit), values in zip(named, derivatives):
-                checks.append((reason, values, bound, verb, unit))
+        # Divided differences over the commands' own stamps: a cycle that runs late does not read
+        # as a burst of acceleration.
+        new_history = (history + [_Sample(positions, stamp_s)])[-4:]
+        named = (
+            (SafetyReason.VELOCITY_LIMIT, max_velocity, "would move at", "rad/s"),
+            (SafetyReason.ACCELERATION_LIMIT, limits.acceleration * scale, "would accelerate at", "rad/s^2"),
+            (SafetyReason.JERK_LIMIT, limits.jerk * scale, "would jerk at", "rad/s^3"),
+        )
+        for (reason, bound, verb, unit), values in zip(named, _finite_derivatives(new_history)):
+            checks.append((reason, values, bound, verb, unit))
         for reason, values, bound, verb, unit in checks:
             ratio = np.abs(values) / bound
             i = int(np.argmax(ratio))
             if ratio[i] > 1.0:
                 message = f"{limits.names[i]} {verb} {values[i]:+.4f} {unit} (limit {bound[i]:.4f} {unit})"
                 return SafetyRefusal(reason, message)
-        return None
+        return new_history[-3:]
 
-    def _reference_without_history(self) -> np.ndarray:
-        """Where the arms are told to be when no accepted command precedes: the hold target, or measured."""
-        return self._hold_target if self._hold_target is not None else self._measured
+    def _rest_before(self, positions: np.ndarray, stamp_s: float) -> list[_Sample]:
+        """Samples at rest in the three periods before `stamp_s`, at whichever of the last accepted
+        command (or the latched hold position) and the measured position `positions` is nearer."""
+        candidates = [c for c in (self._history[-1].positions if self._history else self._latched_measured,
+                                  self._measured) if c is not None]
+        nearest = min(candidates, key=lambda c: float(np.max(np.abs(positions - c) / self._max_step)))
+        period = self.parameters.control_period_s
+        return [_Sample(nearest, stamp_s - k * period) for k in (3, 2, 1)]
+
+    def _measure_geometry(self, positions: np.ndarray) -> _Geometry:
+        """The geometry rules' quantities for (k, 12) in-limit configurations, all at once."""
+        capsules = self.capsules
+        placed = capsules.place_all(positions)
+        lowest = np.where(capsules.above_table, placed.ends[..., 2].min(axis=2) - capsules.radii, np.inf)
+        left, right = placed.ends[:, capsules.left], placed.ends[:, capsules.right]
+        clearance = segment_distances(left[:, :, None, 0], left[:, :, None, 1], right[:, None, :, 0], right[:, None, :, 1])
+        clearance -= capsules.radii[capsules.left][:, None] + capsules.radii[capsules.right][None, :]
+        return _Geometry(placed.tools, lowest, self.cell.workspace.contains(placed.tools), clearance)
+
+    def _geometry_violations(self, geometry: _Geometry) -> np.ndarray:
+        """(k,): whether each configuration breaks a geometry rule."""
+        p = self.parameters
+        bad = (geometry.tools[..., 2] < TABLE_HEIGHT_M + p.tool_floor_margin_m).any(axis=1)
+        bad |= (geometry.lowest < TABLE_HEIGHT_M).any(axis=1)
+        bad |= ~geometry.tools_inside.all(axis=1)
+        return bad | (geometry.clearance.min(axis=(1, 2)) < p.min_arm_distance_m)
 
     def _check_geometry(self, positions: np.ndarray) -> SafetyRefusal | None:
+        """The first geometry rule one configuration breaks, naming the tool or links and values."""
         p = self.parameters
         capsules = self.capsules
-        placed = capsules.place(positions)
-        for side, tool in zip(ARM_SIDES, placed.tools):
+        geometry = self._measure_geometry(positions[None])
+        tools, lowest, inside, clearance = (values[0] for values in geometry)
+        for side, tool in zip(ARM_SIDES, tools):
             if tool[2] < TABLE_HEIGHT_M + p.tool_floor_margin_m:
                 message = f"{side} tool at z = {tool[2]:.4f} m is below the table margin {p.tool_floor_margin_m:g} m"
                 return SafetyRefusal(SafetyReason.TABLE, message)
-        lowest = np.where(capsules.above_table, placed.ends[:, :, 2].min(axis=1) - capsules.radii, np.inf)
         i = int(np.argmin(lowest))
         if lowest[i] < TABLE_HEIGHT_M:
             message = f"{capsules.names[i]} reaches z = {lowest[i]:.4f} m, into the table"
             return SafetyRefusal(SafetyReason.TABLE, message)
         workspace = self.cell.workspace
-        for side, tool in zip(ARM_SIDES, placed.tools):
-            if not workspace.contains(tool):
+        for side, tool, tool_inside in zip(ARM_SIDES, tools, inside):
+            if not tool_inside:
                 return SafetyRefusal(
                     SafetyReason.WORKSPACE,
                     f"{side} tool at {np.round(tool, 4).tolist()} m is outside the workspace "
                     f"{workspace.minimum.tolist()} .. {workspace.maximum.tolist()} m",
                 )
-        left, right = placed.ends[capsules.left], placed.ends[capsules.right]
-        clearance = segment_distances(left[:, None, 0], left[:, None, 1], right[None, :, 0], right[None, :, 1])
-        clearance -= capsules.radii[capsules.left][:, None] + capsules.radii[capsules.right][None, :]
         i, j = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
         if clearance[i, j] < p.min_arm_distance_m:
             overlap = ", they overlap" if clearance[i, j] < 0 else ""

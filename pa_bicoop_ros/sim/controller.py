@@ -76,7 +76,7 @@ class KeyframeController:
         """This control step's verdict; its `target` (if any) is what the servos get."""
         self.executor.observe_joint_state(q_measured, now)
         output = self.executor.step(now)
-        if output.status.state is ExecutorState.ARRIVED and self._arrived_at is None:
+        if output.status.state in (ExecutorState.ARRIVED, ExecutorState.ABORTED) and self._arrived_at is None:
             self._arrived_at = now
         return output.verdict
 

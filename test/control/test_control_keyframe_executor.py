@@ -201,44 +201,61 @@ def test_arms_that_moved_before_the_first_command_get_a_new_plan(cell, kinematic
     np.testing.assert_allclose(first.verdict.target, drifted, atol=1e-9)
 
 
-def test_arms_moved_off_a_held_setpoint_start_the_next_motion_where_they_are(cell, kinematics, executor):
-    """Arrived and holding, the arm joints are moved (by hand, a reset, a contact), the gripper
-    stays short of its closed setpoint (it holds an object): the next motion starts from the
-    measured arm joints with no step, and the gripper command stays closed."""
+def arrive_closed(cell, kinematics, executor):
+    """Execute a keyframe that closes the left gripper, until arrived; (outputs, next cycle's time)."""
     executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
     closed = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT}, gripper_closed=True)
     executor.on_keyframe(keyframe(closed), 0.0)
     outputs = run(executor, cell.home, 0.0, executor.trajectory.duration + 0.6)
     assert outputs[-1][1].status.state is ExecutorState.ARRIVED
+    return outputs, outputs[-1][0] + PERIOD
+
+
+def test_arms_pushed_off_a_held_setpoint_continue_from_the_setpoint(cell, kinematics, executor):
+    """Arrived and holding, the arms are pushed off the setpoint (a contact) and the gripper stops
+    short of closed (it holds an object): the next motion starts from the setpoint, the command
+    stream goes on without a jump (the driver judges it against its last command), and the
+    gripper command stays closed."""
+    outputs, t = arrive_closed(cell, kinematics, executor)
     held = outputs[-1][1].verdict.target.copy()
-    t = outputs[-1][0] + PERIOD
     moved = held.copy()
-    moved[:5] += np.radians([10.0, -8.0, 6.0, 12.0, 0.0])  # well beyond one cycle's step
-    moved[5] -= 0.3  # the gripper stopped on the object
+    moved[:5] += np.radians([10.0, -8.0, 6.0, 12.0, 0.0])
+    moved[5] -= 0.3
     executor.observe_joint_state(moved, t)
     targets = target_from_joints(kinematics, {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT},
                                  gripper_closed=True)
     assert executor.on_keyframe(keyframe(targets, stamp=2), t).state is ExecutorState.MOVING
     first = executor.step(t)
     assert first.verdict.accepted, first.verdict.message
-    np.testing.assert_allclose(first.verdict.target[:5], moved[:5], atol=1e-9)
-    assert first.verdict.target[5] == pytest.approx(held[5])  # still closed on the object
+    np.testing.assert_allclose(first.verdict.target, held, atol=1e-9)
 
 
-def test_the_safety_reference_moves_only_to_where_the_arms_are(cell, kinematics):
-    safety = SafetyLayer(cell, kinematics)
-    home = np.concatenate([cell.home, cell.home])
-    safety.observe_joint_state(home, 0.0)
-    elsewhere = home.copy()
-    elsewhere[2] += 0.2
-    with pytest.raises(ValueError, match="left_arm_joint3 neither measured nor last commanded"):
-        safety.restart_from(elsewhere, 0.01)
+def test_after_a_reported_fault_the_next_motion_starts_where_the_arms_are(cell, kinematics, executor):
+    """The driver refused a command (or teach mode moved the arms): the motion ends as refused with
+    the driver's reason, nothing is commanded for the gap G, then the next motion starts from rest
+    at the measured joints."""
+    outputs, t = arrive_closed(cell, kinematics, executor)
+    executor.restart_from_measured("driver: step_limit: left_arm_joint2 would step by +0.2 rad")
+    assert executor.status.state is ExecutorState.REFUSED and "driver: step_limit" in executor.status.reason
+    moved = outputs[-1][1].verdict.target.copy()
+    moved[:5] += np.radians([10.0, -8.0, 6.0, 12.0, 0.0])
+    executor.observe_joint_state(moved, t)
+    targets = target_from_joints(kinematics, {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT})
+    assert executor.on_keyframe(keyframe(targets, stamp=2), t).state is ExecutorState.MOVING
+    gap = executor.gap_s
+    quiet = [executor.step(t + k * PERIOD) for k in range(int(gap / PERIOD))]
+    assert all(not o.verdict.accepted for o in quiet)
+    executor.observe_joint_state(moved, t + gap + PERIOD)
+    first = executor.step(t + gap + PERIOD)
+    assert first.verdict.accepted, first.verdict.message
+    np.testing.assert_allclose(first.verdict.target, moved, atol=1e-9)
 
 
 def test_a_watchdog_hold_mid_motion_resumes_from_where_the_arms_stopped(cell, kinematics, executor):
-    """The joint states stall mid-motion (a busy machine, a bus hiccup): the watchdog holds the arms;
-    when they come back, the motion goes on from where the arms stand, to the same keyframe, instead
-    of jumping to where the plan's clock had got to (a step the safety layer would refuse)."""
+    """The joint states stall mid-motion (a busy machine, a bus hiccup): the watchdog holds the arms
+    at the last command; when they come back, the rest of the motion is planned again from that
+    command, at rest, to the same keyframe, instead of jumping to where the plan's clock had got to
+    (a step the safety layer would refuse)."""
     executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
     targets = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
     executor.on_keyframe(keyframe(targets), 0.0)

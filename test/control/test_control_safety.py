@@ -73,7 +73,7 @@ def test_malformed_commands_are_refused(layer):
 
 def test_joint_limits_clamp_within_the_tolerance_and_refuse_beyond(layer, cell):
     upper = cell.joint_limits[0].upper
-    layer.observe_joint_state(both([1.56, 0, 0, 0, 0, 0]), 0.0)
+    layer.observe_joint_state(both([upper, 0, 0, 0, 0, 0]), 0.0)
     verdict = layer.check(JointCommand(both([upper + 0.01, 0, 0, 0, 0, 0]), 0.0), 0.0)
     assert verdict.accepted and verdict.clamped == ("left_arm_joint1",)
     assert verdict.target[0] == upper and "clamped into the joint limits: left_arm_joint1" in verdict.message
@@ -98,30 +98,68 @@ def test_step_and_velocity_limits(layer):
     velocities[11] = -2.5  # the gripper's limit is 2 rad/s
     verdict = layer.check(JointCommand(np.zeros(12), 0.0, velocities), 0.0)
     assert verdict.reason is SafetyReason.VELOCITY_LIMIT and "right_grip_joint is commanded at -2.5000 rad/s" in verdict.message
-    assert layer.check(JointCommand(both([0, 0, 0.02, 0, 0, 0]), 0.0), 0.0).accepted  # 1.0 rad/s
+    # From rest a first command may only begin a jerk-limited motion: 5e-5 rad is 1 rad/s^3 of jerk.
+    assert layer.check(JointCommand(both([0, 0, 5e-5, 0, 0, 0]), 0.0), 0.0).accepted
 
 
-def test_a_late_command_may_step_in_proportion_up_to_three_periods(layer):
-    """A trajectory sampled on a late cycle has moved on by more than one period's step: up to three
-    periods late that is the same motion (velocity is judged over the real interval), beyond, and
-    on the first command after a hold, the step limit of one period holds."""
-    q = np.zeros(12)
-    layer.observe_joint_state(q, 0.0)
-    assert layer.check(JointCommand(q, 0.0), 0.0).accepted
-    moving = q.copy()
-    for k in range(1, 4):  # 0.8 rad/s on left_arm_joint1: 0.016 rad per 20 ms cycle
-        moving[0] = 0.016 * k
-        layer.observe_joint_state(moving, 0.02 * k)
-        assert layer.check(JointCommand(moving.copy(), 0.02 * k), 0.02 * k).accepted
-    late = moving.copy()
-    late[0] += 0.016 * 3.5  # the next command 70 ms later: 0.056 rad, over one period's 0.05
-    layer.observe_joint_state(moving, 0.13)
-    assert layer.check(JointCommand(late, 0.13), 0.13).accepted
-    later = late.copy()
-    later[0] += 0.16  # 100 ms later, 0.16 rad: more than three periods' worth of step (0.15)
-    layer.observe_joint_state(late, 0.23)
-    verdict = layer.check(JointCommand(later, 0.23), 0.23)
-    assert verdict.reason is SafetyReason.STEP_LIMIT
+def cruise(layer, planner, cell):
+    """Stream a planned motion of left_arm_joint1 (home to 1.4 rad) one command a period, as
+    trajectory_node does, until it cruises at its 1 rad/s; the trajectory and the time reached."""
+    start = np.zeros(12)
+    target = start.copy()
+    target[0] = 1.4
+    trajectory = planner.plan(MotionState.at_rest(start), target)
+    t = 0.0
+    while t < 0.8:
+        q = trajectory.state_at(t).position
+        layer.observe_joint_state(q, t)
+        assert layer.check(JointCommand(q, t), t).accepted
+        t = round(t + DT, 9)
+    return trajectory, round(t - DT, 9)
+
+
+@pytest.mark.parametrize("late_s", [0.02, 0.06, 0.1, 0.18, 0.2])
+def test_a_late_command_is_a_longer_interval_up_to_the_command_gap(layer, cell, late_s):
+    """A trajectory sampled on a late cycle has moved on: up to the gap G (command_timeout_s) that
+    is the same motion, its step judged over the real interval; nothing is refused."""
+    planner = CellTrajectoryPlanner(cell)
+    trajectory, t = cruise(layer, planner, cell)
+    for now in (t + late_s, t + late_s + DT):
+        q = trajectory.state_at(now).position
+        layer.observe_joint_state(q, now)
+        verdict = layer.check(JointCommand(q, now), now)
+        assert verdict.accepted, verdict.message
+
+
+def test_real_discontinuities_are_refused_whatever_the_interval(layer, cell):
+    planner = CellTrajectoryPlanner(cell)
+    trajectory, t = cruise(layer, planner, cell)
+    last = trajectory.state_at(t).position
+
+    def judged(positions, now):
+        layer.observe_joint_state(last, now)
+        return layer.check(JointCommand(positions, now), now)
+
+    jump = last.copy()
+    jump[3] += 0.3  # 0.3 rad within 20 ms
+    assert judged(jump, t + DT).reason is SafetyReason.STEP_LIMIT
+    fast = last.copy()
+    fast[0] += 1.3 * 0.06  # after a 60 ms late cycle, 1.3 rad/s against 1 rad/s + 10 %
+    verdict = judged(fast, t + 0.06)
+    assert verdict.reason is SafetyReason.VELOCITY_LIMIT and "left_arm_joint1 would move at +1.3000" in verdict.message
+    # After a gap longer than G the next command is judged as a motion from rest: resuming at speed
+    # where the plan's clock has got to is a jump, and so is resuming at speed from the last command.
+    gap = SafetyParameters().command_timeout_s + 0.05
+    assert judged(trajectory.state_at(t + gap).position, t + gap).reason is SafetyReason.STEP_LIMIT
+    at_speed = last.copy()
+    at_speed[0] += 1.0 * DT
+    assert judged(at_speed, t + gap).reason is SafetyReason.ACCELERATION_LIMIT
+    # The same motion planned again from rest at the last command passes.
+    again = planner.plan(MotionState.at_rest(last), trajectory.state_at(trajectory.duration).position)
+    for k in range(10):
+        now = t + gap + k * DT
+        verdict = judged(again.state_at(k * DT).position, now)
+        assert verdict.accepted, verdict.message
 
 
 def stream(layer, positions, start=0.0):
@@ -135,8 +173,8 @@ def stream(layer, positions, start=0.0):
 
 
 def test_acceleration_limit(layer):
-    # 0.5 rad/s for three cycles, then 1.0 rad/s: 25 rad/s^2 against 2 (+10 %).
-    steps = np.cumsum([0.01, 0.01, 0.01, 0.02])
+    # At rest for three cycles, then 0.5 rad/s at once: 25 rad/s^2 against 2 (+10 %).
+    steps = [0.0, 0.0, 0.0, 0.01]
     verdicts = stream(layer, [both([0, 0, 0, s, 0, 0]) for s in steps])
     assert [v.kind for v in verdicts[:3]] == [VerdictKind.ACCEPTED] * 3
     assert verdicts[3].reason is SafetyReason.ACCELERATION_LIMIT
@@ -232,9 +270,17 @@ def test_watchdog_holds_without_fresh_commands(layer):
     verdict = layer.check(None, 0.0)
     assert verdict.kind is VerdictKind.HOLD and verdict.reason is SafetyReason.NO_FRESH_COMMAND
     np.testing.assert_array_equal(verdict.target, q)
-    layer.observe_joint_state(q, 0.15)
-    verdict = layer.check(JointCommand(q, 0.0), 0.15)  # the newest command is 0.15 s old
-    assert verdict.reason is SafetyReason.NO_FRESH_COMMAND and "0.150 s old (timeout 0.1 s)" in verdict.message
+    layer.observe_joint_state(q, 0.25)
+    verdict = layer.check(JointCommand(q, 0.0), 0.25)  # the newest command is 0.25 s old
+    assert verdict.reason is SafetyReason.NO_FRESH_COMMAND and "0.250 s old (timeout 0.2 s)" in verdict.message
+    # A driver judges freshness by when it took the command from its queue, not by its stamp.
+    assert layer.check(JointCommand(q, 0.0, received_s=0.24), 0.25).accepted
+    # A hold keeps the last accepted command as its target (a lagging servo is not pulled back).
+    lagging = both([0.18, 0, 0, 0, 0, 0])
+    layer.observe_joint_state(lagging, 0.3)
+    verdict = layer.check(None, 0.3)
+    assert verdict.kind is VerdictKind.HOLD and "holding at the last accepted command" in verdict.message
+    np.testing.assert_array_equal(verdict.target, q)
 
 
 def test_the_hold_target_is_latched_and_motion_resumes_only_from_it(layer):
@@ -244,9 +290,10 @@ def test_the_hold_target_is_latched_and_motion_resumes_only_from_it(layer):
     drifted = both([0.23, 0, 0, 0, 0, 0])
     layer.observe_joint_state(drifted, 0.02)  # the arm sags while holding: the hold target stays put
     np.testing.assert_array_equal(layer.check(None, 0.02).target, q)
-    # Resuming: a command one big step from the hold target is refused; one near it is accepted.
+    # Resuming, from rest: a command a big step from both the hold target and where the arm is is
+    # refused; one that stays where the arm is (a stop is never unsafe) is accepted.
     assert layer.check(JointCommand(both([0.3, 0, 0, 0, 0, 0]), 0.04), 0.04).reason is SafetyReason.STEP_LIMIT
-    assert layer.check(JointCommand(both([0.21, 0, 0, 0, 0, 0]), 0.04), 0.04).accepted
+    assert layer.check(JointCommand(drifted, 0.04), 0.04).accepted
 
 
 def test_hold_target_is_clamped_into_the_limits(layer, cell):
@@ -257,7 +304,7 @@ def test_hold_target_is_clamped_into_the_limits(layer, cell):
 
 def test_estop_stops_both_arms_in_the_next_verdict_until_released(layer):
     start = both([0.1, 0.1, 0, 0, 0, 0], [-0.1, 0.1, 0, 0, 0, 0])
-    verdicts = stream(layer, [start, start + 0.01])
+    verdicts = stream(layer, [start, start])
     assert all(v.accepted for v in verdicts)
     layer.observe_joint_state(start + 0.01, 0.04)
     layer.engage_estop("e-stop topic")
@@ -270,7 +317,9 @@ def test_estop_stops_both_arms_in_the_next_verdict_until_released(layer):
         np.testing.assert_array_equal(verdict.target, start + 0.01)  # all twelve joints hold
     layer.release_estop()
     assert not layer.estopped
-    assert layer.check(JointCommand(start + 0.02, 0.1), 0.1).accepted
+    # The next motion starts from rest where the arms are.
+    assert layer.check(JointCommand(start + 0.02, 0.1), 0.1).reason is SafetyReason.ACCELERATION_LIMIT
+    assert layer.check(JointCommand(start + 0.01, 0.12), 0.12).accepted
 
 
 def test_every_refusal_and_hold_carries_a_reason(layer):
