@@ -237,6 +237,11 @@ class KeyframeExecutor:
                 self._motion, self._next, self._setpoint = motion, None, None
             return self._set(ExecutorState.MOVING, "", stamp)
 
+    def refuse(self, reason: str, stamp_ns: int) -> ExecutorStatus:
+        """Refuse a keyframe for a reason found outside (its planning never kept up): the motion ends."""
+        with self._lock:
+            return self._refuse(reason, stamp_ns)
+
     # --- the control cycle -----------------------------------------------------------------
 
     def step(self, now_s: float) -> CycleOutput:
@@ -353,8 +358,10 @@ class KeyframeExecutor:
             commanded = motion.state(self._measured_stamp).position
             error = np.where(exempt | ~ARM_JOINT_DOFS, 0.0, np.abs(self._measured - commanded))
             if error.max() > tolerances.path_rad:
-                self._end_motion(ExecutorState.ABORTED, self._joint_error(
-                    error, "behind its command", tolerances.path_rad, " mid-motion"))
+                # Stopped mid-motion: silent for G, then the next motion from rest at the last command.
+                self._stop_motion()
+                self._set(ExecutorState.ABORTED, self._joint_error(
+                    error, "behind its command", tolerances.path_rad, " mid-motion"), self.status.keyframe_stamp_ns)
 
     def _joint_error(self, error: np.ndarray, what: str, tolerance: float, when: str) -> str:
         i = int(np.argmax(error))

@@ -578,8 +578,15 @@ class SafetyLayer:
             history = self._rest_before(positions, stamp_s)
             interval = period
         elif interval <= 0:
-            # Seen before (a consumer whose cycle is not in step with its producer): one period's step.
-            interval, history = period, history[:-1] + [_Sample(history[-1].positions, stamp_s - period)]
+            # Seen before (a consumer whose cycle is not in step with its producer, a re-check):
+            # no new sample of the motion, so only its step from the last one is judged.
+            step = positions - history[-1].positions
+            ratio = np.abs(step) / self._max_step
+            i = int(np.argmax(ratio))
+            if ratio[i] > 1.0:
+                message = f"{limits.names[i]} would step in one cycle by {step[i]:+.4f} rad (limit {self._max_step[i]:.4f} rad)"
+                return SafetyRefusal(SafetyReason.STEP_LIMIT, message)
+            return history
         # The step limit is per control period: a late command has moved on by as many periods'
         # worth as its interval holds (up to the gap G; velocity is judged over it below).
         step = positions - history[-1].positions

@@ -9,7 +9,14 @@ last point the arm keeps that point). The newest of the two wins for each arm. S
 sampled trajectories (trajectory_node samples at the control period): between coarse points the
 linear interpolation's velocity jumps, and the safety layer refuses such an acceleration.
 
-Servos get a move time of one control period, so each target is reached as the next one arrives.
+Streamed commands are queued as they are received and judged in order at the next cycle (after
+the node has drained its subscription), each against the one before over their own stamps, so a
+driver cycle that comes late sees the same continuous stream trajectory_node sent; the newest
+accepted one is written. Freshness is judged by when a command was received.
+
+Each write's move time is at least the interval since the last write and long enough that no
+joint's step from the last target goes faster than its velocity limit: after a late cycle the bus
+moves the servos at their speed instead of sprinting after the command.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, GRIPPER_INDEX
-from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict
+from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
 from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm
 
 _JOINTS = len(ARM_JOINTS)
@@ -57,15 +64,23 @@ class BimanualDriver:
             raise ValueError(f"the driver needs both arms {ARM_SIDES}, got {sorted(arms)}")
         self.arms = arms
         self.safety = safety
-        self.move_time_s = safety.parameters.control_period_s
+        self.period_s = safety.parameters.control_period_s
+        self._max_velocity = safety.limits.velocity
+        self._last_write_s = 0.0
+        self._last_target: np.ndarray | None = None  # the last positions written to the servos
+        self._queued: list[JointCommand] = []  # streamed commands received since the last cycle
+        self._received_s: float | None = None  # when the newest streamed command was received
         self._streamed: dict[str, tuple[np.ndarray, float]] = {}  # side -> (positions, stamp)
         self._trajectories: dict[str, FollowedTrajectory] = {}
         self._measured: np.ndarray | None = None
         self.teaching = False
 
-    def set_joint_command(self, positions: np.ndarray, stamp_s: float) -> None:
-        """A streamed command of all twelve joints (cell order); it replaces any followed trajectory."""
+    def set_joint_command(self, positions: np.ndarray, stamp_s: float, received_s: float | None = None) -> None:
+        """A streamed command of all twelve joints (cell order), stamped by its producer and taken
+        from the queue at `received_s`; it replaces any followed trajectory. Judged at the next cycle."""
         positions = np.asarray(positions, dtype=np.float64)
+        self._queued.append(JointCommand(positions, stamp_s, received_s=received_s))
+        self._received_s = received_s
         for index, side in enumerate(ARM_SIDES):
             self._streamed[side] = (positions[index * _JOINTS:(index + 1) * _JOINTS], stamp_s)
             self._trajectories.pop(side, None)
@@ -104,15 +119,36 @@ class BimanualDriver:
         return self._measured[index * _JOINTS:(index + 1) * _JOINTS].copy()
 
     def cycle(self, now_s: float) -> DriverCycle:
+        """Read both arms, judge what was commanded since the last cycle, write the verdict's target.
+
+        The verdict returned is the first refusal among the queued commands, if any, else the
+        verdict on the newest (so a refusal is reported even when later commands pass)."""
         measured = self.read(now_s)
         if self.teaching:
             # Hands move the arms: nothing is commanded; the watchdog state stays fresh from the reads.
+            self._queued.clear()
             return DriverCycle(measured, self.safety.check(None, now_s))
-        verdict = self.safety.check(self._command(now_s), now_s)
+        verdicts = [self.safety.check(command, now_s) for command in self._queued]
+        self._queued.clear()
+        if not verdicts or any(side in self._trajectories for side in ARM_SIDES):
+            verdicts.append(self.safety.check(self._command(now_s), now_s))
+        verdict = verdicts[-1]
         if verdict.target is not None:
+            move_time = self._move_time(verdict.target, now_s)
             for index, side in enumerate(ARM_SIDES):
-                self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], self.move_time_s)
-        return DriverCycle(measured, verdict)
+                self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], move_time)
+            self._last_write_s, self._last_target = now_s, verdict.target.copy()
+        refused = next((v for v in verdicts if v.kind is VerdictKind.REFUSED), None)
+        return DriverCycle(measured, refused or verdict)
+
+    def _move_time(self, target: np.ndarray, now_s: float) -> float:
+        """At least one period and the interval since the last write (up to the gap G), and long
+        enough that the step from the last target is made within each joint's velocity limit."""
+        if self._last_target is None:
+            return self.period_s
+        interval = now_s - self._last_write_s
+        fastest = float(np.max(np.abs(target - self._last_target) / self._max_velocity))
+        return max(self.period_s, min(interval, self.safety.parameters.command_timeout_s), fastest)
 
     def set_teach_mode(self, enabled: bool) -> None:
         """Torque off on both arms so a person can move them; positions are still read back."""
@@ -121,12 +157,15 @@ class BimanualDriver:
         self.teaching = enabled
         self._streamed.clear()
         self._trajectories.clear()
+        self._queued.clear()
+        # Hands moved the arms: the next motion starts from rest where they are.
+        self.safety.forget_commands()
 
     def toggle_gripper(self, side: str, open_rad: float, closed_rad: float) -> float:
         """Open a closed gripper or close an open one (also in teach mode); returns the new target."""
         current = self.arms[side].read_positions()[GRIPPER_INDEX]
         target = open_rad if abs(current - closed_rad) < abs(current - open_rad) else closed_rad
-        self.arms[side].command_joint("grip_joint", target, max(self.move_time_s, 0.5))
+        self.arms[side].command_joint("grip_joint", target, max(self.period_s, 0.5))
         return target
 
     def _arm_command(self, side: str, now_s: float) -> np.ndarray | None:
@@ -145,4 +184,5 @@ class BimanualDriver:
             parts.append(positions)
             # A followed trajectory is a deliberate command for as long as it lasts and after it.
             stamps.append(self._streamed[side][1] if side in self._streamed else now_s)
-        return JointCommand(np.concatenate(parts), min(stamps))
+        received = None if self._trajectories else self._received_s
+        return JointCommand(np.concatenate(parts), min(stamps), received_s=received)

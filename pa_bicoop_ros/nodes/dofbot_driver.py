@@ -8,7 +8,7 @@ Subscribes: streamed joint commands (sensor_msgs/JointState, all twelve joints, 
 trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics), the e-stop
 (std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle) and
 diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
-bus errors). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
+bus errors; trajectory_node ends its motion when this says "refused"). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
 ~/toggle_right_gripper (Trigger).
 
 Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
@@ -36,7 +36,14 @@ from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
-from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, SENSOR_QOS, declare_cell_parameter, run_node
+from pa_bicoop_ros.nodes.ros_io import (
+    COMMAND_QOS,
+    COMMAND_STREAM_QOS,
+    SENSOR_QOS,
+    declare_cell_parameter,
+    drain_subscription,
+    run_node,
+)
 
 BACKENDS = ("simulated", "i2c", "serial")
 
@@ -69,8 +76,9 @@ class DofbotDriverNode(Node):
         self.names = cell_joint_names(cell)
         self.counters = {"dropped_commands": 0, "bus_errors": 0}
 
-        self.create_subscription(JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"),
-                                 self._on_joint_command, COMMAND_QOS)
+        self.command_subscription = self.create_subscription(
+            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), self._on_joint_command,
+            COMMAND_STREAM_QOS)
         for side in ARM_SIDES:
             self.create_subscription(
                 JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
@@ -117,9 +125,11 @@ class DofbotDriverNode(Node):
             self.counters["dropped_commands"] += 1
             self._report(DiagnosticStatus.WARN, f"joint command dropped: {error}")
             return
-        # The producer's stamp: the safety layer differences commands over the times they were sampled.
-        stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else self.now_s()
-        self.driver.set_joint_command(np.concatenate([state.left.position, state.right.position]), stamp_s)
+        # The producer's stamp: the safety layer differences commands over the times they were
+        # sampled; freshness is judged by when this node took the command.
+        now_s = self.now_s()
+        stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else now_s
+        self.driver.set_joint_command(np.concatenate([state.left.position, state.right.position]), stamp_s, now_s)
 
     def _on_trajectory(self, side: str, msg: JointTrajectory) -> None:
         try:
@@ -154,6 +164,7 @@ class DofbotDriverNode(Node):
         return response
 
     def _on_cycle(self) -> None:
+        drain_subscription(self.command_subscription, self._on_joint_command)
         try:
             cycle = self.driver.cycle(self.now_s())
         except ServoBusError as error:

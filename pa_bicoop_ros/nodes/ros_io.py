@@ -5,8 +5,9 @@ from __future__ import annotations
 from typing import Callable, Sequence, TypeVar
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -24,6 +25,11 @@ SENSOR_QOS = qos_profile_sensor_data
 # Commands and keyframes: every message must arrive, in order.
 COMMAND_QOS = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+# Streamed joint commands: every one arrives, in order, and a consumer that stalls for up to two
+# seconds (at 50 Hz) still finds the whole stream in its queue, so it judges no false gap.
+COMMAND_STREAM_QOS = QoSProfile(
+    depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
 )
 # Instruction and status: a late subscriber still gets the last value.
 LATCHED_QOS = QoSProfile(
@@ -44,16 +50,18 @@ def run_node(
     make_node: Callable[[], NodeT],
     args: Sequence[str] | None = None,
     on_exit: Callable[[NodeT], None] | None = None,
+    threads: int = 1,
 ) -> None:
     """Init rclpy, spin one node until Ctrl-C, SIGTERM or shutdown, then tear down cleanly.
 
-    `on_exit` runs before the node is destroyed, also after a signal (e.g. to close a bag).
+    `on_exit` runs before the node is destroyed, also after a signal (e.g. to close a bag);
+    `threads` > 1 spins a multi-threaded executor (for a node whose callback groups run in parallel).
     """
     rclpy.init(args=args)
     node = None
     try:
         node = make_node()
-        executor = SingleThreadedExecutor()
+        executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -70,3 +78,18 @@ def run_node(
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+
+
+def drain_subscription(subscription: Subscription, callback: Callable[[object], None]) -> int:
+    """Hand every message waiting in a subscription's queue to `callback` now; how many.
+
+    rclpy runs a due timer before the subscriptions that queued up while a process stalled, so a
+    control cycle that must judge the newest command drains its queue first."""
+    taken = 0
+    while True:
+        with subscription.handle:
+            message = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if message is None:
+            return taken
+        callback(message[0])
+        taken += 1

@@ -1,20 +1,26 @@
 """trajectory_node: keyframes -> safe, synchronised joint motion of both arms (control.keyframe_executor).
 
 Subscribes: the keyframe (trajectory_msgs/JointTrajectory in the keyframe layout of
-messages/keyframe.py), /joint_states, the e-stop (std_msgs/Bool: true engages, false releases).
+messages/keyframe.py), /joint_states (freshness from their header stamps), the e-stop
+(std_msgs/Bool: true engages, false releases), the driver's status (a "refused" ends the motion
+as refused with the driver's reason; the next one starts where the arms are measured).
+Keyframes are planned on their own thread while the control timer goes on streaming the motion
+in progress; the new plan takes over at a future cycle.
 Publishes: joint commands for the driver at the control rate (sensor_msgs/JointState: position +
 velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
 trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
-message = idle | moving | arrived | refused | stopped, values: reason, keyframe_stamp_ns, and stamp_ns:
+message = idle | moving | arrived | aborted | refused | stopped, values: reason, keyframe_stamp_ns, and stamp_ns:
 this node's clock when the state began, from which inference_node takes its next observation).
 """
 
 from __future__ import annotations
 
+import time
 from typing import Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -29,12 +35,22 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
-from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
+from pa_bicoop_ros.nodes.ros_io import (
+    COMMAND_QOS,
+    COMMAND_STREAM_QOS,
+    LATCHED_QOS,
+    SENSOR_QOS,
+    declare_cell_parameter,
+    run_node,
+)
+
+_PLAN_ATTEMPTS = 5
 
 _STATUS_LEVEL = {
     ExecutorState.IDLE: DiagnosticStatus.OK,
     ExecutorState.MOVING: DiagnosticStatus.OK,
     ExecutorState.ARRIVED: DiagnosticStatus.OK,
+    ExecutorState.ABORTED: DiagnosticStatus.WARN,
     ExecutorState.REFUSED: DiagnosticStatus.WARN,
     ExecutorState.STOPPED: DiagnosticStatus.ERROR,
 }
@@ -60,13 +76,17 @@ class TrajectoryNode(Node):
         self.names = cell_joint_names(cell)
         self.dropped = {"keyframe": 0, "joint_states": 0}
 
+        # Planning (IK, Ruckig, the check of every sample) on its own thread: the control cycles
+        # never wait for it.
         self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"),
-                                 self._on_keyframe, COMMAND_QOS)
+                                 self._on_keyframe, COMMAND_QOS, callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_subscription(DiagnosticStatus, parameter("driver_status_topic", "/pa_bicoop/driver_status"),
+                                 self._on_driver_status, COMMAND_QOS)
         self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states"),
                                  self._on_joint_state, SENSOR_QOS)
         self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
         self.command_publisher = self.create_publisher(
-            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), COMMAND_QOS)
+            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), COMMAND_STREAM_QOS)
         # For ros2_control JointTrajectoryControllers. Off by default: dofbot_driver takes the
         # streamed commands, and two command streams for one arm would fight.
         self.controller_publishers = {
@@ -78,6 +98,7 @@ class TrajectoryNode(Node):
         self.status_publisher = self.create_publisher(
             DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
         self.sample_period_s = 1.0 / rate_hz
+        self._plan_lead_s = 2 * self.sample_period_s
         # The first status ("idle": ready for a keyframe) goes out on a control cycle once the clock
         # runs and a joint state has arrived: with use_sim_time the clock reads 0 until /clock
         # arrives (a keyframe planned at time 0 would jump to its end on the next cycle), and
@@ -97,7 +118,9 @@ class TrajectoryNode(Node):
             self.get_logger().warn(f"joint state dropped ({self.dropped['joint_states']} so far): {error}",
                                    throttle_duration_sec=2.0)
             return
-        self.motion.observe_joint_state(np.concatenate([state.left.position, state.right.position]), self.now_s())
+        # Measured when the driver read them (their header stamp), not when they arrived here.
+        stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else self.now_s()
+        self.motion.observe_joint_state(np.concatenate([state.left.position, state.right.position]), stamp_s)
 
     def _on_keyframe(self, msg: JointTrajectory) -> None:
         try:
@@ -110,18 +133,43 @@ class TrajectoryNode(Node):
             self.dropped["keyframe"] += 1
             self.get_logger().error("keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
             return
-        status = self.motion.on_keyframe(keyframe, self.now_s())
+        status, trajectory = self._plan(keyframe)
         if status.state is ExecutorState.REFUSED:
             self.get_logger().warn(f"keyframe refused: {status.reason}")
-        elif self.motion.trajectory is not None and self.controller_publishers:
-            samples = self.motion.trajectory.sample(self.sample_period_s)
+        elif trajectory is not None and self.controller_publishers:
+            samples = trajectory.sample(self.sample_period_s)
             trajectories = arm_joint_trajectories(
                 samples.times, samples.positions, samples.velocities, samples.accelerations,
                 (self.names["left"], self.names["right"]), stamp=self.get_clock().now().to_msg(),
             )
-            for side, trajectory in zip(("left", "right"), trajectories):
-                self.controller_publishers[side].publish(trajectory)
+            for side, arm_trajectory in zip(("left", "right"), trajectories):
+                self.controller_publishers[side].publish(arm_trajectory)
         self._publish_status(status)
+
+    def _plan(self, keyframe):
+        """Plan on this thread while the cycles go on: from the motion's state a lead time ahead,
+        the lead as long as planning has been taking (wall time), doubled each time a plan comes
+        too late for its splice time. (status, the accepted trajectory or None)."""
+        for _ in range(_PLAN_ATTEMPTS):
+            request = self.motion.begin_plan(keyframe, self.now_s(), lead_s=self._plan_lead_s)
+            if isinstance(request, ExecutorStatus):
+                return request, None
+            started = time.monotonic()
+            plan = self.motion.plan(request)
+            took = time.monotonic() - started
+            status = self.motion.finish_plan(plan)
+            if status is not None:
+                self._plan_lead_s = max(2 * self.sample_period_s, 1.5 * took)
+                return status, plan.trajectory
+            self._plan_lead_s = 2 * max(self._plan_lead_s, took)
+        reason = f"planning came too late for its splice time {_PLAN_ATTEMPTS} times (last lead {self._plan_lead_s:.3f} s)"
+        return self.motion.refuse(reason, keyframe.stamp_ns), None
+
+    def _on_driver_status(self, msg: DiagnosticStatus) -> None:
+        if msg.message.startswith("refused") and self.motion.status.state is ExecutorState.MOVING:
+            self.motion.restart_from_measured(f"driver {msg.message}")
+            self.get_logger().warn(f"motion refused by the driver: {msg.message}")
+            self._publish_status(self.motion.status)
 
     def _on_estop(self, msg: Bool) -> None:
         if msg.data:
@@ -157,7 +205,7 @@ class TrajectoryNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> None:
-    run_node(TrajectoryNode, args)
+    run_node(TrajectoryNode, args, threads=2)
 
 
 if __name__ == "__main__":

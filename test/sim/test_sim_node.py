@@ -15,7 +15,7 @@ from pa_bicoop_ros.messages.camera_info import intrinsics_from_camera_info
 from pa_bicoop_ros.messages.image import image_to_depth_m, image_to_rgb
 from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
-from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS
+from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, COMMAND_STREAM_QOS
 from pa_bicoop_ros.sim.rendering import resized_camera
 
 NAMES = (ArmJointNames.with_prefix("left_"), ArmJointNames.with_prefix("right_"))
@@ -86,16 +86,18 @@ def test_sim_node_publishes_cameras_and_follows_commands(cell, ros_node, start_n
     home = latest.joints()
     np.testing.assert_allclose(home, np.tile(cell.home, 2), atol=0.02)
 
-    # Streamed: left shoulder (arm_joint1) 0 -> 0.25 rad, stamped on the simulated clock like trajectory_node.
-    commands = ros_node.create_publisher(JointState, "/pa_bicoop/joint_commands", COMMAND_QOS)
-    amplitude, duration = 0.25, 1.5
+    # Streamed: left shoulder (arm_joint1) 0 -> 0.25 rad, stamped on the simulated clock like
+    # trajectory_node, which starts a motion from rest where the arms are (a stream that starts
+    # mid-motion would be refused as a jump from rest).
+    commands = ros_node.create_publisher(JointState, "/pa_bicoop/joint_commands", COMMAND_STREAM_QOS)
+    amplitude, duration, at_rest = 0.25, 1.5, 0.3
     start_ns = latest.clock_ns()
     last_ns = start_ns
-    while (last_ns - start_ns) * 1e-9 < duration + 0.5:
+    while (last_ns - start_ns) * 1e-9 < at_rest + duration + 0.5:
         now_ns = latest.clock_ns()
         if now_ns > last_ns:
             target = home.copy()
-            target[0] += smooth_step((now_ns - start_ns) * 1e-9, duration, amplitude)
+            target[0] += smooth_step(max((now_ns - start_ns) * 1e-9 - at_rest, 0.0), duration, amplitude)
             stamp = type(color.header.stamp)(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000)
             commands.publish(arms_to_joint_state(target[:6], target[6:], *NAMES, stamp=stamp))
             last_ns = now_ns
