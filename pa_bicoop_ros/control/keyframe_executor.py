@@ -71,8 +71,10 @@ class ExecutionTolerances:
     goal_rad: float = 0.05  # measured within this of the goal: arrived (servo deadband ~1 deg)
     goal_time_s: float = 1.0  # after the planned end; then aborted
     # Measured behind the command (at the measured stamp) by more than this mid-motion: aborted.
-    # A servo lags by about 0.11 s x velocity, at most ~0.2 rad at the grippers' 2 rad/s.
-    path_rad: float = 0.35
+    # None: not checked (as a JointTrajectoryController's default): a servo lags by about
+    # 0.11 s x velocity, and after a driver pause the servos follow the stream at their own speed
+    # (so up to a second of motion behind) and still arrive.
+    path_rad: float | None = None
 
 
 @dataclass(frozen=True)
@@ -340,6 +342,8 @@ class KeyframeExecutor:
     def _judge_progress(self, now_s: float) -> None:
         """Arrived, aborted, or still moving, by the measured joints (JTC semantics)."""
         motion, tolerances = self._motion, self.tolerances
+        if self._next is not None:
+            return  # a new plan takes over from this motion: it is the one to arrive
         exempt = np.zeros(len(motion.goal), dtype=bool)
         exempt[GRIPPER_DOFS[motion.gripper_closing]] = True
         if self._measured is None:
@@ -353,7 +357,7 @@ class KeyframeExecutor:
                 self._end_motion(ExecutorState.ABORTED, self._joint_error(
                     error, "from its goal", tolerances.goal_rad, f" {tolerances.goal_time_s:g} s after the motion's end"))
             return
-        if motion.start_s is not None and self._measured_stamp >= motion.start_s:
+        if tolerances.path_rad is not None and motion.start_s is not None and self._measured_stamp >= motion.start_s:
             # The command at the measured instant: the servos' lag, not the message delays, is compared.
             commanded = motion.state(self._measured_stamp).position
             error = np.where(exempt | ~ARM_JOINT_DOFS, 0.0, np.abs(self._measured - commanded))

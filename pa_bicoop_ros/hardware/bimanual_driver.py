@@ -14,9 +14,11 @@ the node has drained its subscription), each against the one before over their o
 driver cycle that comes late sees the same continuous stream trajectory_node sent; the newest
 accepted one is written. Freshness is judged by when a command was received.
 
-Each write's move time is at least the interval since the last write and long enough that no
-joint's step from the last target goes faster than its velocity limit: after a late cycle the bus
-moves the servos at their speed instead of sprinting after the command.
+Each written target is approached from the last one at no more than each joint's velocity limit
+over the interval since the last write (one to two periods), which is also its move time: after a
+late cycle or a pause the servos follow the stream at their speed instead of sprinting after it,
+and catch up as it slows. (The target written then lies on
+the joint-space segment towards the newest accepted command, which the safety layer checked.)
 """
 
 from __future__ import annotations
@@ -134,21 +136,30 @@ class BimanualDriver:
             verdicts.append(self.safety.check(self._command(now_s), now_s))
         verdict = verdicts[-1]
         if verdict.target is not None:
-            move_time = self._move_time(verdict.target, now_s)
+            window = self._write_window(now_s)
+            target = self._rate_limited(verdict, window)
+            move_time = window  # each target is reached as the next write comes
             for index, side in enumerate(ARM_SIDES):
-                self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], move_time)
-            self._last_write_s, self._last_target = now_s, verdict.target.copy()
+                self.arms[side].command(target[index * _JOINTS:(index + 1) * _JOINTS], move_time)
+            self._last_write_s, self._last_target = now_s, target
         refused = next((v for v in verdicts if v.kind is VerdictKind.REFUSED), None)
         return DriverCycle(measured, refused or verdict)
 
-    def _move_time(self, target: np.ndarray, now_s: float) -> float:
-        """At least one period and the interval since the last write (up to the gap G), and long
-        enough that the step from the last target is made within each joint's velocity limit."""
-        if self._last_target is None:
-            return self.period_s
-        interval = now_s - self._last_write_s
-        fastest = float(np.max(np.abs(target - self._last_target) / self._max_velocity))
-        return max(self.period_s, min(interval, self.safety.parameters.command_timeout_s), fastest)
+    def _write_window(self, now_s: float) -> float:
+        """The time the next write covers: the interval since the last one, from one period up to
+        two (after a longer pause the servos do not make up for it by going faster)."""
+        interval = self.period_s if self._last_target is None else now_s - self._last_write_s
+        return min(max(interval, self.period_s), 2.0 * self.period_s)
+
+    def _rate_limited(self, verdict: SafetyVerdict, window_s: float) -> np.ndarray:
+        """The target to write now: the verdict's, approached from the last written target by at
+        most each joint's velocity limit over the window (after a late cycle or a pause the servos
+        follow the stream at their speed instead of sprinting after it); an e-stop stops at once."""
+        target = verdict.target
+        if self._last_target is None or verdict.kind is VerdictKind.STOPPED:
+            return target.copy()
+        reach = self._max_velocity * window_s
+        return self._last_target + np.clip(target - self._last_target, -reach, reach)
 
     def set_teach_mode(self, enabled: bool) -> None:
         """Torque off on both arms so a person can move them; positions are still read back."""

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
+from pa_bicoop_ros.control.keyframe_executor import ExecutionTolerances, ExecutorState, KeyframeExecutor
 from pa_bicoop_ros.control.keyframe_solver import GripperPositions, KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, VerdictKind
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
@@ -274,3 +274,42 @@ def test_a_watchdog_hold_mid_motion_resumes_from_where_the_arms_stopped(cell, ki
     assert after[-1][1].status.state is ExecutorState.ARRIVED
     final = after[-1][1].verdict.target
     np.testing.assert_allclose(final[:5], REACH_LEFT[:5], atol=1e-6)
+
+
+def test_arrived_only_when_the_measured_joints_reach_the_goal(cell, kinematics, executor):
+    """The commands run to their end but one arm never follows (a servo that does not move): not
+    arrived, but aborted goal_time_s after the planned end, naming the joint and its error."""
+    home = np.concatenate([cell.home, cell.home])
+    executor.observe_joint_state(home, 0.0)
+    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
+    duration = executor.trajectory.duration
+    states, t = [], 0.0
+    while t < duration + executor.tolerances.goal_time_s + 0.1:
+        output = executor.step(t)
+        states.append(output.status.state)
+        stuck = output.verdict.target.copy()
+        stuck[6:] = home[6:]  # the right arm stays at home
+        executor.observe_joint_state(stuck, t)
+        t += PERIOD
+    assert ExecutorState.ARRIVED not in states
+    status = executor.status
+    assert status.state is ExecutorState.ABORTED
+    assert status.reason.startswith("right_arm_joint") and "rad from its goal (tolerance 0.05 rad)" in status.reason
+    # Aborted at the end of the motion: the final setpoint keeps being commanded, continuous.
+    assert executor.step(t).verdict.accepted
+
+
+def test_a_path_tolerance_aborts_a_motion_the_arms_do_not_follow(cell, kinematics):
+    executor = KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics),
+                                ExecutionTolerances(path_rad=0.2))
+    home = np.concatenate([cell.home, cell.home])
+    executor.observe_joint_state(home, 0.0)
+    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
+    t = 0.0
+    while executor.status.state is ExecutorState.MOVING and t < 5.0:
+        executor.step(t)
+        executor.observe_joint_state(home, t)  # nothing moves
+        t += PERIOD
+    assert executor.status.state is ExecutorState.ABORTED
+    assert "rad behind its command (tolerance 0.2 rad) mid-motion" in executor.status.reason
+    assert not executor.step(t).verdict.accepted  # stopped mid-motion: silent, the driver holds
