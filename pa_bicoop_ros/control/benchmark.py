@@ -4,7 +4,9 @@ IK: 1000 targets, each the FK pose of a random in-limit configuration of a rando
 from another random configuration (seeded, so every run measures the same targets). Trajectories:
 `CellTrajectoryPlanner.plan` from rest at a random configuration to another, grippers unchanged,
 so each plan is exactly one 12-DoF Ruckig problem (the time includes input checks and the
-position-limit check of the result). Safety: `SafetyLayer.check` on every 50 Hz sample of planned
+position-limit check of the result). Plan + check: what a keyframe costs trajectory_node after IK,
+the plan and the check of every 50 Hz sample of it at once (`check_configurations`), for motions
+between mirrored configurations. Safety: `SafetyLayer.check` on every 50 Hz sample of planned
 trajectories, fed as a driver would (joint state, then the command of that cycle).
 """
 
@@ -58,6 +60,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         plan_seconds.append(time.perf_counter() - started)
         durations.append(trajectory.duration)
 
+    plan_check_seconds, samples = _plan_and_check_seconds(cell, kinematics, planner, rng)
     safety_seconds = _safety_check_seconds(cell, kinematics, planner, rng)
     return {
         "ik_targets": IK_TARGETS,
@@ -69,21 +72,44 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "trajectories": TRAJECTORIES,
         "ruckig_us_median": float(np.median(plan_seconds) * 1e6),
         "trajectory_duration_s_median": float(np.median(durations)),
+        "plan_and_check_ms_median": float(np.median(plan_check_seconds) * 1e3),
+        "plan_and_check_ms_p99": float(np.percentile(plan_check_seconds, 99) * 1e3),
+        "plan_samples_median": float(np.median(samples)),
         "safety_checks": len(safety_seconds),
         "safety_check_us_median": float(np.median(safety_seconds) * 1e6),
         "safety_check_us_p99": float(np.percentile(safety_seconds, 99) * 1e6),
     }
 
 
+def _mirrored_motion(cell, rng) -> tuple[np.ndarray, np.ndarray]:
+    """From home to a random configuration of the left arm and its mirror image on the right (the
+    right arm turns opposite to the left, so they stay apart)."""
+    left = rng.uniform(cell.lower_limits, cell.upper_limits) * [0.5, 0.6, 0.6, 0.6, 1, 1]
+    mirror = np.array([-1, 1, 1, 1, 1, 1])
+    return np.concatenate([cell.home, cell.home]), np.concatenate([left, left * mirror])
+
+
+def _plan_and_check_seconds(cell, kinematics, planner, rng, motions: int = 50) -> tuple[list[float], list[int]]:
+    safety = SafetyLayer(cell, kinematics)
+    period = safety.parameters.control_period_s
+    seconds, sample_counts = [], []
+    for _ in range(motions):
+        start, target = _mirrored_motion(cell, rng)
+        started = time.perf_counter()
+        samples = planner.plan(MotionState.at_rest(start), target).sample(period)
+        safety.check_configurations(samples.positions)
+        seconds.append(time.perf_counter() - started)
+        sample_counts.append(len(samples.times))
+    return seconds, sample_counts
+
+
 def _safety_check_seconds(cell, kinematics, planner, rng, trajectories: int = 5) -> list[float]:
     """Time every check of a few planned motions between mirrored, collision-free configurations."""
     safety = SafetyLayer(cell, kinematics)
     period = safety.parameters.control_period_s
-    mirror = np.array([-1, 1, 1, 1, 1, 1])  # the right arm turns opposite to the left: they stay apart
     seconds = []
     for _ in range(trajectories):
-        left = rng.uniform(cell.lower_limits, cell.upper_limits) * [0.5, 0.6, 0.6, 0.6, 1, 1]
-        start, target = np.concatenate([cell.home, cell.home]), np.concatenate([left, left * mirror])
+        start, target = _mirrored_motion(cell, rng)
         samples = planner.plan(MotionState.at_rest(start), target).sample(period)
         for time_s, positions in zip(samples.times, samples.positions):
             safety.observe_joint_state(positions, time_s)

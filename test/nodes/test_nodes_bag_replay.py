@@ -12,6 +12,8 @@ duration, nothing refused, the demonstration's keyframes reproduced, the same ke
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -143,8 +145,22 @@ def wait_for_keyframes(outputs: Outputs, count: int, timeout_s: float = 10.0) ->
     time.sleep(1.0)  # nothing more may come
 
 
+@pytest.fixture
+def cpu_hogs():
+    """Two processes that each keep a core busy for the whole test (a loaded robot laptop; this
+    machine has two cores); killed by PID in teardown."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    yield [hog.pid for hog in hogs]
+    for hog in hogs:
+        hog.kill()
+        hog.wait(timeout=10)
+
+
 @pytest.mark.parametrize("task", ["handover_item", "lift_tray"])
-def test_replayed_demonstration_through_inference_trajectory_and_driver(task, cell, ros_node, start_node, start_cli):
+def test_replayed_demonstration_through_inference_trajectory_and_driver(
+    task, cell, ros_node, start_node, start_cli, cpu_hogs
+):
+    """With both cores kept busy by other processes, nothing is refused."""
     recording = read_recording(REPLAY / task / "episode_0000")
     assert len(recording.trigger_stamps_ns) >= 5  # the bag is a whole episode
     outputs = Outputs(ros_node)
