@@ -1,13 +1,16 @@
-"""`pa-bicoop cell show`: validate a cell file and print what it describes."""
+"""`pa-bicoop cell show | check`: validate a cell file and print what it describes; draw it over a recorded frame."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
 from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES, CellConfig, load_cell
+from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.rotations import matrix_to_euler, matrix_to_quaternion
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
@@ -18,6 +21,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     show = actions.add_parser("show", help="validate a cell file and print its summary")
     add_cell_argument(show)
     show.set_defaults(handler=run_show)
+    check = actions.add_parser("check", help="draw the arms' links and the workspace over a recorded colour image")
+    add_cell_argument(check)
+    check.add_argument("--bag", type=Path, required=True, help="a bag of the camera's colour, depth, camera_info and /joint_states")
+    check.add_argument("--out", type=Path, required=True, metavar="PNG", help="the image to write")
+    check.add_argument("--camera", help="which camera of the cell (default: its first)")
+    check.add_argument("--frame", type=int, help="which aligned frame of the bag (default: the middle one; -1: the last)")
+    check.set_defaults(handler=run_check)
 
 
 def add_cell_argument(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +37,29 @@ def add_cell_argument(parser: argparse.ArgumentParser) -> None:
 def run_show(args: argparse.Namespace) -> int:
     cell = load_cell(args.cell)
     print("\n".join(summarise_cell(cell, CellKinematics(cell))))
+    return 0
+
+
+def run_check(args: argparse.Namespace) -> int:
+    import cv2
+
+    from pa_bicoop_ros.calibration.overlay import CellOverlay
+    from pa_bicoop_ros.calibration.recorded_frames import read_recorded_frame
+
+    cell = load_cell(args.cell)
+    camera_name = args.camera or next(iter(cell.cameras))
+    recorded = read_recorded_frame(args.bag, cell, camera_name, args.frame)
+    frame = recorded.frames[0]
+    # The stream's own intrinsics (camera_info), the cell file's pose: what the policy would use.
+    camera = dataclasses.replace(cell.cameras[camera_name], intrinsics=frame.intrinsics)
+    image = CellOverlay(cell, camera).draw(frame.rgb, recorded.joint_positions[0])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.out), image[..., ::-1]):
+        raise InputError(f"cannot write {args.out}")
+    q = ", ".join(f"{v:+.3f}" for v in recorded.joint_positions[0])
+    print(f"wrote {args.out}: camera {camera_name!r}, frame at {recorded.stamps_ns[0] / 1e9:.3f} s of {recorded.aligned}, joints [{q}] rad")
+    print("  links: left arm cyan, right arm magenta; workspace box green. Where a link misses its arm, check the")
+    print("  base pose, the servo calibration (zero, sign) and the camera pose (`pa-bicoop calibrate camera`).")
     return 0
 
 
