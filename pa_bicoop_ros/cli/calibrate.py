@@ -26,6 +26,7 @@ from pa_bicoop_ros.cli.cell import add_cell_argument, format_pose
 from pa_bicoop_ros.errors import InputError
 
 BAG_FRAMES = 30
+LIVE_TIMEOUT_S = 15.0
 SIMULATED_FRAMES = 3  # each rendering costs a second on a CPU; their noise alone differs
 
 
@@ -47,7 +48,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     add_cell_argument(camera)
     source = camera.add_mutually_exclusive_group(required=True)
     source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
+    source.add_argument("--live", action="store_true", help="take the frames from the cell file's camera topics and /joint_states")
     source.add_argument("--simulate", action="store_true", help="self-test: the board in the simulator, the camera moved")
+    camera.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S", help="with --live: give up after this long")
     camera.add_argument("--camera", help="which camera of the cell (default: its first)")
     camera.add_argument("--board", type=Path, metavar="SPEC", help="the board's spec file (default: the default board)")
     camera.add_argument(
@@ -92,7 +95,7 @@ def run_camera(args: argparse.Namespace) -> int:
             raise InputError("--write takes a real camera's calibration (--bag), not the simulator's self-test")
         return _run_self_test(args, cell, camera_name, board, T_cell_board)
 
-    recorded = read_recorded_frames(args.bag, cell, camera_name, args.frames or BAG_FRAMES)
+    recorded = recorded_or_live(args, cell, camera_name, args.frames or BAG_FRAMES)
     intrinsics = recorded.frames[0].intrinsics
     detector = BoardDetector(board)
     calibration = calibrate_camera([detector.detect(f.rgb) for f in recorded.frames], detector, intrinsics, T_cell_board)
@@ -106,7 +109,8 @@ def run_camera(args: argparse.Namespace) -> int:
             "camera": camera_name, "frames_in_bag": recorded.aligned, "written": str(written[0]) if written else None,
         }))
     else:
-        print(f"camera {camera_name!r} from {len(recorded.frames)} of {recorded.aligned} frames of {args.bag}, board {board.describe()}")
+        source = "live topics" if args.live else args.bag
+        print(f"camera {camera_name!r} from {len(recorded.frames)} of {recorded.aligned} frames of {source}, board {board.describe()}")
         _print_calibration(calibration, plane, previous)
         if written:
             path, kept = written
@@ -117,6 +121,15 @@ def run_camera(args: argparse.Namespace) -> int:
     if not plane.agrees and plane.offset_mm is not None:
         print(f"pa-bicoop: warning: {plane.problem}", file=sys.stderr)
     return 0
+
+
+def recorded_or_live(args: argparse.Namespace, cell, camera_name: str, frames: int):
+    """The frames of `--bag` (spread over it), or of `--live` topics (the next ones to arrive)."""
+    if args.live:
+        from pa_bicoop_ros.nodes.camera_capture import capture_frames  # rclpy only for live topics
+
+        return capture_frames(cell, camera_name, frames, args.timeout)
+    return read_recorded_frames(args.bag, cell, camera_name, frames)
 
 
 def _run_self_test(args, cell, camera_name, board, T_cell_board) -> int:

@@ -23,10 +23,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     show.set_defaults(handler=run_show)
     check = actions.add_parser("check", help="draw the arms' links and the workspace over a recorded colour image")
     add_cell_argument(check)
-    check.add_argument("--bag", type=Path, required=True, help="a bag of the camera's colour, depth, camera_info and /joint_states")
+    source = check.add_mutually_exclusive_group(required=True)
+    source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
+    source.add_argument("--live", action="store_true", help="the next frame of the cell file's camera topics and /joint_states")
+    check.add_argument("--timeout", type=float, default=15.0, metavar="S", help="with --live: give up after this long")
     check.add_argument("--out", type=Path, required=True, metavar="PNG", help="the image to write")
     check.add_argument("--camera", help="which camera of the cell (default: its first)")
-    check.add_argument("--frame", type=int, help="which aligned frame of the bag (default: the middle one; -1: the last)")
+    check.add_argument("--frame", type=int, help="with --bag: which aligned frame (default: the middle one; -1: the last)")
     check.set_defaults(handler=run_check)
 
 
@@ -48,7 +51,12 @@ def run_check(args: argparse.Namespace) -> int:
 
     cell = load_cell(args.cell)
     camera_name = args.camera or next(iter(cell.cameras))
-    recorded = read_recorded_frame(args.bag, cell, camera_name, args.frame)
+    if args.live:
+        from pa_bicoop_ros.nodes.camera_capture import capture_frames  # rclpy only for live topics
+
+        recorded = capture_frames(cell, camera_name, 1, args.timeout)
+    else:
+        recorded = read_recorded_frame(args.bag, cell, camera_name, args.frame)
     frame = recorded.frames[0]
     # The stream's own intrinsics (camera_info), the cell file's pose: what the policy would use.
     camera = dataclasses.replace(cell.cameras[camera_name], intrinsics=frame.intrinsics)
@@ -57,7 +65,7 @@ def run_check(args: argparse.Namespace) -> int:
     if not cv2.imwrite(str(args.out), image[..., ::-1]):
         raise InputError(f"cannot write {args.out}")
     q = ", ".join(f"{v:+.3f}" for v in recorded.joint_positions[0])
-    print(f"wrote {args.out}: camera {camera_name!r}, frame at {recorded.stamps_ns[0] / 1e9:.3f} s of {recorded.aligned}, joints [{q}] rad")
+    print(f"wrote {args.out}: camera {camera_name!r}, frame stamped {recorded.stamps_ns[0] / 1e9:.3f} s, joints [{q}] rad")
     print("  links: left arm cyan, right arm magenta; workspace box green. Where a link misses its arm, check the")
     print("  base pose, the servo calibration (zero, sign) and the camera pose (`pa-bicoop calibrate camera`).")
     return 0

@@ -75,7 +75,7 @@ def test_cell_check_draws_a_recorded_frame(tmp_path, capsys):
     bag = Path(__file__).parents[1] / "data" / "replay" / "lift_tray" / "episode_0000"
     out = tmp_path / "check.png"
     assert main(["cell", "check", "--bag", str(bag), "--frame", "-1", "--out", str(out)]) == 0
-    assert "frame at" in capsys.readouterr().out
+    assert "frame stamped" in capsys.readouterr().out
     image = cv2.imread(str(out))[..., ::-1]
     assert image.shape == (54, 96, 3)
     for colour in ARM_COLOURS.values():
