@@ -20,13 +20,12 @@ from pa_bicoop_ros.calibration.extrinsics import (
     calibrate_camera,
     rotation_angle_deg,
 )
-from pa_bicoop_ros.calibration.recorded_frames import read_recorded_frames
-from pa_bicoop_ros.cell import load_cell
-from pa_bicoop_ros.cli.cell import add_cell_argument, format_pose
+from pa_bicoop_ros.calibration.recorded_frames import RecordedFrames, read_recorded_frames
+from pa_bicoop_ros.cell import CellConfig, load_cell
+from pa_bicoop_ros.cli.cell import add_camera_source_arguments, add_cell_argument, format_pose
 from pa_bicoop_ros.errors import InputError
 
 BAG_FRAMES = 30
-LIVE_TIMEOUT_S = 15.0
 SIMULATED_FRAMES = 3  # each rendering costs a second on a CPU; their noise alone differs
 
 
@@ -46,12 +45,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     camera = actions.add_parser("camera", help="the camera's pose in the cell from a board at a known pose")
     add_cell_argument(camera)
-    source = camera.add_mutually_exclusive_group(required=True)
-    source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
-    source.add_argument("--live", action="store_true", help="take the frames from the cell file's camera topics and /joint_states")
+    source = add_camera_source_arguments(camera)
     source.add_argument("--simulate", action="store_true", help="self-test: the board in the simulator, the camera moved")
-    camera.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S", help="with --live: give up after this long")
-    camera.add_argument("--camera", help="which camera of the cell (default: its first)")
     camera.add_argument("--board", type=Path, metavar="SPEC", help="the board's spec file (default: the default board)")
     camera.add_argument(
         "--board-pose", type=float, nargs=6, default=DEFAULT_BOARD_POSE, metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
@@ -95,7 +90,7 @@ def run_camera(args: argparse.Namespace) -> int:
             raise InputError("--write takes a real camera's calibration (--bag), not the simulator's self-test")
         return _run_self_test(args, cell, camera_name, board, T_cell_board)
 
-    recorded = recorded_or_live(args, cell, camera_name, args.frames or BAG_FRAMES)
+    recorded = camera_frames(args, cell, camera_name, args.frames or BAG_FRAMES)
     intrinsics = recorded.frames[0].intrinsics
     detector = BoardDetector(board)
     calibration = calibrate_camera([detector.detect(f.rgb) for f in recorded.frames], detector, intrinsics, T_cell_board)
@@ -106,7 +101,7 @@ def run_camera(args: argparse.Namespace) -> int:
         written = write_camera_pose(cell.source, camera_name, calibration.T_cell_camera)
     if args.json:
         print(json.dumps(_report(calibration, plane) | _change(previous, calibration.T_cell_camera) | {
-            "camera": camera_name, "frames_in_bag": recorded.aligned, "written": str(written[0]) if written else None,
+            "camera": camera_name, "frames_available": recorded.aligned, "written": str(written[0]) if written else None,
         }))
     else:
         source = "live topics" if args.live else args.bag
@@ -123,7 +118,7 @@ def run_camera(args: argparse.Namespace) -> int:
     return 0
 
 
-def recorded_or_live(args: argparse.Namespace, cell, camera_name: str, frames: int):
+def camera_frames(args: argparse.Namespace, cell: CellConfig, camera_name: str, frames: int) -> RecordedFrames:
     """The frames of `--bag` (spread over it), or of `--live` topics (the next ones to arrive)."""
     if args.live:
         from pa_bicoop_ros.nodes.camera_capture import capture_frames  # rclpy only for live topics

@@ -23,18 +23,27 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     show.set_defaults(handler=run_show)
     check = actions.add_parser("check", help="draw the arms' links and the workspace over a recorded colour image")
     add_cell_argument(check)
-    source = check.add_mutually_exclusive_group(required=True)
-    source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
-    source.add_argument("--live", action="store_true", help="the next frame of the cell file's camera topics and /joint_states")
-    check.add_argument("--timeout", type=float, default=15.0, metavar="S", help="with --live: give up after this long")
+    add_camera_source_arguments(check)
     check.add_argument("--out", type=Path, required=True, metavar="PNG", help="the image to write")
-    check.add_argument("--camera", help="which camera of the cell (default: its first)")
     check.add_argument("--frame", type=int, help="with --bag: which aligned frame (default: the middle one; -1: the last)")
     check.set_defaults(handler=run_check)
 
 
 def add_cell_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cell", metavar="FILE", help="cell file (default: the shipped config/cell.yaml)")
+
+
+LIVE_TIMEOUT_S = 15.0
+
+
+def add_camera_source_arguments(parser: argparse.ArgumentParser) -> argparse._MutuallyExclusiveGroup:
+    """--camera, and where its frames come from: --bag or --live (with --timeout); the group, for more sources."""
+    parser.add_argument("--camera", help="which camera of the cell (default: its first)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
+    source.add_argument("--live", action="store_true", help="the next frames on the cell file's camera topics and /joint_states")
+    parser.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S", help="with --live: give up after this long")
+    return source
 
 
 def run_show(args: argparse.Namespace) -> int:
