@@ -40,6 +40,7 @@ class CellOverlay:
 
     def workspace_mask(self) -> np.ndarray:
         low, high = self.cell.workspace.minimum, self.cell.workspace.maximum
+        # Corner i is at the high end of each axis whose bit is set in i; edges join corners one bit apart.
         corners = np.array([[(high if (i >> axis) & 1 else low)[axis] for axis in range(3)] for i in range(8)])
         edges = [(i, i | 1 << axis) for i in range(8) for axis in range(3) if not (i >> axis) & 1]
         return self._segments_mask(corners[np.array(edges)], self.box_thickness)

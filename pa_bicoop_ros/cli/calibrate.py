@@ -85,6 +85,8 @@ def run_camera(args: argparse.Namespace) -> int:
         raise InputError(f"--frames must be at least 1, got {args.frames}")
     board = load_board_spec(args.board) if args.board else BoardSpec()
     T_cell_board = board_pose(args.board_pose)
+    if args.write and not args.cell:
+        raise InputError("--write needs --cell FILE: the shipped config/cell.yaml describes no real rig")
     if args.simulate:
         if args.write:
             raise InputError("--write takes a real camera's calibration (--bag), not the simulator's self-test")

@@ -39,10 +39,10 @@ LIVE_TIMEOUT_S = 15.0
 def add_camera_source_arguments(parser: argparse.ArgumentParser) -> argparse._MutuallyExclusiveGroup:
     """--camera, and where its frames come from: --bag or --live (with --timeout); the group, for more sources."""
     parser.add_argument("--camera", help="which camera of the cell (default: its first)")
+    parser.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S", help="with --live: give up after this long")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
     source.add_argument("--live", action="store_true", help="the next frames on the cell file's camera topics and /joint_states")
-    parser.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S", help="with --live: give up after this long")
     return source
 
 

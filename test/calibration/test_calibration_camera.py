@@ -114,3 +114,6 @@ def test_a_bag_with_scaled_depth_warns_and_one_without_camera_info_is_refused(tm
     no_info = write_camera_bag(tmp_path / "no_info", cell, vga_board, np.zeros(12), camera_info=False)
     assert main(["calibrate", "camera", "--bag", str(no_info)]) == 2
     assert "has no camera_info on /camera/color/camera_info" in capsys.readouterr().err
+    # The shipped cell file is nobody's rig: --write refuses to touch it.
+    assert main(["calibrate", "camera", "--bag", str(scaled), "--write"]) == 2
+    assert "--write needs --cell FILE" in capsys.readouterr().err
