@@ -100,11 +100,15 @@ def load_board_spec(path: str | Path) -> BoardSpec:
         raise ConfigError(node.source, "", str(error)) from None
 
 
+def square_pixels(spec: BoardSpec, dpi: int) -> int:
+    """A square's side in the printable image: a whole number of pixels, near `dpi`."""
+    return round(spec.square_m * _MM * dpi / _MM_PER_INCH)
+
+
 def printable_image(spec: BoardSpec, dpi: int = PRINT_DPI) -> np.ndarray:
-    """The board on a white page with a margin and a caption, at `dpi`, grey uint8."""
+    """The board on a white page with a margin and a caption, at about `dpi`, grey uint8."""
     pixels_per_mm = dpi / _MM_PER_INCH
-    square_px = round(spec.square_m * _MM * pixels_per_mm)
-    board = spec.texture(square_px)
+    board = spec.texture(square_pixels(spec, dpi))
     # 8 mm margins and an 11 mm caption: the default board's page (261 x 202 mm) fits A4 landscape.
     margin = round(8 * pixels_per_mm)
     caption = round(11 * pixels_per_mm)
@@ -126,15 +130,16 @@ def write_printable_board(spec: BoardSpec, out: Path, dpi: int = PRINT_DPI) -> P
     ok, encoded = cv2.imencode(".png", printable_image(spec, dpi))
     if not ok:
         raise RuntimeError("OpenCV could not encode the board as PNG")
-    out.write_bytes(_with_physical_resolution(encoded.tobytes(), dpi))
+    # The resolution that prints a square, a whole number of pixels, at exactly its size.
+    pixels_per_metre = round(square_pixels(spec, dpi) / spec.square_m)
+    out.write_bytes(_with_physical_resolution(encoded.tobytes(), pixels_per_metre))
     spec_path = out.with_suffix(".yaml")
     spec.save(spec_path)
     return spec_path
 
 
-def _with_physical_resolution(png: bytes, dpi: int) -> bytes:
-    """The PNG with a pHYs chunk (pixels per metre) after its header, so printers keep the scale."""
-    pixels_per_metre = round(dpi / _MM_PER_INCH * _MM)
+def _with_physical_resolution(png: bytes, pixels_per_metre: int) -> bytes:
+    """The PNG with a pHYs chunk after its header, so printers keep the scale."""
     body = b"pHYs" + struct.pack(">IIB", pixels_per_metre, pixels_per_metre, 1)
     chunk = struct.pack(">I", 9) + body + struct.pack(">I", zlib.crc32(body))
     header_end = 8 + 8 + 13 + 4  # signature, IHDR length + type, IHDR data, CRC

@@ -26,12 +26,13 @@ def test_the_printed_board_is_detectable_at_its_size_and_its_spec_reads_back(tmp
     png = out.read_bytes()
     at = png.index(b"pHYs")
     x_per_m, y_per_m, unit = struct.unpack(">IIB", png[at + 4 : at + 13])
-    assert x_per_m == y_per_m == round(150 / 0.0254) and unit == 1
+    assert x_per_m == y_per_m and unit == 1  # pixels per metre
+    assert x_per_m == pytest.approx(150 / 0.0254, rel=0.005)
     page = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
     detection = BoardDetector(spec).detect(page)
     assert len(detection.corner_ids) == (5 - 1) * (3 - 1)
     square_px = np.linalg.norm(np.diff(detection.image_points[np.argsort(detection.corner_ids)][:2], axis=0))
-    assert square_px == pytest.approx(40 / 25.4 * 150, abs=1.0)
+    assert 1000 * square_px / x_per_m == pytest.approx(40.0, abs=0.05)  # printed at its size, mm
 
 
 def test_a_bad_board_spec_names_the_file_and_the_problem(tmp_path):
