@@ -1,11 +1,31 @@
-"""ament_python package setup: `colcon build` on a Jazzy install, `pip install -e .` in a venv."""
+"""ament_python package setup: `colcon build` on a Jazzy install, `pip install .` (or `-e .`) in a venv.
 
-from glob import glob
+Everything the code reads at run time is installed under share/pa_bicoop_ros (resources.py finds it
+there): every file below the data folders, subfolders included, so a new config is never left out.
+test/install/test_install.py installs the package into a scratch prefix and checks it is all there.
+"""
+
+import os
 
 from setuptools import find_packages, setup
 
 PACKAGE = "pa_bicoop_ros"
 SHARE = f"share/{PACKAGE}"
+# The folders of run-time data, installed whole under share/pa_bicoop_ros.
+DATA_FOLDERS = ("config", "urdf", "launch", "models")
+
+
+def data_files(folders):
+    """(install folder, files) for every folder below `folders` that holds files (bytecode left out)."""
+    entries = []
+    for top in folders:
+        for folder, subfolders, files in sorted(os.walk(top)):
+            subfolders[:] = sorted(name for name in subfolders if name != "__pycache__")
+            paths = sorted(os.path.join(folder, name) for name in files if not name.endswith(".pyc"))
+            if paths:
+                entries.append((f"{SHARE}/{folder}", paths))
+    return entries
+
 
 setup(
     name=PACKAGE,
@@ -14,11 +34,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (SHARE, ["package.xml"]),
-        (f"{SHARE}/config", glob("config/*.yaml") + glob("config/*.xml")),
-        (f"{SHARE}/config/model", glob("config/model/*.yaml")),
-        (f"{SHARE}/urdf", glob("urdf/*.urdf")),
-        (f"{SHARE}/launch", glob("launch/*.launch.py")),
-        (f"{SHARE}/models", glob("models/*")),
+        *data_files(DATA_FOLDERS),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
