@@ -3,14 +3,16 @@
     ros2 launch pa_bicoop_ros sim.launch.py task:=handover_item seed:=100000
     ros2 service call /sim_node/reset std_srvs/srv/Trigger     # starts the episode
 
+Each node reads its parameter file, config/params/NODE.yaml, then the arguments below.
 The same as `pa-bicoop demo` does with processes. Not runnable from the PyPI wheels the project
 tests with (there is no launch_ros wheel).
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
 
 ARGUMENTS = {
     "task": ("handover_item", "task name (pa-bicoop sim tasks)"),
@@ -19,15 +21,19 @@ ARGUMENTS = {
 }
 
 
+def node(executable: str, **overrides) -> Node:
+    """One of the package's nodes: its parameter file, then the launch arguments given."""
+    parameter_file = PathJoinSubstitution([FindPackageShare("pa_bicoop_ros"), "config", "params", f"{executable}.yaml"])
+    return Node(package="pa_bicoop_ros", executable=executable, output="screen",
+                parameters=[parameter_file, overrides])
+
+
 def generate_launch_description() -> LaunchDescription:
     value = {name: LaunchConfiguration(name) for name in ARGUMENTS}
-    sim_time = {"use_sim_time": True}
     return LaunchDescription([
         *(DeclareLaunchArgument(name, default_value=default, description=text)
           for name, (default, text) in ARGUMENTS.items()),
-        Node(package="pa_bicoop_ros", executable="sim_node", output="screen",
-             parameters=[{"task": value["task"], "seed": value["seed"]}]),
-        Node(package="pa_bicoop_ros", executable="trajectory_node", output="screen", parameters=[sim_time]),
-        Node(package="pa_bicoop_ros", executable="inference_node", output="screen",
-             parameters=[{**sim_time, "checkpoint": value["checkpoint"]}]),
+        node("sim_node", task=value["task"], seed=value["seed"]),
+        node("trajectory_node", use_sim_time=True),
+        node("inference_node", use_sim_time=True, checkpoint=value["checkpoint"]),
     ])

@@ -18,6 +18,7 @@ the MuJoCo cell this way, so the simulator accepts exactly the hardware's comman
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Callable, Sequence
 
 import numpy as np
@@ -36,6 +37,7 @@ from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
+from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 
 BACKENDS = ("simulated", "i2c", "serial")
@@ -59,9 +61,12 @@ class DofbotDriverNode(Node):
     def __init__(self, node_name: str = "dofbot_driver", make_arms: ArmFactory | None = None) -> None:
         super().__init__(node_name)
         cell: CellConfig = load_cell(declare_cell_parameter(self))
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        rate_hz = parameter("control_rate_hz", 50.0)
-        self.gripper_positions = (parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
+        parameter = partial(declare, self)
+        rate_hz = parameter("control_rate_hz", 50.0, "control cycles per second: servo reads, checks, commands",
+                            minimum=1.0, maximum=500.0)
+        self.gripper_positions = (
+            parameter("gripper_open_rad", 0.0, "toggle service: open angle", minimum=0.0, maximum=1.5707),
+            parameter("gripper_closed_rad", 1.35, "toggle service: closed angle", minimum=0.0, maximum=1.5707))
         self.cell = cell
         self.kinematics = CellKinematics(cell)
         safety = SafetyLayer(cell, self.kinematics, SafetyParameters(control_period_s=1.0 / rate_hz))
@@ -69,29 +74,39 @@ class DofbotDriverNode(Node):
         self.names = cell_joint_names(cell)
         self.counters = {"dropped_commands": 0, "bus_errors": 0}
 
-        self.create_subscription(JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"),
+        self.create_subscription(JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands",
+                                                       "streamed joint commands of both arms (subscribed)"),
                                  self._on_joint_command, COMMAND_QOS)
         for side in ARM_SIDES:
             self.create_subscription(
-                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
+                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory",
+                                           f"the {side} arm's whole trajectories (subscribed)"),
                 lambda msg, side=side: self._on_trajectory(side, msg), COMMAND_QOS)
             self.create_service(Trigger, f"~/toggle_{side}_gripper",
                                 lambda request, response, side=side: self._on_toggle(side, response))
-        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
+        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop", "e-stop: true engages"),
+                                 self._on_estop, COMMAND_QOS)
         self.create_service(SetBool, "~/set_teach_mode", self._on_teach_mode)
         self.joint_state_publisher = self.create_publisher(
-            JointState, parameter("joint_states_topic", "/joint_states"), SENSOR_QOS)
+            JointState, parameter("joint_states_topic", "/joint_states", "joint states read back from the servos"),
+            SENSOR_QOS)
         self.diagnostics_publisher = self.create_publisher(
-            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status"), COMMAND_QOS)
+            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status",
+                                        "the driver's own status: refusals, holds, bus errors"), COMMAND_QOS)
         self._last_problem = ""
         self.control_timer = self.create_timer(1.0 / rate_hz, self._on_cycle)
 
     def _servo_arms(self, cell: CellConfig) -> dict[str, DofbotArm]:
         """The real (or bus-simulated) DoFbots, on the buses the parameters name."""
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        backend = parameter("backend", "simulated")
-        buses = {"left": parameter("left_bus", "1"), "right": parameter("right_bus", "2")}
-        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0))
+        parameter = partial(declare, self)
+        backend = parameter("backend", "simulated", "the servo buses", choices=BACKENDS)
+        buses = {side: parameter(f"{side}_bus", default, f"the {side} arm's bus: I2C bus number or serial device")
+                 for side, default in (("left", "1"), ("right", "2"))}
+        simulated = (
+            parameter("simulated_time_constant_s", 0.05, "simulated backend: servo response time constant",
+                      minimum=0.001, maximum=10.0),
+            parameter("simulated_read_noise_counts", 0.0, "simulated backend: read-back noise (servo counts)",
+                      minimum=0.0, maximum=100.0))
         return {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
                 for side in ARM_SIDES}
 

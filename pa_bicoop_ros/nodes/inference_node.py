@@ -16,6 +16,7 @@ the node then stays up and publishes no keyframe.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Sequence
 
 import torch
@@ -31,6 +32,7 @@ from pa_bicoop_ros.inference.engine import InferenceEngine
 from pa_bicoop_ros.inference.heatmap_overlay import heatmap_overlay
 from pa_bicoop_ros.messages.image import numpy_to_image
 from pa_bicoop_ros.messages.keyframe import keyframe_to_message
+from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 from pa_bicoop_ros.policy import Policy, synthetic_observation
 from pa_bicoop_ros.resources import default_checkpoint_file
@@ -42,22 +44,23 @@ _READY_STATES = ("idle", "arrived")
 class InferenceNode(Node):
     def __init__(self) -> None:
         super().__init__("inference_node")
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        parameter = partial(declare, self)
         cell = load_cell(declare_cell_parameter(self))
-        checkpoint = parameter("checkpoint", "") or str(default_checkpoint_file())
-        device = parameter("device", "cpu")
-        threads = parameter("threads", 0)
-        self.trigger = parameter("trigger", "arrived")
-        if self.trigger not in TRIGGERS:
-            raise ValueError(f"parameter trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
+        checkpoint = parameter("checkpoint", "", "policy; empty: the shipped one") or str(default_checkpoint_file())
+        device = parameter("device", "cpu", "torch device of the policy", choices=("cpu", "cuda"))
+        threads = parameter("threads", 0, "torch intra-op threads; 0: torch's default", minimum=0, maximum=256)
+        self.trigger = parameter("trigger", "arrived", "arrived: a keyframe after each arrival; rate: at rate_hz",
+                                 choices=TRIGGERS)
         if threads > 0:
             torch.set_num_threads(threads)
         self.keyframe_publisher = self.create_publisher(
-            JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"), COMMAND_QOS)
+            JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe", "the predicted keyframes"), COMMAND_QOS)
         self.overlay_publisher = self.create_publisher(
-            Image, parameter("overlay_topic", "/pa_bicoop/heatmaps"), SENSOR_QOS)
+            Image, parameter("overlay_topic", "/pa_bicoop/heatmaps", "the heatmap overlay (rgb8)"), SENSOR_QOS)
         self.diagnostics_publisher = self.create_publisher(
-            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/inference_status"), LATCHED_QOS)
+            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/inference_status",
+                                        "the node's own status: stage latencies, drops, refusals (latched)"),
+            LATCHED_QOS)
         self.engine: InferenceEngine | None = None
         self._last_diagnostic = ""
         try:
@@ -66,7 +69,9 @@ class InferenceNode(Node):
             self._diagnose(DiagnosticStatus.ERROR, f"checkpoint refused, no keyframes will be published: {error}")
             return
         policy.predict(synthetic_observation(cell))  # warm-up: the first real frame is not the slow one
-        self.engine = InferenceEngine(policy, cell, parameter("joint_state_timeout_s", 0.5))
+        self.engine = InferenceEngine(policy, cell, parameter(
+            "joint_state_timeout_s", 0.5, "an observation's joint state may be this far from its frame",
+            minimum=0.01, maximum=10.0))
         self._pending = self.trigger == "rate"
         self._after_ns: int | None = None  # the trigger's moment, the observation is taken at or after it (rate: None)
         for name, camera in cell.cameras.items():
@@ -76,12 +81,15 @@ class InferenceNode(Node):
                                      lambda msg, name=name: self.engine.on_depth(name, msg), SENSOR_QOS)
             self.create_subscription(CameraInfo, camera.topics.camera_info,
                                      lambda msg, name=name: self.engine.on_camera_info(name, msg), SENSOR_QOS)
-        self.create_subscription(String, parameter("instruction_topic", "/instruction"), self._on_instruction, LATCHED_QOS)
-        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states"),
+        self.create_subscription(String, parameter("instruction_topic", "/instruction", "the task instruction (latched)"),
+                                 self._on_instruction, LATCHED_QOS)
+        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states", "measured joint states"),
                                  self._on_joint_state, SENSOR_QOS)
-        self.create_subscription(DiagnosticStatus, parameter("trajectory_status_topic", "/pa_bicoop/trajectory_status"),
+        self.create_subscription(DiagnosticStatus, parameter("trajectory_status_topic", "/pa_bicoop/trajectory_status",
+                                                             "trajectory_node's status (trigger arrived)"),
                                  self._on_trajectory_status, LATCHED_QOS)
-        period = 1.0 / parameter("rate_hz", 2.0) if self.trigger == "rate" else 0.02
+        rate_hz = parameter("rate_hz", 2.0, "keyframes per second with trigger rate", minimum=0.01, maximum=100.0)
+        period = 1.0 / rate_hz if self.trigger == "rate" else 0.02
         self.create_timer(period, self._on_timer)
         self._diagnose(DiagnosticStatus.OK, f"ready: {checkpoint} on {device}")
 

@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
 from pa_bicoop_ros.data.episodes import EpisodeMetadata
-from pa_bicoop_ros.data.recorder import EpisodeRecorder, RecorderError, RecorderStatus
+from pa_bicoop_ros.data.recorder import STORAGE_PLUGINS, EpisodeRecorder, RecorderError, RecorderStatus
 from pa_bicoop_ros.messages.types import message_class
+from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import run_node
 
 _TYPE_DISCOVERY_TIMEOUT_S = 10.0
@@ -40,10 +40,24 @@ class RecorderSettings:
     status_period_s: float = 2.0
 
 
+# Each setting's parameter: its description and its constraints.
+_PARAMETERS = {
+    "output_dir": ("folder of the episodes' bags", {}),
+    "topics": ("the topics to record: name, or name:pkg/msg/Type", {}),
+    "storage": ("bag storage plugin", {"choices": tuple(STORAGE_PLUGINS)}),
+    "task": ("task name, in each episode's metadata", {}),
+    "instruction": ("instruction, in each episode's metadata", {}),
+    "seed": ("episode seed, in its metadata; -1: none", {"minimum": -1}),
+    "autostart": ("start an episode at once", {}),
+    "status_period_s": ("seconds between status lines in the log", {"minimum": 0.1, "maximum": 3600.0}),
+}
+
+
 class RecorderNode(Node):
     def __init__(self, defaults: RecorderSettings = RecorderSettings()) -> None:
         super().__init__("recorder")
-        settings = RecorderSettings(**{name: self._declare(name, value) for name, value in vars(defaults).items()})
+        settings = RecorderSettings(**{name: declare(self, name, value, _PARAMETERS[name][0], **_PARAMETERS[name][1])
+                                       for name, value in vars(defaults).items()})
         self.settings = settings
         topic_types = self._resolve_topic_types(settings.topics)
         self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage)
@@ -57,12 +71,6 @@ class RecorderNode(Node):
         self.create_timer(settings.status_period_s, self._log_status)
         if settings.autostart:
             self._start()
-
-    def _declare(self, name: str, default):
-        """Declare a parameter; an empty list is declared as a string array (rclpy cannot infer it)."""
-        if isinstance(default, list) and not default:
-            return self.declare_parameter(name, Parameter.Type.STRING_ARRAY).value or []
-        return self.declare_parameter(name, default).value
 
     def _resolve_topic_types(self, entries: Sequence[str]) -> dict[str, str]:
         if not entries:

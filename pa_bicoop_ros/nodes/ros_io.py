@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Callable, Sequence, TypeVar
 
 import rclpy
@@ -15,6 +16,8 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.nodes.parameters import declare, undeclared_overrides
 from pa_bicoop_ros.resources import default_cell_file
 
 NodeT = TypeVar("NodeT", bound=Node)
@@ -36,7 +39,7 @@ LATCHED_QOS = QoSProfile(
 
 def declare_cell_parameter(node: Node) -> str:
     """The `cell` parameter every node takes: a cell file path, the shipped default when empty."""
-    path = node.declare_parameter("cell", "").value
+    path = declare(node, "cell", "", "the cell file (config/cell.yaml format); empty: the shipped one")
     return path or str(default_cell_file())
 
 
@@ -47,17 +50,23 @@ def run_node(
 ) -> None:
     """Init rclpy, spin one node until Ctrl-C, SIGTERM or shutdown, then tear down cleanly.
 
-    `on_exit` runs before the node is destroyed, also after a signal (e.g. to close a bag).
+    `on_exit` runs before the node is destroyed, also after a signal (e.g. to close a bag). A bad
+    parameter or cell file ends the process with one line naming it, not a traceback.
     """
     rclpy.init(args=args)
     node = None
+    failure = ""
     try:
         node = make_node()
+        for name in undeclared_overrides(node):
+            node.get_logger().warn(f"parameter {name} is given but this node has no such parameter: ignored")
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except InputError as error:
+        failure = str(error)
     except Exception:
         # A signal can shut the context down while the executor builds its wait set; that is an
         # orderly exit, anything else is not.
@@ -70,3 +79,5 @@ def run_node(
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+    if failure:
+        sys.exit(f"error: {failure}")

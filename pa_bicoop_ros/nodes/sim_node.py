@@ -11,7 +11,7 @@ safety layer) built over simulated arms (sim.sim_arm), plus:
   rendering.resized_camera) every 1 / camera_rate_hz simulated seconds (rounded to whole control
   periods: 10 Hz is every 5th cycle): rgb8 colour, 32FC1 depth
   (metres, 0 = no return) and CameraInfo on the cell file's topics, SENSOR QoS, one stamp a frame.
-- episodes: parameters task (fixed at start) and seed; ~/reset (std_srvs/Trigger) starts an
+- episodes: parameters task (read-only: fixed at start) and seed; ~/reset (std_srvs/Trigger) starts an
   episode of the task from `seed` (the scene and both arms jump to its initial state) and then
   increments the seed parameter. A trajectory_node that was holding the previous episode's pose
   must be stopped before the reset and started after it (sim record does): it would plan from
@@ -28,6 +28,7 @@ The arms start at home with the model's own object placement until the first ~/r
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Sequence
 
 import numpy as np
@@ -47,12 +48,13 @@ from pa_bicoop_ros.messages.image import numpy_to_image
 from pa_bicoop_ros.messages.joint_state import JointStateError, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import keyframe_to_message
 from pa_bicoop_ros.nodes.dofbot_driver import DofbotDriverNode
+from pa_bicoop_ros.nodes.parameters import ParameterError, declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, run_node
 from pa_bicoop_ros.sim.live_episode import LiveEpisode, TrajectoryReport
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.sim_arm import SimArm, SimServos
 from pa_bicoop_ros.sim.simulation import CONTROL_PERIOD_S, CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import make_task
+from pa_bicoop_ros.sim.tasks import TASKS, make_task
 
 _NS = 1_000_000_000
 
@@ -62,13 +64,13 @@ class SimNode(DofbotDriverNode):
         super().__init__("sim_node", make_arms=self._make_arms)
         rate_hz = self.get_parameter("control_rate_hz").value
         if abs(rate_hz * CONTROL_PERIOD_S - 1.0) > 1e-9:
-            raise ValueError(
+            raise ParameterError(
                 f"parameter control_rate_hz: the simulator steps at {1 / CONTROL_PERIOD_S:g} Hz, got {rate_hz}")
         # The driver's cycle, re-timed: one control period of simulated time per rate_factor of it in wall time.
         self.destroy_timer(self.control_timer)
         self.control_timer = self.create_timer(CONTROL_PERIOD_S / self.rate_factor, self._on_cycle)
 
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        parameter = partial(declare, self)
         self.clock_publisher = self.create_publisher(Clock, "/clock", SENSOR_QOS)
         self.camera_publishers = {
             name: (self.create_publisher(Image, camera.topics.color, SENSOR_QOS),
@@ -77,12 +79,14 @@ class SimNode(DofbotDriverNode):
             for name, camera in self.sim_cell.cameras.items()
         }
         self.instruction_publisher = self.create_publisher(
-            String, parameter("instruction_topic", "/instruction"), LATCHED_QOS)
+            String, parameter("instruction_topic", "/instruction", "the episode's instruction (latched)"), LATCHED_QOS)
         self.task_status_publisher = self.create_publisher(
-            DiagnosticStatus, parameter("task_status_topic", "/pa_bicoop/sim/task_status"), LATCHED_QOS)
+            DiagnosticStatus, parameter("task_status_topic", "/pa_bicoop/sim/task_status",
+                                        "the episode's state and outcome (latched)"), LATCHED_QOS)
         self.keyframe_publisher = self.create_publisher(
-            JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"), COMMAND_QOS)
-        self.create_subscription(DiagnosticStatus, parameter("trajectory_status_topic", "/pa_bicoop/trajectory_status"),
+            JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe", "the expert's keyframes"), COMMAND_QOS)
+        self.create_subscription(DiagnosticStatus, parameter("trajectory_status_topic", "/pa_bicoop/trajectory_status",
+                                                             "trajectory_node's status (paces the expert)"),
                                  self._on_trajectory_status, LATCHED_QOS)
         # The trajectory node's streamed commands, a second time: the expert waits for the arms to settle on them.
         self.create_subscription(JointState, self.get_parameter("joint_command_topic").value,
@@ -98,22 +102,25 @@ class SimNode(DofbotDriverNode):
         self._published_done: bool | None = None
         self.clock_publisher.publish(Clock(clock=self.ros_time().to_msg()))
         self._publish_task_status()
-        self.create_timer(1.0 / parameter("status_rate_hz", 4.0), self._publish_task_status)
+        status_rate_hz = parameter("status_rate_hz", 4.0, "task status messages per second", minimum=0.1, maximum=100.0)
+        self.create_timer(1.0 / status_rate_hz, self._publish_task_status)
 
     def _make_arms(self, cell: CellConfig) -> dict[str, SimArm]:
         """The driver's arms: the simulated cell's (built here, as the driver asks for its arms)."""
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        self.task = make_task(parameter("task", "lift_tray"))
-        self.declare_parameter("seed", 0)
-        self.expert = parameter("expert", False)
-        self.expert_start_delay_s = parameter("expert_start_delay_s", 0.5)
-        self.rate_factor = _positive(parameter("rate_factor", 1.0), "rate_factor")
+        parameter = partial(declare, self)
+        self.task = make_task(parameter("task", "lift_tray", "the task of every episode", choices=tuple(TASKS)))
+        parameter("seed", 0, "the next ~/reset's episode seed (incremented by each reset)", minimum=0, read_only=False)
+        self.expert = parameter("expert", False, "the task's scripted expert publishes the keyframes")
+        self.expert_start_delay_s = parameter("expert_start_delay_s", 0.5, "expert: seconds before its first keyframe",
+                                              minimum=0.0, maximum=60.0)
+        self.rate_factor = parameter("rate_factor", 1.0, "simulated seconds per wall-clock second", minimum=0.01,
+                                     maximum=100.0)
         # Frames fall on whole control cycles (so their stamps are exactly periodic).
-        camera_rate_hz = _positive(parameter("camera_rate_hz", 10.0), "camera_rate_hz")
+        camera_rate_hz = parameter("camera_rate_hz", 10.0, "camera frames per simulated second", minimum=0.1,
+                                   maximum=1.0 / CONTROL_PERIOD_S)
         self.cycles_per_frame = max(1, round(1.0 / (camera_rate_hz * CONTROL_PERIOD_S)))
-        width, height = parameter("camera_width", 640), parameter("camera_height", 360)
-        if width < 1 or height < 1:
-            raise ValueError(f"parameters camera_width, camera_height must be positive, got {width} x {height}")
+        width, height = (parameter(f"camera_{size}", default, f"rendered image {size} (pixels)", minimum=1, maximum=4096)
+                         for size, default in (("width", 640), ("height", 360)))
         self.sim_cell = with_cameras(cell, [resized_camera(camera, width, height) for camera in cell.cameras.values()])
         self.sim = CellSimulation(self.sim_cell, compile_cell_model(self.sim_cell, self.task), self.task.graspables)
         self.renderers = {
@@ -177,11 +184,7 @@ class SimNode(DofbotDriverNode):
         self._streamed_command = np.concatenate([state.left.position, state.right.position])
 
     def _on_reset(self, _request, response):
-        task, seed = self.get_parameter("task").value, self.get_parameter("seed").value
-        if task != self.task.name:
-            response.success = False
-            response.message = f"parameter task is fixed at start ({self.task.name}); restart sim_node for {task!r}"
-            return response
+        task, seed = self.task.name, self.get_parameter("seed").value
         self._time_offset_s += self.sim.time + CONTROL_PERIOD_S  # the clock never runs backwards
         self.episode = LiveEpisode(self.task, self.sim, self.kinematics, seed, self.expert, self.expert_start_delay_s)
         self.episode_count += 1
@@ -220,12 +223,6 @@ class SimNode(DofbotDriverNode):
     def close(self) -> None:
         for renderer in self.renderers.values():
             renderer.close()
-
-
-def _positive(value: float, name: str) -> float:
-    if not value > 0:
-        raise ValueError(f"parameter {name} must be positive, got {value}")
-    return float(value)
 
 
 def main(args: Sequence[str] | None = None) -> None:

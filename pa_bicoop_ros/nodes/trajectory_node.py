@@ -11,6 +11,7 @@ this node's clock when the state began, from which inference_node takes its next
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Sequence
 
 import numpy as np
@@ -29,6 +30,7 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
+from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 
 _STATUS_LEVEL = {
@@ -44,39 +46,51 @@ class TrajectoryNode(Node):
     def __init__(self) -> None:
         super().__init__("trajectory_node")
         cell = load_cell(declare_cell_parameter(self))
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        rate_hz = parameter("control_rate_hz", 50.0)
-        grippers = GripperPositions(parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
+        parameter = partial(declare, self)
+        rate_hz = parameter("control_rate_hz", 50.0, "joint commands per second, the planned motions' sample rate",
+                            minimum=1.0, maximum=500.0)
+        grippers = GripperPositions(
+            parameter("gripper_open_rad", 0.0, "gripper angle of an open keyframe", minimum=0.0, maximum=1.5707),
+            parameter("gripper_closed_rad", 1.35, "gripper angle of a closed keyframe", minimum=0.0, maximum=1.5707))
         safety = SafetyParameters(
             control_period_s=1.0 / rate_hz,
-            joint_state_timeout_s=parameter("joint_state_timeout_s", 0.25),
+            joint_state_timeout_s=parameter("joint_state_timeout_s", 0.25, "hold when the joint states are older",
+                                            minimum=0.01, maximum=10.0),
         )
         kinematics = CellKinematics(cell)
         self.motion = KeyframeExecutor(
-            KeyframeSolver(cell, kinematics, grippers, parameter("max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG)),
+            KeyframeSolver(cell, kinematics, grippers, parameter(
+                "max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG,
+                "an unreachable approach is tilted in the arm's plane by at most this", minimum=0.0, maximum=90.0)),
             CellTrajectoryPlanner(cell),
             SafetyLayer(cell, kinematics, safety),
         )
         self.names = cell_joint_names(cell)
         self.dropped = {"keyframe": 0, "joint_states": 0}
 
-        self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"),
+        self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe",
+                                                            "keyframes of both arms (subscribed)"),
                                  self._on_keyframe, COMMAND_QOS)
-        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states"),
+        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states", "measured joint states"),
                                  self._on_joint_state, SENSOR_QOS)
-        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
+        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop", "e-stop: true engages"),
+                                 self._on_estop, COMMAND_QOS)
         self.command_publisher = self.create_publisher(
-            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), COMMAND_QOS)
+            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands",
+                                  "streamed joint commands for the driver"), COMMAND_QOS)
         # For ros2_control JointTrajectoryControllers. Off by default: dofbot_driver takes the
         # streamed commands, and two command streams for one arm would fight.
         self.controller_publishers = {
             side: self.create_publisher(
-                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
+                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory",
+                                           f"the {side} arm's whole planned trajectory"),
                 COMMAND_QOS)
             for side in ("left", "right")
-        } if parameter("publish_controller_trajectories", False) else {}
+        } if parameter("publish_controller_trajectories", False,
+                       "also publish each arm's planned trajectory for a JointTrajectoryController") else {}
         self.status_publisher = self.create_publisher(
-            DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
+            DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status",
+                                        "the motion's state (latched), which inference_node follows"), LATCHED_QOS)
         self.sample_period_s = 1.0 / rate_hz
         # The first status ("idle": ready for a keyframe) goes out on a control cycle once the clock
         # runs and a joint state has arrived: with use_sim_time the clock reads 0 until /clock
