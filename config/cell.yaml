@@ -71,3 +71,20 @@ cameras:
 workspace:
   min: [-0.12, -0.36, -0.02]
   max: [0.48, 0.36, 0.58]
+
+# The safety layer's limits (control/safety.py): trajectory_node checks every sample of a planned
+# motion against them before it starts, the driver every command before a servo sees it.
+safety:
+  # The tools stay inside this box. It must lie inside the scene box above, which is the policy's
+  # (a checkpoint is trained for it): narrow this one to keep the arms in, never that one.
+  workspace:
+    min: [-0.12, -0.36, 0.0]
+    max: [0.48, 0.36, 0.58]
+  max_step_rad: [0.05, 0.05, 0.05, 0.05, 0.05, 0.1]   # per control period; arm_joint1..5, grip_joint
+  limit_tolerance_rad: 0.02       # beyond a joint limit by less: clamped into it; by more: refused
+  dynamics_margin: 0.1            # velocity, acceleration, jerk may exceed joint_limits by this fraction
+  min_arm_distance_m: 0.02        # between any link capsule of one arm and any of the other's
+  tool_floor_margin_m: 0.005      # the tools (gripping points) stay this high above the table
+  gripper_radius_m: 0.025         # the capsule around the fingers (no collision geometry in the URDF)
+  joint_state_timeout_s: 0.25     # joint states older than this: both arms hold
+  command_timeout_s: 0.1          # no command newer than this: both arms hold

@@ -1,5 +1,6 @@
 # trajectory_node: `ros2 run pa_bicoop_ros trajectory_node --ros-args --params-file THIS_FILE`
-# (both launch files load it). The safety limits are the cell file's `safety:` section.
+# (both launch files load it). The safety limits (joint_state_timeout_s too) are the cell file's
+# `safety:` section, which the driver reads as well.
 trajectory_node:
   ros__parameters:
     cell: ""                          # empty: the shipped config/cell.yaml

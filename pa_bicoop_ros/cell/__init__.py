@@ -7,6 +7,7 @@ from pa_bicoop_ros.cell.config import (
     CameraConfig,
     CellConfig,
     JointLimit,
+    SafetyConfig,
     WorkspaceBounds,
     load_cell,
 )
@@ -20,6 +21,7 @@ __all__ = [
     "CellConfig",
     "JointLimit",
     "SERVO_RANGE_DEG",
+    "SafetyConfig",
     "ServoCalibration",
     "WorkspaceBounds",
     "load_cell",

@@ -2,7 +2,8 @@
 
 A cell is what calibration of a real rig produces and what the simulator is built from: both arms'
 base poses in the cell frame C_bc, the joint limits, each arm's servo calibration, the RGB-D
-cameras and the workspace the policy sees. Every problem is a `ConfigError` naming file and key.
+cameras, the workspace the policy sees, and the safety limits every command of the cell is held
+to. Every problem is a `ConfigError` naming file and key.
 """
 
 from __future__ import annotations
@@ -82,6 +83,28 @@ class WorkspaceBounds:
     def size(self) -> np.ndarray:
         return self.maximum - self.minimum
 
+    def encloses(self, other: "WorkspaceBounds") -> bool:
+        """Whether `other` lies inside these bounds (touching them included)."""
+        return bool(np.all(other.minimum >= self.minimum) and np.all(other.maximum <= self.maximum))
+
+
+@dataclass(frozen=True, eq=False)
+class SafetyConfig:
+    """The cell file's `safety:` section, the one source of both safety layers' limits (control/safety.py).
+
+    trajectory_node checks every sample of a planned motion against them, the driver every command.
+    """
+
+    workspace: WorkspaceBounds  # the tools stay inside; it lies inside the policy's scene box
+    max_step_rad: tuple[float, ...]  # per control period, one per ARM_JOINTS entry
+    limit_tolerance_rad: float  # beyond a joint limit by less: clamped; by more: refused
+    dynamics_margin: float  # velocity, acceleration and jerk may exceed the cell's limits by this fraction
+    min_arm_distance_m: float  # between any link capsule of one arm and any of the other
+    tool_floor_margin_m: float  # the tools stay this high above the table
+    gripper_radius_m: float  # the capsule covering the fingers
+    joint_state_timeout_s: float  # older joint states: hold
+    command_timeout_s: float  # an older newest command: hold
+
 
 @dataclass(frozen=True, eq=False)
 class CellConfig:
@@ -92,7 +115,8 @@ class CellConfig:
     joint_limits: tuple[JointLimit, ...]  # one per ARM_JOINTS entry, shared by both arms
     home: np.ndarray  # (6,) joint configuration of one arm
     cameras: dict[str, CameraConfig]
-    workspace: WorkspaceBounds
+    workspace: WorkspaceBounds  # the policy's scene box: its point cloud crop and virtual views
+    safety: SafetyConfig
     lower_limits: np.ndarray = field(init=False)
     upper_limits: np.ndarray = field(init=False)
 
@@ -134,6 +158,7 @@ def load_cell(file: str | Path | None = None) -> CellConfig:
         raise root.error("cameras", "at least one camera is required")
 
     workspace = _read_workspace(root.child("workspace"))
+    safety = _read_safety(root.child("safety"), workspace)
     root.finish()
     return CellConfig(
         name=name,
@@ -144,6 +169,7 @@ def load_cell(file: str | Path | None = None) -> CellConfig:
         home=home,
         cameras=cameras,
         workspace=workspace,
+        safety=safety,
     )
 
 
@@ -260,3 +286,29 @@ def _read_workspace(node: ConfigNode) -> WorkspaceBounds:
         raise node.error("max", f"must exceed min on every axis: min {minimum.tolist()}, max {maximum.tolist()}")
     node.finish()
     return WorkspaceBounds(minimum=minimum, maximum=maximum)
+
+
+def _read_safety(node: ConfigNode, scene: WorkspaceBounds) -> SafetyConfig:
+    workspace_node = node.child("workspace")
+    workspace = _read_workspace(workspace_node)
+    if not scene.encloses(workspace):
+        # Outside the scene box the policy sees nothing: it could never have put a tool there.
+        raise node.error(
+            "workspace", f"must lie inside the scene box (workspace: min {scene.minimum.tolist()}, max {scene.maximum.tolist()}), "
+            f"got min {workspace.minimum.tolist()}, max {workspace.maximum.tolist()}")
+    max_step = node.vector("max_step_rad", len(ARM_JOINTS))
+    if np.any(max_step <= 0):
+        raise node.error("max_step_rad", f"every step must be positive, got {max_step.tolist()}")
+    safety = SafetyConfig(
+        workspace=workspace,
+        max_step_rad=tuple(float(step) for step in max_step),
+        limit_tolerance_rad=node.number("limit_tolerance_rad", minimum=0.0),
+        dynamics_margin=node.number("dynamics_margin", minimum=0.0),
+        min_arm_distance_m=node.number("min_arm_distance_m", minimum=0.0),
+        tool_floor_margin_m=node.number("tool_floor_margin_m", minimum=0.0),
+        gripper_radius_m=node.number("gripper_radius_m", positive=True),
+        joint_state_timeout_s=node.number("joint_state_timeout_s", positive=True),
+        command_timeout_s=node.number("command_timeout_s", positive=True),
+    )
+    node.finish()
+    return safety

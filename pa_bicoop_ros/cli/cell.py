@@ -65,5 +65,16 @@ def summarise_cell(cell: CellConfig, kinematics: CellKinematics) -> Iterator[str
         yield f"    pose       {format_pose(camera.pose_in_cell)}"
         yield f"    depth      {camera.depth_range[0]:g}..{camera.depth_range[1]:g} m"
         yield f"    topics     {camera.topics.color}, {camera.topics.depth}, {camera.topics.camera_info}"
-    lo, hi = cell.workspace.minimum, cell.workspace.maximum
-    yield "  workspace: " + ", ".join(f"{axis} {a:+.3f}..{b:+.3f}" for axis, a, b in zip("xyz", lo, hi)) + " m"
+    yield f"  workspace (the policy's scene): {_box(cell.workspace)}"
+    safety = cell.safety
+    yield f"  safety: tools inside {_box(safety.workspace)}"
+    yield (f"    max step {', '.join(f'{step:g}' for step in safety.max_step_rad)} rad/cycle, "
+           f"limit tolerance {safety.limit_tolerance_rad:g} rad, dynamics margin {safety.dynamics_margin:.0%}")
+    yield (f"    arms >= {safety.min_arm_distance_m:g} m apart, tools >= {safety.tool_floor_margin_m:g} m above the "
+           f"table, gripper radius {safety.gripper_radius_m:g} m")
+    yield (f"    hold after joint states older than {safety.joint_state_timeout_s:g} s or no command for "
+           f"{safety.command_timeout_s:g} s")
+
+
+def _box(bounds) -> str:
+    return ", ".join(f"{axis} {a:+.3f}..{b:+.3f}" for axis, a, b in zip("xyz", bounds.minimum, bounds.maximum)) + " m"

@@ -87,6 +87,13 @@ class SafetyParameters:
                 f"got {len(self.max_step_rad)}"
             )
 
+    @classmethod
+    def from_cell(cls, cell: CellConfig, **overrides) -> "SafetyParameters":
+        """The cell file's `safety:` section (the one source of every layer's limits), plus e.g. a node's
+        control_period_s; a parameter the section does not hold keeps its default."""
+        section = {field.name: getattr(cell.safety, field.name) for field in fields(cls) if hasattr(cell.safety, field.name)}
+        return cls(**{**section, **overrides})
+
 
 
 class VerdictKind(Enum):
@@ -322,7 +329,7 @@ class SafetyLayer:
         self, cell: CellConfig, kinematics: CellKinematics, parameters: SafetyParameters | None = None
     ) -> None:
         self.cell = cell
-        self.parameters = parameters or SafetyParameters()
+        self.parameters = parameters or SafetyParameters.from_cell(cell)
         self.limits = CellJointLimits.from_cell(cell)
         self.capsules = CellCapsules(kinematics, self.parameters.gripper_radius_m)
         self._max_step = np.tile(np.asarray(self.parameters.max_step_rad, dtype=np.float64), 2)
@@ -532,7 +539,7 @@ class SafetyLayer:
         if lowest[i] < TABLE_HEIGHT_M:
             message = f"{capsules.names[i]} reaches z = {lowest[i]:.4f} m, into the table"
             return SafetyRefusal(SafetyReason.TABLE, message)
-        workspace = self.cell.workspace
+        workspace = self.cell.safety.workspace
         for side, tool in zip(ARM_SIDES, placed.tools):
             if not workspace.contains(tool):
                 return SafetyRefusal(

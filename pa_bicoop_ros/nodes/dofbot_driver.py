@@ -69,7 +69,7 @@ class DofbotDriverNode(Node):
             parameter("gripper_closed_rad", 1.35, "toggle service: closed angle", minimum=0.0, maximum=1.5707))
         self.cell = cell
         self.kinematics = CellKinematics(cell)
-        safety = SafetyLayer(cell, self.kinematics, SafetyParameters(control_period_s=1.0 / rate_hz))
+        safety = SafetyLayer(cell, self.kinematics, SafetyParameters.from_cell(cell, control_period_s=1.0 / rate_hz))
         self.driver = BimanualDriver(self._servo_arms(cell) if make_arms is None else make_arms(cell), safety)
         self.names = cell_joint_names(cell)
         self.counters = {"dropped_commands": 0, "bus_errors": 0}

@@ -52,11 +52,8 @@ class TrajectoryNode(Node):
         grippers = GripperPositions(
             parameter("gripper_open_rad", 0.0, "gripper angle of an open keyframe", minimum=0.0, maximum=1.5707),
             parameter("gripper_closed_rad", 1.35, "gripper angle of a closed keyframe", minimum=0.0, maximum=1.5707))
-        safety = SafetyParameters(
-            control_period_s=1.0 / rate_hz,
-            joint_state_timeout_s=parameter("joint_state_timeout_s", 0.25, "hold when the joint states are older",
-                                            minimum=0.01, maximum=10.0),
-        )
+        # The cell file's safety section, as the driver reads it: one set of limits for both layers.
+        safety = SafetyParameters.from_cell(cell, control_period_s=1.0 / rate_hz)
         kinematics = CellKinematics(cell)
         self.motion = KeyframeExecutor(
             KeyframeSolver(cell, kinematics, grippers, parameter(

@@ -39,6 +39,9 @@ def test_default_cell_loads_with_its_values():
     assert cell.workspace.contains(np.array([0.2, 0.0, 0.1]))
     assert not cell.workspace.contains(np.array([0.2, 0.0, 0.9]))
     assert cell.joint_limits[ARM_JOINTS.index("grip_joint")].velocity == 2.0
+    # The safety box is its own, inside the policy's scene box (here it starts at the table top).
+    assert cell.workspace.encloses(cell.safety.workspace) and cell.safety.workspace.minimum[2] == 0.0
+    assert cell.safety.max_step_rad == (0.05, 0.05, 0.05, 0.05, 0.05, 0.1)
 
 
 def test_servo_calibration_maps_both_ways():
@@ -93,6 +96,15 @@ def _delete(path: str):
         (_set("arms.right.prefix", "left_"), "arms.right.prefix", "same joint-name prefix"),
         (_set("urdf", "urdf/missing.urdf"), "urdf", "no such file"),
         (_set("camera", {}), "", "unknown key(s): camera"),
+        (_delete("safety"), "safety", "required key is missing"),
+        (_delete("safety.command_timeout_s"), "safety.command_timeout_s", "required key is missing"),
+        (_set("safety.gripper_radius_m", 0.0), "safety.gripper_radius_m", "must be positive"),
+        (_set("safety.min_arm_distance_m", -0.01), "safety.min_arm_distance_m", "must be >= 0"),
+        (_set("safety.max_step_rad", [0.05] * 5), "safety.max_step_rad", "list of 6 numbers"),
+        (_set("safety.max_step_rad", [0.05] * 5 + [0.0]), "safety.max_step_rad", "every step must be positive"),
+        (_set("safety.workspace.max", [0.48, 0.36, 0.7]), "safety.workspace", "must lie inside the scene box"),
+        (_set("safety.workspace.min", [-0.2, -0.36, 0.0]), "safety.workspace", "must lie inside the scene box"),
+        (_set("safety.step_rad", 0.1), "safety", "unknown key(s): step_rad"),
     ],
 )
 def test_malformed_cell_is_refused_naming_file_and_key(tmp_path, edit, key, message):
