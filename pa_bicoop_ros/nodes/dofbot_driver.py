@@ -6,9 +6,12 @@ gripper_closed_rad (for the toggle service); simulated_time_constant_s,
 simulated_read_noise_counts (simulated backend); topic names.
 Subscribes: streamed joint commands (sensor_msgs/JointState, all twelve joints, from
 trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics), the e-stop
-(std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle) and
-diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
-bus errors). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
+(std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle), /diagnostics
+(diagnostic_msgs/DiagnosticArray: the driver's status, the safety verdict's kind and reason, and
+one status per arm with its bus as hardware_id, each on change and at 1 Hz) and its own status
+topic (diagnostic_msgs/DiagnosticStatus: each change of the verdict's kind and reason, bus
+errors; not every cycle). Bad commands are dropped, counted and logged at most every 2 s per
+reason. Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
 ~/toggle_right_gripper (Trigger).
 
 Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
@@ -37,6 +40,7 @@ from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
 from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 
@@ -69,6 +73,7 @@ class DofbotDriverNode(Node):
             parameter("gripper_closed_rad", 1.35, "toggle service: closed angle", minimum=0.0, maximum=1.5707))
         self.cell = cell
         self.kinematics = CellKinematics(cell)
+        self.arm_hardware_ids = {side: f"{side} arm of {cell.name}" for side in ARM_SIDES}
         safety = SafetyLayer(cell, self.kinematics, SafetyParameters.from_cell(cell, control_period_s=1.0 / rate_hz))
         self.driver = BimanualDriver(self._servo_arms(cell) if make_arms is None else make_arms(cell), safety)
         self.names = cell_joint_names(cell)
@@ -93,7 +98,10 @@ class DofbotDriverNode(Node):
         self.diagnostics_publisher = self.create_publisher(
             DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status",
                                         "the driver's own status: refusals, holds, bus errors"), COMMAND_QOS)
-        self._last_problem = ""
+        self.diagnostics = Diagnostics(self, hardware_id=cell.name, refresh=self._report_arms)
+        self.drop_log = ReasonThrottle(self.get_logger())
+        self._last_summary = ""
+        self._measured: np.ndarray | None = None
         self.control_timer = self.create_timer(1.0 / rate_hz, self._on_cycle)
 
     def _servo_arms(self, cell: CellConfig) -> dict[str, DofbotArm]:
@@ -107,6 +115,7 @@ class DofbotDriverNode(Node):
                       minimum=0.001, maximum=10.0),
             parameter("simulated_read_noise_counts", 0.0, "simulated backend: read-back noise (servo counts)",
                       minimum=0.0, maximum=100.0))
+        self.arm_hardware_ids = {side: f"{side} DoFbot on {backend} bus {buses[side]}" for side in ARM_SIDES}
         return {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
                 for side in ARM_SIDES}
 
@@ -129,8 +138,7 @@ class DofbotDriverNode(Node):
         try:
             state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
         except JointStateError as error:
-            self.counters["dropped_commands"] += 1
-            self._report(DiagnosticStatus.WARN, f"joint command dropped: {error}")
+            self._drop("joint command", error)
             return
         # The producer's stamp: the safety layer differences commands over the times they were sampled.
         stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else self.now_s()
@@ -141,8 +149,7 @@ class DofbotDriverNode(Node):
             times, positions = joint_trajectory_to_arrays(msg, self.names[side])[:2]
             self.driver.follow_trajectory(side, times, positions, self.now_s())
         except ValueError as error:
-            self.counters["dropped_commands"] += 1
-            self._report(DiagnosticStatus.WARN, f"{side} trajectory dropped: {error}")
+            self._drop(f"{side} trajectory", error)
 
     def _on_estop(self, msg: Bool) -> None:
         if msg.data:
@@ -177,27 +184,49 @@ class DofbotDriverNode(Node):
         measured = cycle.measured
         self.joint_state_publisher.publish(arms_to_joint_state(
             measured[:6], measured[6:], self.names["left"], self.names["right"], stamp=self.ros_time().to_msg()))
+        self._measured = measured
         verdict = cycle.verdict
-        if not verdict.accepted and not self.driver.teaching:
-            level = DiagnosticStatus.ERROR if verdict.kind.value == "stopped" else DiagnosticStatus.WARN
-            self._report(level, f"{verdict.kind.value} ({verdict.reason.value}): {verdict.message}")
-        elif self._last_problem:
+        if self.driver.teaching:
+            self._report(DiagnosticStatus.OK, "teach mode")
+        elif verdict.accepted:
             self._report(DiagnosticStatus.OK, "accepted")
+        else:
+            # Holding for want of a command is the idle state, not a problem.
+            level = (DiagnosticStatus.ERROR if verdict.kind.value == "stopped" else
+                     DiagnosticStatus.OK if verdict.reason.value == "no_fresh_command" else DiagnosticStatus.WARN)
+            self._report(level, f"{verdict.kind.value} ({verdict.reason.value})", verdict.message)
 
     def _bus_error(self, error: ServoBusError) -> None:
         self.counters["bus_errors"] += 1
-        self._report(DiagnosticStatus.ERROR, f"bus error: {error}")
+        self._report(DiagnosticStatus.ERROR, "bus error", str(error))
 
-    def _report(self, level: int, message: str) -> None:
-        """Publish a diagnostic when the problem changes (not every cycle), and log it."""
-        if message == self._last_problem:
+    def _drop(self, what: str, error: Exception) -> None:
+        self.counters["dropped_commands"] += 1
+        self.drop_log.warn(what, f"{what} dropped ({self.counters['dropped_commands']} so far): {error}")
+
+    def _report(self, level: bytes, summary: str, detail: str = "") -> None:
+        """The driver's status: published and logged when its summary (the verdict's kind and reason, not
+        its figures) changes, so not every cycle; on /diagnostics its detail and counters refresh at 1 Hz."""
+        self.diagnostics.report(level, summary, {"detail": detail, **self.counters})
+        if summary == self._last_summary:
             return
-        self._last_problem = "" if level == DiagnosticStatus.OK else message
+        self._last_summary = summary
+        message = f"{summary}: {detail}" if detail else summary
         if level != DiagnosticStatus.OK:
             self.get_logger().warn(message)
         self.diagnostics_publisher.publish(DiagnosticStatus(
-            level=level, name="dofbot_driver", message=message,
+            level=level, name=self.get_name(), message=message, hardware_id=self.cell.name,
             values=[KeyValue(key=key, value=str(value)) for key, value in self.counters.items()]))
+
+    def _report_arms(self) -> None:
+        """One status per arm, its bus the hardware_id: torque or teach mode, the positions read back."""
+        if self._measured is None:
+            return
+        mode = "teach mode" if self.driver.teaching else "torque on"
+        for index, side in enumerate(ARM_SIDES):
+            positions = self._measured[index * 6:(index + 1) * 6]
+            self.diagnostics.report(DiagnosticStatus.OK, mode, dict(zip(self.names[side], positions.round(4))),
+                                    component=f"{side} arm", hardware_id=self.arm_hardware_ids[side])
 
 
 def main(args: Sequence[str] | None = None) -> None:

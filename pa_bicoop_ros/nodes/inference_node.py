@@ -8,8 +8,9 @@ rate_hz, joint_state_timeout_s, topic names.
 Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
 (std_msgs/String, latched), /joint_states, trajectory_node's status.
 Publishes: the keyframe (messages/keyframe.py layout; it carries the primary arm and its
-probability), the heatmap overlay (sensor_msgs/Image rgb8) and diagnostics
-(diagnostic_msgs/DiagnosticStatus: latency of each stage, drops by reason, the last refusal).
+probability), the heatmap overlay (sensor_msgs/Image rgb8) and its status
+(diagnostic_msgs/DiagnosticStatus, latched: latency of each stage, drops by reason, the last
+refusal), the same status on /diagnostics (diagnostic_msgs/DiagnosticArray, on change and at 1 Hz).
 A checkpoint made for another cell or camera set is refused at start with a clear diagnostic;
 the node then stays up and publishes no keyframe.
 """
@@ -32,6 +33,7 @@ from pa_bicoop_ros.inference.engine import InferenceEngine
 from pa_bicoop_ros.inference.heatmap_overlay import heatmap_overlay
 from pa_bicoop_ros.messages.image import numpy_to_image
 from pa_bicoop_ros.messages.keyframe import keyframe_to_message
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
 from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 from pa_bicoop_ros.policy import Policy, synthetic_observation
@@ -61,6 +63,8 @@ class InferenceNode(Node):
             DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/inference_status",
                                         "the node's own status: stage latencies, drops, refusals (latched)"),
             LATCHED_QOS)
+        self.diagnostics = Diagnostics(self, hardware_id=f"policy on {device}")
+        self.drop_log = ReasonThrottle(self.get_logger())
         self.engine: InferenceEngine | None = None
         self._last_diagnostic = ""
         try:
@@ -104,7 +108,7 @@ class InferenceNode(Node):
     def _on_joint_state(self, msg: JointState) -> None:
         problem = self.engine.on_joint_state(msg, self.now_s())
         if problem:
-            self.get_logger().warn(problem, throttle_duration_sec=2.0)
+            self.drop_log.warn(problem.partition(":")[0], problem)
 
     def _on_trajectory_status(self, msg: DiagnosticStatus) -> None:
         if self.trigger == "arrived" and msg.message in _READY_STATES:
@@ -149,6 +153,7 @@ class InferenceNode(Node):
         self.diagnostics_publisher.publish(DiagnosticStatus(
             level=level, name="inference_node", message=message,
             values=[KeyValue(key=key, value=value) for key, value in values.items()]))
+        self.diagnostics.report(level, message, values)
 
 
 def main(args: Sequence[str] | None = None) -> None:

@@ -3,7 +3,8 @@
 Parameters: output_dir, topics (entries `name` or `name:pkg/msg/Type`; a bare name takes its type
 from the publishers in the graph), storage (mcap | sqlite3), task, instruction, seed, autostart,
 status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
-~/discard (Trigger). A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
+~/discard (Trigger). Its status (idle or recording, each topic's counts) goes to /diagnostics
+(diagnostic_msgs/DiagnosticArray) on change and at 1 Hz. A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
 is recorded reliably and a best-effort one is still received.
 """
 
@@ -14,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
@@ -21,7 +23,8 @@ from std_srvs.srv import SetBool, Trigger
 from pa_bicoop_ros.data.episodes import EpisodeMetadata
 from pa_bicoop_ros.data.recorder import STORAGE_PLUGINS, EpisodeRecorder, RecorderError, RecorderStatus
 from pa_bicoop_ros.messages.types import message_class
-from pa_bicoop_ros.nodes.parameters import declare
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics
+from pa_bicoop_ros.nodes.parameters import ParameterError, declare
 from pa_bicoop_ros.nodes.ros_io import run_node
 
 _TYPE_DISCOVERY_TIMEOUT_S = 10.0
@@ -69,12 +72,14 @@ class RecorderNode(Node):
         self.create_service(Trigger, "~/discard", self._on_discard)
         self._last_status = (time.monotonic(), self.recorder.status())
         self.create_timer(settings.status_period_s, self._log_status)
+        self.diagnostics = Diagnostics(self, hardware_id=str(settings.output_dir), refresh=self._diagnose)
+        self._diagnose()
         if settings.autostart:
             self._start()
 
     def _resolve_topic_types(self, entries: Sequence[str]) -> dict[str, str]:
         if not entries:
-            raise ValueError("parameter topics is empty: name the topics to record")
+            raise ParameterError("parameter topics is empty: name the topics to record")
         types = {}
         for entry in entries:
             topic, _, type_name = entry.partition(":")
@@ -122,13 +127,28 @@ class RecorderNode(Node):
         return str(episode)
 
     def _on_start(self, _request, response):
-        return _answer(response, self._start)
+        return self._diagnosed(_answer(response, self._start))
 
     def _on_stop(self, request, response):
-        return _answer(response, lambda: str(self.recorder.stop(success=request.data)))
+        return self._diagnosed(_answer(response, lambda: str(self.recorder.stop(success=request.data))))
 
     def _on_discard(self, _request, response):
-        return _answer(response, lambda: f"discarded {self.recorder.discard()}")
+        return self._diagnosed(_answer(response, lambda: f"discarded {self.recorder.discard()}"))
+
+    def _diagnosed(self, response):
+        self._diagnose()
+        return response
+
+    def _diagnose(self) -> None:
+        """Idle or recording (warned when messages were dropped), each topic's counts, for /diagnostics."""
+        status = self.recorder.status()
+        dropped = sum(counts.dropped for counts in status.topics.values())
+        message = f"recording {status.episode.name}" if status.recording else "idle"
+        values = {"queued_mb": status.queued_bytes / 1e6, "dropped": dropped}
+        for topic, counts in status.topics.items():
+            values[f"{topic} recorded"], values[f"{topic} dropped"] = counts.recorded, counts.dropped
+        level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
+        self.diagnostics.report(level, message, values)
 
     def _log_status(self) -> None:
         now, status = time.monotonic(), self.recorder.status()

@@ -126,6 +126,7 @@ class SimNode(DofbotDriverNode):
         self.renderers = {
             name: CameraRenderer(self.sim.model, camera) for name, camera in self.sim_cell.cameras.items()}
         self.servos = SimServos(self.sim)
+        self.arm_hardware_ids = {side: f"{side} DoFbot, simulated" for side in self.servos.arms}
         return self.servos.arms
 
     def ros_time(self) -> Time:
@@ -215,10 +216,12 @@ class SimNode(DofbotDriverNode):
             }
         self._published_done = None if episode is None else episode.done
         failed = episode is not None and episode.done and not episode.success
+        level = DiagnosticStatus.WARN if failed else DiagnosticStatus.OK
         self.task_status_publisher.publish(DiagnosticStatus(
-            level=DiagnosticStatus.WARN if failed else DiagnosticStatus.OK, name="sim_node", message=message,
+            level=level, name="sim_node", message=message,
             values=[KeyValue(key=key, value=str(value).lower() if isinstance(value, bool) else str(value))
                     for key, value in values.items()]))
+        self.diagnostics.report(level, message, values, component="task")
 
     def close(self) -> None:
         for renderer in self.renderers.values():

@@ -6,7 +6,10 @@ Publishes: joint commands for the driver at the control rate (sensor_msgs/JointS
 velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
 trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
 message = idle | moving | arrived | refused | stopped, values: reason, keyframe_stamp_ns, and stamp_ns:
-this node's clock when the state began, from which inference_node takes its next observation).
+this node's clock when the state began, from which inference_node takes its next observation),
+published on each change only; the same state with the drop counts on /diagnostics
+(diagnostic_msgs/DiagnosticArray), on change and at 1 Hz. Dropped messages are logged at most
+every 2 s per reason.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
 from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, declare_cell_parameter, run_node
 
@@ -94,6 +98,9 @@ class TrajectoryNode(Node):
         # arrives (a keyframe planned at time 0 would jump to its end on the next cycle), and
         # without a joint state a keyframe could only be refused.
         self._published_status: ExecutorStatus | None = None
+        self.diagnostics = Diagnostics(self, hardware_id=cell.name, refresh=self._diagnose)
+        self.drop_log = ReasonThrottle(self.get_logger())
+        self._diagnose()
         self.create_timer(self.sample_period_s, self._on_cycle)
 
     def now_s(self) -> float:
@@ -105,8 +112,8 @@ class TrajectoryNode(Node):
             state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
         except JointStateError as error:
             self.dropped["joint_states"] += 1
-            self.get_logger().warn(f"joint state dropped ({self.dropped['joint_states']} so far): {error}",
-                                   throttle_duration_sec=2.0)
+            self.drop_log.warn(f"joint state {str(error).partition(':')[0]}",
+                               f"joint state dropped ({self.dropped['joint_states']} so far): {error}")
             return
         self.motion.observe_joint_state(np.concatenate([state.left.position, state.right.position]), self.now_s())
 
@@ -115,11 +122,13 @@ class TrajectoryNode(Node):
             keyframe = keyframe_from_message(msg)
         except KeyframeMessageError as error:
             self.dropped["keyframe"] += 1
-            self.get_logger().error(f"keyframe dropped ({self.dropped['keyframe']} so far): {error}")
+            self.drop_log.error(f"keyframe {str(error).partition(':')[0]}",
+                                f"keyframe dropped ({self.dropped['keyframe']} so far): {error}")
             return
         if self.get_clock().now().nanoseconds == 0:
             self.dropped["keyframe"] += 1
-            self.get_logger().error("keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
+            self.drop_log.error("keyframe before the clock",
+                                "keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
             return
         status = self.motion.on_keyframe(keyframe, self.now_s())
         if status.state is ExecutorState.REFUSED:
@@ -165,6 +174,17 @@ class TrajectoryNode(Node):
                     KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns)),
                     KeyValue(key="stamp_ns", value=str(self.get_clock().now().nanoseconds))],
         ))
+        self._diagnose()
+
+    def _diagnose(self) -> None:
+        """The motion's state and the drop counts, for /diagnostics."""
+        status = self._published_status
+        dropped = {f"dropped_{kind}": count for kind, count in self.dropped.items()}
+        if status is None:
+            self.diagnostics.report(DiagnosticStatus.WARN, "waiting for a joint state", dropped)
+        else:
+            self.diagnostics.report(_STATUS_LEVEL[status.state], status.state.value, {
+                "reason": status.reason, "keyframe_stamp_ns": status.keyframe_stamp_ns, **dropped})
 
 
 def main(args: Sequence[str] | None = None) -> None:
