@@ -12,14 +12,21 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.parameter import parameter_value_to_python
 
 PACKAGE = "pa_bicoop_ros"
 CHECKOUT = Path(__file__).resolve().parents[2]
 # What the code reads at run time, below share/pa_bicoop_ros once installed.
 DATA_FOLDERS = ("config", "urdf", "launch", "models")
+# Every node has these (rclpy declares them), not in its parameter file.
+BUILT_IN_PARAMETERS = {"use_sim_time", "start_type_description_service"}
 CONSOLE_SCRIPTS = ("pa-bicoop", "inference_node", "trajectory_node", "dofbot_driver", "recorder_node", "sim_node")
 
 
@@ -113,3 +120,78 @@ def test_the_cli_finds_the_installed_cell_and_training_configs(install):
                           "--data", str(missing), "--out", str(install.outside / "run"))
     assert trained.returncode == 2
     assert str(missing) in trained.stderr and "config" not in trained.stderr.lower(), trained.stderr
+
+
+# Each node as a robot would start it: its installed parameter file, then `-p` overrides of each
+# type it has (an integer for a float and for a string among them); the values it must end up with.
+NODE_RUNS = {
+    "dofbot_driver": ("dofbot_driver", {"control_rate_hz": "100", "left_bus": "1", "backend": "simulated"},
+                      {"control_rate_hz": 100.0, "left_bus": "1", "backend": "simulated", "right_bus": "2"}),
+    "trajectory_node": ("trajectory_node", {"control_rate_hz": "100", "publish_controller_trajectories": "true",
+                                            "max_pitch_change_deg": "20.5", "status_topic": "/installed/status"},
+                        {"control_rate_hz": 100.0, "publish_controller_trajectories": True,
+                         "max_pitch_change_deg": 20.5, "status_topic": "/installed/status"}),
+    "inference_node": ("inference_node", {"threads": "1", "joint_state_timeout_s": "1", "device": "cpu"},
+                       {"threads": 1, "joint_state_timeout_s": 1.0, "device": "cpu", "trigger": "arrived"}),
+    "recorder_node": ("recorder", {"topics": "['/joint_states:sensor_msgs/msg/JointState']", "seed": "7",
+                                   "autostart": "true", "status_period_s": "1", "task": "lift_tray"},
+                      {"topics": ["/joint_states:sensor_msgs/msg/JointState"], "seed": 7, "autostart": True,
+                       "status_period_s": 1.0, "task": "lift_tray", "storage": "mcap"}),
+    "sim_node": ("sim_node", {"camera_width": "64", "camera_height": "36", "camera_rate_hz": "2",
+                              "rate_factor": "1", "expert": "false", "task": "push_box"},
+                 {"camera_width": 64, "rate_factor": 1.0, "expert": False, "task": "push_box", "seed": 0}),
+}
+
+
+def test_every_node_starts_from_the_install_with_its_parameter_file_and_overrides(install, ros_node):
+    seen: set[str] = set()
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics",
+                                 lambda msg: seen.update(status.name for status in msg.status), 100)
+    processes = {}
+    for executable, (node_name, overrides, _) in NODE_RUNS.items():
+        arguments = ["--params-file", str(install.share / "config" / "params" / f"{executable}.yaml")]
+        arguments += [argument for name, value in overrides.items() for argument in ("-p", f"{name}:={value}")]
+        log = open(install.outside / f"{executable}.log", "w")
+        processes[executable] = subprocess.Popen(
+            [install.script(executable), "--ros-args", *arguments], cwd=install.outside, env=install.env,
+            stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 120
+        names = {node_name for node_name, _, _ in NODE_RUNS.values()}
+        while not names <= seen and time.monotonic() < deadline:
+            assert all(process.poll() is None for process in processes.values()), _logs(install)
+            time.sleep(0.2)
+        assert names <= seen, f"no /diagnostics status from {sorted(names - seen)}; {_logs(install)}"
+
+        def call(service_type, service, request):
+            client = ros_node.create_client(service_type, service)
+            assert client.wait_for_service(timeout_sec=30), service
+            future = client.call_async(request)
+            end = time.monotonic() + 30
+            while not future.done() and time.monotonic() < end:
+                time.sleep(0.05)
+            ros_node.destroy_client(client)
+            assert future.done(), service
+            return future.result()
+
+        for executable, (node_name, _, expected) in NODE_RUNS.items():
+            declared = set(call(ListParameters, f"/{node_name}/list_parameters", ListParameters.Request()).result.names)
+            shipped = yaml.safe_load((install.share / "config" / "params" / f"{executable}.yaml").read_text())
+            assert set(shipped[node_name]["ros__parameters"]) == declared - BUILT_IN_PARAMETERS, executable
+            values = call(GetParameters, f"/{node_name}/get_parameters", GetParameters.Request(names=list(expected)))
+            got = dict(zip(expected, (parameter_value_to_python(value) for value in values.values)))
+            assert got == expected, executable
+        assert all(process.poll() is None for process in processes.values()), _logs(install)
+    finally:
+        for process in processes.values():
+            process.terminate()
+        for process in processes.values():
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def _logs(install: Install) -> str:
+    return "\n".join(f"--- {path.name}\n{path.read_text()[-2000:]}" for path in sorted(install.outside.glob("*.log")))
