@@ -195,3 +195,43 @@ def test_every_node_starts_from_the_install_with_its_parameter_file_and_override
 
 def _logs(install: Install) -> str:
     return "\n".join(f"--- {path.name}\n{path.read_text()[-2000:]}" for path in sorted(install.outside.glob("*.log")))
+
+
+def test_colcon_build_installs_a_package_that_runs(install, ros_node):
+    """`colcon build` (colcon-core with colcon-ros, as on a robot) of the same files: the CLI and a node
+    run from its install/ folder, the executables where `ros2 run` looks for them (lib/pa_bicoop_ros)."""
+    pytest.importorskip("colcon_ros", reason="colcon-core and colcon-ros come with requirements.lock")
+    workspace = install.outside.parent / "colcon"
+    workspace.mkdir()
+    colcon = [sys.executable, "-c", "import sys; from colcon_core.command import main; sys.exit(main())"]
+    build = subprocess.run(
+        [*colcon, "build", "--base-paths", str(install.source), "--event-handlers", "console_direct-"],
+        cwd=workspace, env={**os.environ, "COLCON_HOME": str(workspace / "colcon_home")},
+        capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout + build.stderr
+    prefix = workspace / "install" / PACKAGE
+    (site_packages,) = prefix.glob("lib/python*/site-packages")
+    env = {**install.env, "PYTHONPATH": str(site_packages),
+           "AMENT_PREFIX_PATH": os.pathsep.join((str(prefix), os.environ.get("AMENT_PREFIX_PATH", "")))}
+    executables = prefix / "lib" / PACKAGE
+    assert {path.name for path in executables.iterdir()} == set(CONSOLE_SCRIPTS)
+
+    shown = subprocess.run([str(executables / "pa-bicoop"), "cell", "show"], cwd=install.outside, env=env,
+                           capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0, shown.stderr
+    assert f"from {prefix / 'share' / PACKAGE / 'config' / 'cell.yaml'}" in shown.stdout
+
+    seen: set[str] = set()
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics",
+                                 lambda msg: seen.update(status.name for status in msg.status), 100)
+    log = open(install.outside / "colcon_trajectory_node.log", "w")
+    node = subprocess.Popen([str(executables / "trajectory_node"), "--ros-args", "-r", "__node:=colcon_trajectory_node"],
+                            cwd=install.outside, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while "colcon_trajectory_node" not in seen and node.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert "colcon_trajectory_node" in seen, _logs(install)
+    finally:
+        node.terminate()
+        node.wait(timeout=10)
