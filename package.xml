@@ -11,22 +11,28 @@
   <maintainer email="maintainers@pa-bicoop-ros.invalid">pa_bicoop_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- One exec_depend per package the code imports at run time (test/packaging checks it). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- Not in rosdep for Jazzy: installed with pip (see README): torch, pin, ruckig, rosbags,
-       opencv-python-headless, mujoco; smbus2 or pyserial for the real servo buses. -->
+  <!-- cv2; or pip's opencv-python-headless in the venv, which then shadows it (README). -->
+  <exec_depend>python3-opencv</exec_depend>
+  <!-- serial: pyserial, for backend:=serial. -->
+  <exec_depend>python3-serial</exec_depend>
+  <!-- No rosdep key; installed with pip into the venv (README, requirements.lock for the versions):
+       pip: torch (torch), pinocchio (pin), ruckig (ruckig), rosbags (rosbags), mujoco (mujoco),
+       smbus2 (smbus2, for backend:=i2c only). -->
 
   <test_depend>python3-pytest</test_depend>
 
