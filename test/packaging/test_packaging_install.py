@@ -211,10 +211,13 @@ def test_colcon_build_installs_a_package_that_runs(install, ros_node):
     assert build.returncode == 0, build.stdout + build.stderr
     prefix = workspace / "install" / PACKAGE
     (site_packages,) = prefix.glob("lib/python*/site-packages")
+    # As after `source install/setup.bash` in an activated venv (the executables run `env python3`).
     env = {**install.env, "PYTHONPATH": str(site_packages),
-           "AMENT_PREFIX_PATH": os.pathsep.join((str(prefix), os.environ.get("AMENT_PREFIX_PATH", "")))}
+           "AMENT_PREFIX_PATH": os.pathsep.join((str(prefix), os.environ.get("AMENT_PREFIX_PATH", ""))),
+           "PATH": os.pathsep.join((str(Path(sys.executable).parent), os.environ["PATH"]))}
     executables = prefix / "lib" / PACKAGE
     assert {path.name for path in executables.iterdir()} == set(CONSOLE_SCRIPTS)
+    assert (executables / "trajectory_node").read_text().startswith("#!/usr/bin/env python3\n")
 
     shown = subprocess.run([str(executables / "pa-bicoop"), "cell", "show"], cwd=install.outside, env=env,
                            capture_output=True, text=True, timeout=60)
