@@ -6,9 +6,14 @@ gripper_closed_rad (for the toggle service); simulated_time_constant_s,
 simulated_read_noise_counts (simulated backend); topic names.
 Subscribes: streamed joint commands (sensor_msgs/JointState, all twelve joints, from
 trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics), the e-stop
-(std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle) and
-diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
-bus errors; trajectory_node ends its motion when this says "refused"). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
+(std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle), /diagnostics
+(diagnostic_msgs/DiagnosticArray: the driver's status, the safety verdict's kind and reason, and
+one status per arm with its bus as hardware_id, each on change and at 1 Hz) and its own status
+topic (diagnostic_msgs/DiagnosticStatus: each change of the verdict's kind and reason, bus
+errors; not every cycle; trajectory_node ends its motion when it says "refused"). Bad commands
+are dropped, counted and logged at most every 2 s per reason. Streamed commands are drained
+from their queue at the start of each cycle and judged in order. Services: ~/set_teach_mode
+(SetBool), ~/toggle_left_gripper and
 ~/toggle_right_gripper (Trigger).
 
 Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
@@ -18,6 +23,7 @@ the MuJoCo cell this way, so the simulator accepts exactly the hardware's comman
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Callable, Sequence
 
 import numpy as np
@@ -36,6 +42,8 @@ from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
+from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import (
     COMMAND_QOS,
     COMMAND_STREAM_QOS,
@@ -66,40 +74,58 @@ class DofbotDriverNode(Node):
     def __init__(self, node_name: str = "dofbot_driver", make_arms: ArmFactory | None = None) -> None:
         super().__init__(node_name)
         cell: CellConfig = load_cell(declare_cell_parameter(self))
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        rate_hz = parameter("control_rate_hz", 50.0)
-        self.gripper_positions = (parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
+        parameter = partial(declare, self)
+        rate_hz = parameter("control_rate_hz", 50.0, "control cycles per second: servo reads, checks, commands",
+                            minimum=1.0, maximum=500.0)
+        self.gripper_positions = (
+            parameter("gripper_open_rad", 0.0, "toggle service: open angle", minimum=0.0, maximum=1.5707),
+            parameter("gripper_closed_rad", 1.35, "toggle service: closed angle", minimum=0.0, maximum=1.5707))
         self.cell = cell
         self.kinematics = CellKinematics(cell)
-        safety = SafetyLayer(cell, self.kinematics, SafetyParameters(control_period_s=1.0 / rate_hz))
+        self.arm_hardware_ids = {side: f"{side} arm of {cell.name}" for side in ARM_SIDES}
+        safety = SafetyLayer(cell, self.kinematics, SafetyParameters.from_cell(cell, control_period_s=1.0 / rate_hz))
         self.driver = BimanualDriver(self._servo_arms(cell) if make_arms is None else make_arms(cell), safety)
         self.names = cell_joint_names(cell)
         self.counters = {"dropped_commands": 0, "bus_errors": 0}
 
         self.command_subscription = self.create_subscription(
-            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), self._on_joint_command,
-            COMMAND_STREAM_QOS)
+            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands",
+                                  "streamed joint commands of both arms (subscribed)"),
+            self._on_joint_command, COMMAND_STREAM_QOS)
         for side in ARM_SIDES:
             self.create_subscription(
-                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
+                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory",
+                                           f"the {side} arm's whole trajectories (subscribed)"),
                 lambda msg, side=side: self._on_trajectory(side, msg), COMMAND_QOS)
             self.create_service(Trigger, f"~/toggle_{side}_gripper",
                                 lambda request, response, side=side: self._on_toggle(side, response))
-        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
+        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop", "e-stop: true engages"),
+                                 self._on_estop, COMMAND_QOS)
         self.create_service(SetBool, "~/set_teach_mode", self._on_teach_mode)
         self.joint_state_publisher = self.create_publisher(
-            JointState, parameter("joint_states_topic", "/joint_states"), SENSOR_QOS)
+            JointState, parameter("joint_states_topic", "/joint_states", "joint states read back from the servos"),
+            SENSOR_QOS)
         self.diagnostics_publisher = self.create_publisher(
-            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status"), COMMAND_QOS)
-        self._last_problem = ""
+            DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status",
+                                        "the driver's own status: refusals, holds, bus errors"), COMMAND_QOS)
+        self.diagnostics = Diagnostics(self, hardware_id=cell.name, refresh=self._report_arms)
+        self.drop_log = ReasonThrottle(self.get_logger())
+        self._last_summary = ""
+        self._measured: np.ndarray | None = None
         self.control_timer = self.create_timer(1.0 / rate_hz, self._on_cycle)
 
     def _servo_arms(self, cell: CellConfig) -> dict[str, DofbotArm]:
         """The real (or bus-simulated) DoFbots, on the buses the parameters name."""
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        backend = parameter("backend", "simulated")
-        buses = {"left": parameter("left_bus", "1"), "right": parameter("right_bus", "2")}
-        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0))
+        parameter = partial(declare, self)
+        backend = parameter("backend", "simulated", "the servo buses", choices=BACKENDS)
+        buses = {side: parameter(f"{side}_bus", default, f"the {side} arm's bus: I2C bus number or serial device")
+                 for side, default in (("left", "1"), ("right", "2"))}
+        simulated = (
+            parameter("simulated_time_constant_s", 0.05, "simulated backend: servo response time constant",
+                      minimum=0.001, maximum=10.0),
+            parameter("simulated_read_noise_counts", 0.0, "simulated backend: read-back noise (servo counts)",
+                      minimum=0.0, maximum=100.0))
+        self.arm_hardware_ids = {side: f"{side} DoFbot on {backend} bus {buses[side]}" for side in ARM_SIDES}
         return {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
                 for side in ARM_SIDES}
 
@@ -122,8 +148,7 @@ class DofbotDriverNode(Node):
         try:
             state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
         except JointStateError as error:
-            self.counters["dropped_commands"] += 1
-            self._report(DiagnosticStatus.WARN, f"joint command dropped: {error}")
+            self._drop("joint command", error)
             return
         # The producer's stamp: the safety layer differences commands over the times they were
         # sampled; freshness is judged by when this node took the command.
@@ -136,8 +161,7 @@ class DofbotDriverNode(Node):
             times, positions = joint_trajectory_to_arrays(msg, self.names[side])[:2]
             self.driver.follow_trajectory(side, times, positions, self.now_s())
         except ValueError as error:
-            self.counters["dropped_commands"] += 1
-            self._report(DiagnosticStatus.WARN, f"{side} trajectory dropped: {error}")
+            self._drop(f"{side} trajectory", error)
 
     def _on_estop(self, msg: Bool) -> None:
         if msg.data:
@@ -173,27 +197,49 @@ class DofbotDriverNode(Node):
         measured = cycle.measured
         self.joint_state_publisher.publish(arms_to_joint_state(
             measured[:6], measured[6:], self.names["left"], self.names["right"], stamp=self.ros_time().to_msg()))
+        self._measured = measured
         verdict = cycle.verdict
-        if not verdict.accepted and not self.driver.teaching:
-            level = DiagnosticStatus.ERROR if verdict.kind.value == "stopped" else DiagnosticStatus.WARN
-            self._report(level, f"{verdict.kind.value} ({verdict.reason.value}): {verdict.message}")
-        elif self._last_problem:
+        if self.driver.teaching:
+            self._report(DiagnosticStatus.OK, "teach mode")
+        elif verdict.accepted:
             self._report(DiagnosticStatus.OK, "accepted")
+        else:
+            # Holding for want of a command is the idle state, not a problem.
+            level = (DiagnosticStatus.ERROR if verdict.kind.value == "stopped" else
+                     DiagnosticStatus.OK if verdict.reason.value == "no_fresh_command" else DiagnosticStatus.WARN)
+            self._report(level, f"{verdict.kind.value} ({verdict.reason.value})", verdict.message)
 
     def _bus_error(self, error: ServoBusError) -> None:
         self.counters["bus_errors"] += 1
-        self._report(DiagnosticStatus.ERROR, f"bus error: {error}")
+        self._report(DiagnosticStatus.ERROR, "bus error", str(error))
 
-    def _report(self, level: int, message: str) -> None:
-        """Publish a diagnostic when the problem changes (not every cycle), and log it."""
-        if message == self._last_problem:
+    def _drop(self, what: str, error: Exception) -> None:
+        self.counters["dropped_commands"] += 1
+        self.drop_log.warn(what, f"{what} dropped ({self.counters['dropped_commands']} so far): {error}")
+
+    def _report(self, level: bytes, summary: str, detail: str = "") -> None:
+        """The driver's status: published and logged when its summary (the verdict's kind and reason, not
+        its figures) changes, so not every cycle; on /diagnostics its detail and counters refresh at 1 Hz."""
+        self.diagnostics.report(level, summary, {"detail": detail, **self.counters})
+        if summary == self._last_summary:
             return
-        self._last_problem = "" if level == DiagnosticStatus.OK else message
+        self._last_summary = summary
+        message = f"{summary}: {detail}" if detail else summary
         if level != DiagnosticStatus.OK:
             self.get_logger().warn(message)
         self.diagnostics_publisher.publish(DiagnosticStatus(
-            level=level, name="dofbot_driver", message=message,
+            level=level, name=self.get_name(), message=message, hardware_id=self.cell.name,
             values=[KeyValue(key=key, value=str(value)) for key, value in self.counters.items()]))
+
+    def _report_arms(self) -> None:
+        """One status per arm, its bus the hardware_id: torque or teach mode, the positions read back."""
+        if self._measured is None:
+            return
+        mode = "teach mode" if self.driver.teaching else "torque on"
+        for index, side in enumerate(ARM_SIDES):
+            positions = self._measured[index * 6:(index + 1) * 6]
+            self.diagnostics.report(DiagnosticStatus.OK, mode, dict(zip(self.names[side], positions.round(4))),
+                                    component=f"{side} arm", hardware_id=self.arm_hardware_ids[side])
 
 
 def main(args: Sequence[str] | None = None) -> None:

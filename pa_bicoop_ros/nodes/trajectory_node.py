@@ -10,12 +10,16 @@ Publishes: joint commands for the driver at the control rate (sensor_msgs/JointS
 velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
 trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
 message = idle | moving | arrived | aborted | refused | stopped, values: reason, keyframe_stamp_ns, and stamp_ns:
-this node's clock when the state began, from which inference_node takes its next observation).
+this node's clock when the state began, from which inference_node takes its next observation),
+published on each change only; the same state with the drop counts on /diagnostics
+(diagnostic_msgs/DiagnosticArray), on change and at 1 Hz. Dropped messages are logged at most
+every 2 s per reason.
 """
 
 from __future__ import annotations
 
 import time
+from functools import partial
 from typing import Sequence
 
 import numpy as np
@@ -35,6 +39,8 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
+from pa_bicoop_ros.nodes.parameters import declare
 from pa_bicoop_ros.nodes.ros_io import (
     COMMAND_QOS,
     COMMAND_STREAM_QOS,
@@ -60,16 +66,19 @@ class TrajectoryNode(Node):
     def __init__(self) -> None:
         super().__init__("trajectory_node")
         cell = load_cell(declare_cell_parameter(self))
-        parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-        rate_hz = parameter("control_rate_hz", 50.0)
-        grippers = GripperPositions(parameter("gripper_open_rad", 0.0), parameter("gripper_closed_rad", 1.35))
-        safety = SafetyParameters(
-            control_period_s=1.0 / rate_hz,
-            joint_state_timeout_s=parameter("joint_state_timeout_s", 0.25),
-        )
+        parameter = partial(declare, self)
+        rate_hz = parameter("control_rate_hz", 50.0, "joint commands per second, the planned motions' sample rate",
+                            minimum=1.0, maximum=500.0)
+        grippers = GripperPositions(
+            parameter("gripper_open_rad", 0.0, "gripper angle of an open keyframe", minimum=0.0, maximum=1.5707),
+            parameter("gripper_closed_rad", 1.35, "gripper angle of a closed keyframe", minimum=0.0, maximum=1.5707))
+        # The cell file's safety section, as the driver reads it: one set of limits for both layers.
+        safety = SafetyParameters.from_cell(cell, control_period_s=1.0 / rate_hz)
         kinematics = CellKinematics(cell)
         self.motion = KeyframeExecutor(
-            KeyframeSolver(cell, kinematics, grippers, parameter("max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG)),
+            KeyframeSolver(cell, kinematics, grippers, parameter(
+                "max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG,
+                "an unreachable approach is tilted in the arm's plane by at most this", minimum=0.0, maximum=90.0)),
             CellTrajectoryPlanner(cell),
             SafetyLayer(cell, kinematics, safety),
         )
@@ -78,25 +87,32 @@ class TrajectoryNode(Node):
 
         # Planning (IK, Ruckig, the check of every sample) on its own thread: the control cycles
         # never wait for it.
-        self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe"),
+        self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe",
+                                                            "keyframes of both arms (subscribed)"),
                                  self._on_keyframe, COMMAND_QOS, callback_group=MutuallyExclusiveCallbackGroup())
-        self.create_subscription(DiagnosticStatus, parameter("driver_status_topic", "/pa_bicoop/driver_status"),
+        self.create_subscription(DiagnosticStatus, parameter("driver_status_topic", "/pa_bicoop/driver_status",
+                                                             "the driver's status: a refusal ends the motion"),
                                  self._on_driver_status, COMMAND_QOS)
-        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states"),
+        self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states", "measured joint states"),
                                  self._on_joint_state, SENSOR_QOS)
-        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop"), self._on_estop, COMMAND_QOS)
+        self.create_subscription(Bool, parameter("estop_topic", "/pa_bicoop/estop", "e-stop: true engages"),
+                                 self._on_estop, COMMAND_QOS)
         self.command_publisher = self.create_publisher(
-            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands"), COMMAND_STREAM_QOS)
+            JointState, parameter("joint_command_topic", "/pa_bicoop/joint_commands",
+                                  "streamed joint commands for the driver"), COMMAND_STREAM_QOS)
         # For ros2_control JointTrajectoryControllers. Off by default: dofbot_driver takes the
         # streamed commands, and two command streams for one arm would fight.
         self.controller_publishers = {
             side: self.create_publisher(
-                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory"),
+                JointTrajectory, parameter(f"{side}_controller_topic", f"/{side}_arm_controller/joint_trajectory",
+                                           f"the {side} arm's whole planned trajectory"),
                 COMMAND_QOS)
             for side in ("left", "right")
-        } if parameter("publish_controller_trajectories", False) else {}
+        } if parameter("publish_controller_trajectories", False,
+                       "also publish each arm's planned trajectory for a JointTrajectoryController") else {}
         self.status_publisher = self.create_publisher(
-            DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status"), LATCHED_QOS)
+            DiagnosticStatus, parameter("status_topic", "/pa_bicoop/trajectory_status",
+                                        "the motion's state (latched), which inference_node follows"), LATCHED_QOS)
         self.sample_period_s = 1.0 / rate_hz
         self._plan_lead_s = 2 * self.sample_period_s
         # The first status ("idle": ready for a keyframe) goes out on a control cycle once the clock
@@ -104,6 +120,9 @@ class TrajectoryNode(Node):
         # arrives (a keyframe planned at time 0 would jump to its end on the next cycle), and
         # without a joint state a keyframe could only be refused.
         self._published_status: ExecutorStatus | None = None
+        self.diagnostics = Diagnostics(self, hardware_id=cell.name, refresh=self._diagnose)
+        self.drop_log = ReasonThrottle(self.get_logger())
+        self._diagnose()
         self.create_timer(self.sample_period_s, self._on_cycle)
 
     def now_s(self) -> float:
@@ -115,8 +134,8 @@ class TrajectoryNode(Node):
             state = joint_state_to_arms(msg, self.names["left"], self.names["right"])
         except JointStateError as error:
             self.dropped["joint_states"] += 1
-            self.get_logger().warn(f"joint state dropped ({self.dropped['joint_states']} so far): {error}",
-                                   throttle_duration_sec=2.0)
+            self.drop_log.warn(f"joint state {str(error).partition(':')[0]}",
+                               f"joint state dropped ({self.dropped['joint_states']} so far): {error}")
             return
         # Measured when the driver read them (their header stamp), not when they arrived here.
         stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else self.now_s()
@@ -127,11 +146,13 @@ class TrajectoryNode(Node):
             keyframe = keyframe_from_message(msg)
         except KeyframeMessageError as error:
             self.dropped["keyframe"] += 1
-            self.get_logger().error(f"keyframe dropped ({self.dropped['keyframe']} so far): {error}")
+            self.drop_log.error(f"keyframe {str(error).partition(':')[0]}",
+                                f"keyframe dropped ({self.dropped['keyframe']} so far): {error}")
             return
         if self.get_clock().now().nanoseconds == 0:
             self.dropped["keyframe"] += 1
-            self.get_logger().error("keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
+            self.drop_log.error("keyframe before the clock",
+                                "keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
             return
         status, trajectory = self._plan(keyframe)
         if status.state is ExecutorState.REFUSED:
@@ -202,6 +223,17 @@ class TrajectoryNode(Node):
                     KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns)),
                     KeyValue(key="stamp_ns", value=str(self.get_clock().now().nanoseconds))],
         ))
+        self._diagnose()
+
+    def _diagnose(self) -> None:
+        """The motion's state and the drop counts, for /diagnostics."""
+        status = self._published_status
+        dropped = {f"dropped_{kind}": count for kind, count in self.dropped.items()}
+        if status is None:
+            self.diagnostics.report(DiagnosticStatus.WARN, "waiting for a joint state", dropped)
+        else:
+            self.diagnostics.report(_STATUS_LEVEL[status.state], status.state.value, {
+                "reason": status.reason, "keyframe_stamp_ns": status.keyframe_stamp_ns, **dropped})
 
 
 def main(args: Sequence[str] | None = None) -> None:
