@@ -9,7 +9,14 @@ last point the arm keeps that point). The newest of the two wins for each arm. S
 sampled trajectories (trajectory_node samples at the control period): between coarse points the
 linear interpolation's velocity jumps, and the safety layer refuses such an acceleration.
 
-Servos get a move time of one control period, so each target is reached as the next one arrives.
+Move times: each write's move time is the measured interval between writes (the cycle the bus
+really carries, docs/dofbot-protocol.md "Timing"), so each target is reached as the next one
+arrives: no sprint and stop when the cycle is slower than the control period. It is never shorter
+than the largest joint step at that joint's velocity limit, so a late write does not make the
+servos race to catch up: the bus rate-limits itself.
+
+Reads: servo buses are read together (dofbot_arm.read_arms_together); read retries and failures
+are counted, and the achieved write and read rates measured (`bus_statistics`).
 """
 
 from __future__ import annotations
@@ -20,9 +27,11 @@ import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, GRIPPER_INDEX
 from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict
-from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm
+from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm, ReadCounters, read_arms_together
+from pa_bicoop_ros.hardware.rate_meter import RateMeter
 
 _JOINTS = len(ARM_JOINTS)
+GRIPPER_TOGGLE_MOVE_TIME_S = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,7 +66,11 @@ class BimanualDriver:
             raise ValueError(f"the driver needs both arms {ARM_SIDES}, got {sorted(arms)}")
         self.arms = arms
         self.safety = safety
-        self.move_time_s = safety.parameters.control_period_s
+        self.read_counters = ReadCounters()
+        self.write_rate = RateMeter(safety.parameters.control_period_s)
+        self.read_rate = RateMeter(safety.parameters.control_period_s)
+        self._max_velocity = np.asarray(safety.limits.velocity, dtype=np.float64)
+        self._written: np.ndarray | None = None  # the last target sent to both arms
         self._streamed: dict[str, tuple[np.ndarray, float]] = {}  # side -> (positions, stamp)
         self._trajectories: dict[str, FollowedTrajectory] = {}
         self._measured: np.ndarray | None = None
@@ -94,7 +107,12 @@ class BimanualDriver:
 
     def read(self, now_s: float) -> np.ndarray:
         """Both arms' twelve joint positions, read back from the servos (and given to the safety layer)."""
-        measured = np.concatenate([self.arms[side].read_positions() for side in ARM_SIDES])
+        arms = [self.arms[side] for side in ARM_SIDES]
+        if all(isinstance(arm, DofbotArm) for arm in arms):
+            measured = np.concatenate(read_arms_together(arms, self.read_counters))
+        else:  # arms that are no servo buses (the simulator's) read one after the other
+            measured = np.concatenate([arm.read_positions() for arm in arms])
+        self.read_rate.tick(now_s)
         self.safety.observe_joint_state(measured, now_s)
         self._measured = measured
         return measured
@@ -110,15 +128,37 @@ class BimanualDriver:
             return DriverCycle(measured, self.safety.check(None, now_s))
         verdict = self.safety.check(self._command(now_s), now_s)
         if verdict.target is not None:
-            for index, side in enumerate(ARM_SIDES):
-                self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], self.move_time_s)
+            for side, move_time_s in zip(ARM_SIDES, self.move_times_s(verdict.target)):
+                index = ARM_SIDES.index(side)
+                self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], move_time_s)
+            self._written = verdict.target.copy()
+            self.write_rate.tick(now_s)
         return DriverCycle(measured, verdict)
+
+    def move_times_s(self, target: np.ndarray) -> list[float]:
+        """Each arm's move time to `target` (twelve positions): the measured write interval, or
+        longer where a joint's step from the last target would otherwise beat its velocity limit."""
+        start = self._written if self._written is not None else self._measured
+        needed = np.abs(target - start) / self._max_velocity
+        return [max(self.write_rate.interval_s, float(needed[i * _JOINTS:(i + 1) * _JOINTS].max()))
+                for i in range(len(ARM_SIDES))]
+
+    def bus_statistics(self) -> dict[str, float | int]:
+        """The achieved rates (Hz) of writes and of joint-state reads, and the reads retried or failed."""
+        return {
+            "write_rate_hz": round(self.write_rate.rate_hz, 2),
+            "read_rate_hz": round(self.read_rate.rate_hz, 2),
+            "retried_reads": self.read_counters.retried,
+            "failed_reads": self.read_counters.failed,
+        }
 
     def set_teach_mode(self, enabled: bool) -> None:
         """Torque off on both arms so a person can move them; positions are still read back."""
         for arm in self.arms.values():
             arm.set_teach_mode(enabled)
         self.teaching = enabled
+        self._written = None  # the hands moved the arms: steps count from where they are
+        self.write_rate.restart()  # no writes while teaching: that pause is not the bus's rate
         self._streamed.clear()
         self._trajectories.clear()
 
@@ -126,7 +166,7 @@ class BimanualDriver:
         """Open a closed gripper or close an open one (also in teach mode); returns the new target."""
         current = self.arms[side].read_positions()[GRIPPER_INDEX]
         target = open_rad if abs(current - closed_rad) < abs(current - open_rad) else closed_rad
-        self.arms[side].command_joint("grip_joint", target, max(self.move_time_s, 0.5))
+        self.arms[side].command_joint("grip_joint", target, GRIPPER_TOGGLE_MOVE_TIME_S)
         return target
 
     def _arm_command(self, side: str, now_s: float) -> np.ndarray | None:

@@ -1,4 +1,4 @@
-"""The DoFbot servo protocol (robot-facts.md), pure: servo angles -> register writes, counts -> angles.
+"""The DoFbot servo protocol (docs/dofbot-protocol.md), pure: servo angles -> bus writes, counts -> angles.
 
 Servo angles. Throughout the project a "servo angle" is the angle in the vendor library's terms:
 the number its servo-write call takes and its servo-read call returns, the terms in which the
@@ -17,10 +17,13 @@ Position encoding (wire angle -> 16-bit count): servos 1-4 and 6 `count = 900 + 
 servo 5 `count = 380 + 3320 * wire / 270`. Counts are rounded to the nearest integer (the vendor
 library truncates; the difference is at most one count, 0.08 or 0.12 degrees).
 
-Registers (I2C device 0x15; the serial board takes the same register as its frame's command byte):
-write one servo 0x10 + id [posH, posL, timeH, timeL]; write all six: the move time [timeH, timeL] to
-0x1E, then 6 big-endian counts to 0x1D; torque on/off 0x1A [1 | 0]; read one servo: write [0] to
-0x30 + id, then read that register's 16-bit count. Move times are milliseconds, big-endian u16.
+Commands. A `BusWrite` is one command as the serial board takes it: its register is the frame's
+command byte, its data the frame's payload. Write one servo 0x10 + id [posH, posL, timeH, timeL];
+write all six 0x1D [6 big-endian counts, timeH, timeL]; torque on/off 0x1A [1 | 0]; ask one servo
+for its position 0x30 + id with no data. Move times are milliseconds, big-endian u16. The I2C
+board (device 0x15) takes the same registers with two differences, which only the I2C backend
+knows (`i2c_bus.i2c_block_writes`): the six-servo move time goes first, on its own, to 0x1E, and
+a position request carries one 0 byte.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from pa_bicoop_ros.hardware.servo_bus import BusWrite, ServoBusError
 I2C_ADDRESS = 0x15
 WRITE_SERVO_REGISTER = 0x10  # + servo id
 WRITE_ALL_POSITIONS_REGISTER = 0x1D
-WRITE_ALL_TIME_REGISTER = 0x1E
+WRITE_ALL_TIME_REGISTER = 0x1E  # I2C only: the move time of the next 0x1D write
 TORQUE_REGISTER = 0x1A
 READ_SERVO_REGISTER = 0x30  # + servo id
 
@@ -161,18 +164,15 @@ def write_servo(servo_id: int, angle_deg: float, time_ms: int, context: str = ""
     return BusWrite(WRITE_SERVO_REGISTER + servo_id, _u16(count) + _u16(time_ms), "write servo", servo_id)
 
 
-def write_all(angles_deg: Sequence[float], time_ms: int, context: str = "") -> tuple[BusWrite, BusWrite]:
-    """Move all six servos at once: the move time write, then the positions write (in that order)."""
+def write_all(angles_deg: Sequence[float], time_ms: int, context: str = "") -> BusWrite:
+    """Move all six servos at once, arriving together after `time_ms`: one write."""
     _check_time_ms(time_ms)
     if len(angles_deg) != len(SERVO_IDS):
         prefix = f"{context}: " if context else ""
         raise ServoCommandError(f"{prefix}expected {len(SERVO_IDS)} servo angles, got {len(angles_deg)}")
     counts = [angle_to_count(servo_id, angle, context) for servo_id, angle in zip(JOINT_OF_SERVO, angles_deg)]
     positions = b"".join(_u16(count) for count in counts)
-    return (
-        BusWrite(WRITE_ALL_TIME_REGISTER, _u16(time_ms), "write all servos: move time"),
-        BusWrite(WRITE_ALL_POSITIONS_REGISTER, positions, "write all servos: positions"),
-    )
+    return BusWrite(WRITE_ALL_POSITIONS_REGISTER, positions + _u16(time_ms), "write all servos")
 
 
 def set_torque(on: bool) -> BusWrite:
@@ -181,6 +181,6 @@ def set_torque(on: bool) -> BusWrite:
 
 
 def read_request(servo_id: int) -> BusWrite:
-    """The write that asks one servo for its position; the answer is read from the same register."""
+    """The command that asks one servo for its position; the answer names the same register."""
     check_servo_id(servo_id)
-    return BusWrite(READ_SERVO_REGISTER + servo_id, b"\x00", "read servo", servo_id)
+    return BusWrite(READ_SERVO_REGISTER + servo_id, b"", "read servo", servo_id)

@@ -1,21 +1,23 @@
-"""The frame the DoFbot serial board speaks: one protocol register write (or answer) per frame.
+"""The frame the DoFbot serial board speaks (docs/dofbot-protocol.md, "Serial frames").
 
-Layout implemented here (robot-facts.md gives the header and the checksum rule; the rest is this
-project's definition, to be checked against a real board):
-
-    byte 0, 1   0xFF 0xFC                  header
-    byte 2      LEN                         number of bytes after LEN: 1 (CMD) + payload + 1 (SUM)
-    byte 3      CMD                         the I2C register of the same command (dofbot_protocol)
-    byte 4..    payload                     the bytes that register write carries
+    byte 0, 1   header: 0xFF 0xFC from the host, 0xFF 0xFB from the board
+    byte 2      LEN = the frame's length after the header: LEN itself, CMD, payload and SUM
+    byte 3      CMD: a host frame's command (the protocol's register); a board answer's type
+    byte 4..    payload
     last        SUM = (LEN + CMD + sum(payload)) & 0xFF   (the header is not summed)
 
-A position answer is a frame with CMD = 0x30 + servo id and the count [posH, posL] as payload.
+Servo 1 to 90 degrees in 500 ms, as the vendor library frames it: `ff fc 07 11 07 d0 01 f4 e4`.
 """
 
 from __future__ import annotations
 
-HEADER = b"\xff\xfc"
-MAX_PAYLOAD = 0xFF - 2  # LEN is one byte and also counts CMD and SUM
+HOST_HEADER = b"\xff\xfc"
+BOARD_HEADER = b"\xff\xfb"
+HEADER_LENGTH = len(HOST_HEADER)
+# LEN counts itself, CMD and SUM besides the payload, and is one byte.
+_FRAMING_BYTES = 3
+MAX_PAYLOAD = 0xFF - _FRAMING_BYTES
+MIN_FRAME = HEADER_LENGTH + _FRAMING_BYTES
 
 
 class FrameError(ValueError):
@@ -27,25 +29,30 @@ def checksum(body: bytes) -> int:
     return sum(body) & 0xFF
 
 
-def encode_frame(command: int, payload: bytes) -> bytes:
+def encode_frame(command: int, payload: bytes, header: bytes = HOST_HEADER) -> bytes:
     if not 0 <= command <= 0xFF:
         raise FrameError(f"command 0x{command:x} is not one byte")
     if len(payload) > MAX_PAYLOAD:
         raise FrameError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
-    body = bytes([len(payload) + 2, command]) + payload
-    return HEADER + body + bytes([checksum(body)])
+    body = bytes([len(payload) + _FRAMING_BYTES, command]) + payload
+    return header + body + bytes([checksum(body)])
 
 
-def decode_frame(frame: bytes) -> tuple[int, bytes]:
+def frame_length(length_byte: int) -> int:
+    """The whole frame's length in bytes, from its LEN byte."""
+    return HEADER_LENGTH + length_byte
+
+
+def decode_frame(frame: bytes, header: bytes = BOARD_HEADER) -> tuple[int, bytes]:
     """(command, payload) of one complete frame, after checking header, length and checksum."""
-    if frame[:2] != HEADER:
-        raise FrameError(f"frame starts with {frame[:2].hex(' ')}, expected {HEADER.hex(' ')}")
-    if len(frame) < 5:
-        raise FrameError(f"frame of {len(frame)} bytes is shorter than the 5 of an empty one")
-    length = frame[2]
-    if length < 2 or len(frame) != 3 + length:
-        raise FrameError(f"length byte says {length} bytes follow, the frame has {len(frame) - 3}")
-    body, received = frame[2:-1], frame[-1]
+    if frame[:HEADER_LENGTH] != header:
+        raise FrameError(f"frame starts with {frame[:HEADER_LENGTH].hex(' ')}, expected {header.hex(' ')}")
+    if len(frame) < MIN_FRAME:
+        raise FrameError(f"frame of {len(frame)} bytes is shorter than the {MIN_FRAME} of an empty one")
+    length = frame[HEADER_LENGTH]
+    if length < _FRAMING_BYTES or len(frame) != frame_length(length):
+        raise FrameError(f"length byte says {length} bytes from LEN on, the frame has {len(frame) - HEADER_LENGTH}")
+    body, received = frame[HEADER_LENGTH:-1], frame[-1]
     if checksum(body) != received:
         raise FrameError(f"checksum 0x{received:02x} does not match 0x{checksum(body):02x}")
-    return frame[3], bytes(frame[4:-1])
+    return frame[HEADER_LENGTH + 1], bytes(frame[HEADER_LENGTH + 2:-1])

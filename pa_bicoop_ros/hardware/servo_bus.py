@@ -1,7 +1,9 @@
 """What every DoFbot servo-bus backend (I2C, serial, simulated) offers, and how it fails.
 
 A backend only moves bytes: it carries the register writes that `dofbot_protocol` builds and
-reads one servo's raw position count. It knows nothing of joints or calibration. Every failure is
+reads one servo's raw position count. It knows nothing of joints or calibration. A read is two
+calls, the request and the fetch of its answer, because the board needs a few milliseconds in
+between (docs/dofbot-protocol.md, "Timing"): an arm on another bus is asked in that time. Every failure is
 raised as a `ServoBusError` naming the servo and the operation; none is swallowed (the vendor
 library catches bus errors and prints them, so a dead arm looks alive).
 """
@@ -46,11 +48,20 @@ class ServoBus(Protocol):
     def write(self, transaction: BusWrite) -> None:
         """Carry one register write to the arm's controller board."""
 
-    def read_count(self, servo_id: int) -> int:
-        """One servo's position as the raw 16-bit count of the protocol's position encoding."""
+    def request_count(self, servo_id: int) -> None:
+        """Ask one servo for its position; `fetch_count` of the same servo is this bus's next call."""
+
+    def fetch_count(self, servo_id: int) -> int:
+        """The answer to the request: the raw 16-bit count (waiting until the board has it)."""
 
     def close(self) -> None:
         """Release the device; the bus cannot be used afterwards."""
+
+
+def read_count(bus: ServoBus, servo_id: int) -> int:
+    """One servo's position count, request and answer in a row."""
+    bus.request_count(servo_id)
+    return bus.fetch_count(servo_id)
 
 
 class BackendPackageMissing(ImportError):

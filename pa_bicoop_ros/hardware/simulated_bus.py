@@ -1,6 +1,6 @@
 """A DoFbot controller board and its six servos in software, behind the same `ServoBus` interface.
 
-It decodes the very register writes the real backends send, so a driver runs on it unchanged in
+It decodes the very protocol writes the real backends send, so a driver runs on it unchanged in
 tests and demos. Each servo, like the real ones, moves its target linearly from where it is to the
 commanded position over the move time, and its position follows that moving target with a
 first-order lag (time constant configurable), solved exactly between bus calls. Positions live in
@@ -11,6 +11,11 @@ and seeded.
 Torque: off (register 0x1A) freezes every servo where it is, and `move_by_hand` then moves one as a
 person would in teach mode; on again holds the current position. A position write drives its
 servo again (assumed from the vendor's teach demos, which move the gripper with torque off).
+
+Timing: with a `BusTiming` every transaction takes the time a real bus of that kind and speed
+takes, spent in `sleep` (give a stepped clock a sleep that advances it), and a position request's
+answer comes only after the board's settle time, so a driver's cycle on it lasts what it would on
+the real bus. Without one (the default) the bus costs no time.
 """
 
 from __future__ import annotations
@@ -20,11 +25,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from pa_bicoop_ros.hardware.bus_timing import BusTiming
 from pa_bicoop_ros.hardware.dofbot_protocol import (
     JOINT_OF_SERVO,
     TORQUE_REGISTER,
     WRITE_ALL_POSITIONS_REGISTER,
-    WRITE_ALL_TIME_REGISTER,
     WRITE_SERVO_REGISTER,
     check_servo_angle,
     check_servo_id,
@@ -42,7 +47,7 @@ _SERVO_IDS = tuple(JOINT_OF_SERVO)
 
 
 class SimulatedServoBus:
-    """Six simulated bus servos; `clock` (seconds, monotonic) is injectable so tests step time exactly."""
+    """Six simulated bus servos; `clock` (seconds, monotonic) and `sleep` are injectable so tests step time exactly."""
 
     def __init__(
         self,
@@ -51,6 +56,8 @@ class SimulatedServoBus:
         read_noise_counts: float = 0.0,
         seed: int | None = 0,
         clock: Callable[[], float] = time.monotonic,
+        timing: BusTiming | None = None,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         if not np.isfinite(time_constant_s) or time_constant_s <= 0:
             raise ValueError(f"time_constant_s must be a positive number of seconds, got {time_constant_s!r}")
@@ -58,6 +65,8 @@ class SimulatedServoBus:
             raise ValueError(f"read_noise_counts must be >= 0, got {read_noise_counts!r}")
         if len(initial_angles_deg) != SERVO_COUNT:
             raise ValueError(f"initial_angles_deg needs {SERVO_COUNT} angles, got {len(initial_angles_deg)}")
+        if timing is not None and (clock is time.monotonic) != (sleep is time.sleep):
+            raise ValueError("a timed simulated bus needs a clock and a sleep that agree: give both or neither")
         wire = [
             wire_angle(servo_id, check_servo_angle(servo_id, float(angle), "initial angle"))
             for servo_id, angle in zip(_SERVO_IDS, initial_angles_deg)
@@ -66,6 +75,8 @@ class SimulatedServoBus:
         self.read_noise_counts = float(read_noise_counts)
         self._rng = np.random.default_rng(seed)
         self._clock = clock
+        self.timing = timing
+        self._sleep = sleep
         self._time = clock()
         self._position = np.array(wire, dtype=np.float64)  # wire degrees
         # The moving target: from `_ramp_from` at `_ramp_start` to `_ramp_to` over `_ramp_duration`.
@@ -74,13 +85,15 @@ class SimulatedServoBus:
         self._ramp_start = np.full(SERVO_COUNT, self._time)
         self._ramp_duration = np.zeros(SERVO_COUNT)
         self._torque = np.ones(SERVO_COUNT, dtype=bool)
-        self._move_time_ms: int | None = None  # set by the write-all time register
+        self._requested: tuple[int, float] | None = None  # (servo id, when its request arrived)
         self._closed = False
 
     # --- the ServoBus interface -------------------------------------------------------------
 
     def write(self, transaction: BusWrite) -> None:
         self._check_open(transaction.servo_id, transaction.operation)
+        if self.timing is not None:
+            self._sleep(self.timing.write_s(transaction))
         self._advance()
         register, data = transaction.register, transaction.data
         if WRITE_SERVO_REGISTER + 1 <= register <= WRITE_SERVO_REGISTER + SERVO_COUNT:
@@ -88,16 +101,12 @@ class SimulatedServoBus:
             index = register - WRITE_SERVO_REGISTER - 1
             count, time_ms = int.from_bytes(data[:2], "big"), int.from_bytes(data[2:], "big")
             self._start_move(index, transaction, count, time_ms)
-        elif register == WRITE_ALL_TIME_REGISTER:
-            self._require_length(transaction, 2)
-            self._move_time_ms = int.from_bytes(data, "big")
         elif register == WRITE_ALL_POSITIONS_REGISTER:
-            self._require_length(transaction, 2 * SERVO_COUNT)
-            if self._move_time_ms is None:
-                raise ServoBusError(None, transaction.operation, "positions written before a move time (0x1e)")
+            self._require_length(transaction, 2 * SERVO_COUNT + 2)
+            time_ms = int.from_bytes(data[-2:], "big")
             for index in range(SERVO_COUNT):
                 count = int.from_bytes(data[2 * index : 2 * index + 2], "big")
-                self._start_move(index, transaction, count, self._move_time_ms)
+                self._start_move(index, transaction, count, time_ms)
         elif register == TORQUE_REGISTER:
             self._require_length(transaction, 1)
             self._set_torque(bool(data[0]))
@@ -105,9 +114,22 @@ class SimulatedServoBus:
             detail = f"register 0x{register:02x} is not simulated"
             raise ServoBusError(transaction.servo_id, transaction.operation, detail)
 
-    def read_count(self, servo_id: int) -> int:
+    def request_count(self, servo_id: int) -> None:
         self._check_open(servo_id, "read servo")
         check_servo_id(servo_id)
+        self._requested = None
+        if self.timing is not None:
+            self._sleep(self.timing.request_s(servo_id))
+        self._requested = (servo_id, self._clock())
+
+    def fetch_count(self, servo_id: int) -> int:
+        self._check_open(servo_id, "read servo")
+        if self._requested is None or self._requested[0] != servo_id:
+            raise ServoBusError(servo_id, "read servo", "fetched without a request to this servo")
+        requested_at, self._requested = self._requested[1], None
+        if self.timing is not None:
+            wait = requested_at + self.timing.read_settle_s - self._clock()
+            self._sleep(max(wait, 0.0) + self.timing.fetch_s())
         self._advance()
         index = servo_id - 1
         wire_deg = self._position[index]

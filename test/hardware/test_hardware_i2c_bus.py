@@ -103,7 +103,7 @@ def test_swap_word_bytes():
 
 def test_bus_errors_propagate_with_servo_and_operation(cell):
     arm = make_arm(cell, FakeSMBus(fail_on=0x1E))
-    with pytest.raises(ServoBusError, match=r"write all servos: move time \(all servos\): I2C write to register 0x1e") as error:
+    with pytest.raises(ServoBusError, match=r"write all servos \(all servos\): I2C write to register 0x1e") as error:
         arm.command(cell.home, 0.5)
     assert error.value.servo_id is None
     assert isinstance(error.value.__cause__, OSError)

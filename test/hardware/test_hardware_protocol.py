@@ -1,6 +1,6 @@
 """The DoFbot servo protocol: exact register writes for known commands, read decoding, validation.
 
-Expected counts are worked out by hand from robot-facts.md: servos 1-4 and 6
+Expected counts are worked out by hand from docs/dofbot-protocol.md: servos 1-4 and 6
 count = 900 + 2200 * wire / 180, servo 5 count = 380 + 3320 * wire / 270, wire = 180 - angle for
 servos 2-4, rounded to the nearest count.
 """
@@ -16,12 +16,10 @@ from pa_bicoop_ros.hardware.servo_bus import BusWrite, ServoBusError
 
 
 def test_six_servo_write_at_the_vendor_home_pose():
-    time_write, positions_write = protocol.write_all([90, 90, 90, 90, 90, 50], 1000)
-    assert time_write == BusWrite(0x1E, bytes([0x03, 0xE8]), "write all servos: move time")
+    write = protocol.write_all([90, 90, 90, 90, 90, 50], 1000)
     # 90 deg -> 2000 = 0x07d0 (mirrored 2-4: 180 - 90 is 90 again); servo 5: 380 + 3320 / 3 = 1486.67 -> 1487 = 0x05cf;
-    # gripper 50 deg: 900 + 2200 * 50 / 180 = 1511.1 -> 1511 = 0x05e7.
-    assert positions_write.register == 0x1D
-    assert positions_write.data == bytes.fromhex("07d0 07d0 07d0 07d0 05cf 05e7")
+    # gripper 50 deg: 900 + 2200 * 50 / 180 = 1511.1 -> 1511 = 0x05e7; then the move time 1000 ms = 0x03e8.
+    assert write == BusWrite(0x1D, bytes.fromhex("07d0 07d0 07d0 07d0 05cf 05e7 03e8"), "write all servos")
 
 
 def test_range_ends_of_a_plain_servo():
@@ -59,7 +57,7 @@ def test_single_servo_write_with_move_time():
 def test_torque_and_read_request():
     assert protocol.set_torque(True) == BusWrite(0x1A, b"\x01", "torque on")
     assert protocol.set_torque(False) == BusWrite(0x1A, b"\x00", "torque off")
-    assert protocol.read_request(3) == BusWrite(0x33, b"\x00", "read servo", 3)
+    assert protocol.read_request(3) == BusWrite(0x33, b"", "read servo", 3)
 
 
 def test_read_decoding_undoes_the_encoding():
