@@ -6,7 +6,9 @@ import pytest
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyReason, VerdictKind
 from pa_bicoop_ros.hardware import DofbotArm, SimulatedServoBus
+from pa_bicoop_ros.hardware import dofbot_protocol as protocol
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
+from pa_bicoop_ros.hardware.bus_timing import BusTiming
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
 PERIOD = 0.02
@@ -117,3 +119,106 @@ def test_teach_mode_reads_back_hand_motion_without_commanding(rig):
     assert cycles[-1].measured[0] == pytest.approx(cell.arms["left"].servo_calibration["arm_joint1"].servo_deg_to_joint(120.0), abs=np.radians(0.3))
     target = driver.toggle_gripper("left", 0.0, 1.35)
     assert target == pytest.approx(1.35)
+
+
+class SteppedTime(SteppedClock):
+    """A clock only the timed bus's transactions (and the test's waits) move."""
+
+    def sleep(self, seconds):
+        self.now += seconds
+
+
+def written_moves(bus, servo_map):
+    """(joint positions, move time s) of every six-servo write that went out on a bus."""
+    moves = []
+    for write in bus.writes:
+        if write.register == 0x1D:
+            counts = [int.from_bytes(write.data[2 * i:2 * i + 2], "big") for i in range(6)]
+            angles = [protocol.count_to_angle(servo, count) for servo, count in zip(range(1, 7), counts)]
+            moves.append((servo_map.to_joint_rad(angles), int.from_bytes(write.data[12:], "big") / 1000))
+    return moves
+
+
+def test_full_speed_motion_on_the_timed_i2c_bus_keeps_its_planned_speed():
+    cell = load_cell()
+    clock = SteppedTime()
+    timing = BusTiming.i2c(100_000)
+    buses = {side: RecordingBus(time_constant_s=0.03, clock=clock, sleep=clock.sleep, timing=timing)
+             for side in ("left", "right")}
+    arms = {side: DofbotArm.from_arm_config(buses[side], cell.arms[side]) for side in buses}
+    driver = BimanualDriver(arms, SafetyLayer(cell, CellKinematics(cell)))
+
+    def run_timer(seconds):
+        """A 50 Hz timer whose callback may overrun: the next cycle starts at the next tick or at once."""
+        starts, cycles = [], []
+        end = clock.now + seconds
+        while clock.now < end:
+            starts.append(clock.now)
+            cycles.append(driver.cycle(clock.now))
+            clock.now = max(clock.now, starts[-1] + PERIOD)
+        return np.array(starts), cycles
+
+    run_timer(0.3)
+    start = driver.read(clock.now)[:6]
+    # Minimum jerk over 1.8 s: arm_joint1 peaks at 1.875 * 0.91 / 1.8 = 0.95 rad/s (its limit: 1),
+    # acceleration 1.6 rad/s^2 and jerk 9.4 rad/s^3 within theirs (2, 10). Knots every 5 ms.
+    duration, distance = 1.8, np.array([0.912, 0.5, -0.4, 0.4, 0.6, 0.5])
+    knots = np.arange(1, 361) * 0.005
+    phase = knots / duration
+    blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
+    driver.follow_trajectory("left", knots, start + blend[:, None] * distance, clock.now)
+    motion_start, before = clock.now, len(written_moves(buses["left"], arms["left"].servo_map))
+    starts, cycles = run_timer(2.2)
+    assert all(c.verdict.accepted for c in cycles), next(c.verdict.message for c in cycles if not c.verdict.accepted)
+
+    # The model's cycle: per servo, two requests, the settle, two answers; then a six-servo write per arm.
+    per_servo = timing.request_s(1) + timing.read_settle_s + 2 * timing.fetch_s()
+    model_cycle = 6 * per_servo + 2 * timing.write_s(protocol.write_all([90] * 5 + [50], 20))
+    assert model_cycle > 1.5 * PERIOD  # the bus cannot carry 50 Hz: the cycle runs as fast as it can
+    np.testing.assert_allclose(np.diff(starts), model_cycle, rtol=1e-6)
+    statistics = driver.bus_statistics()
+    assert statistics["write_rate_hz"] == pytest.approx(1 / model_cycle, rel=0.01)
+    assert statistics["read_rate_hz"] == pytest.approx(1 / model_cycle, rel=0.01)
+    assert statistics["retried_reads"] == statistics["failed_reads"] == 0
+
+    # What went to the left arm's servos: each step over its move time never beats the planned speed
+    # (by more than a count of quantisation); a fixed 20 ms move time would sprint at 1.66 x.
+    # Cycle k writes the reference at starts[k]; the write before the motion held the start.
+    moves = written_moves(buses["left"], arms["left"].servo_map)[before - 1:]
+    command_times = np.concatenate([[motion_start - model_cycle], starts])
+    fine = np.arange(-0.1, 2.4, 0.001)
+    fine_phase = np.clip(fine / duration, 0, 1)
+    planned_speed = np.abs(np.outer(30 * fine_phase**2 * (1 - fine_phase) ** 2 / duration, distance))
+    assert len(moves) == len(command_times)
+    for (previous, _), (target, move_time), t0, t1 in zip(moves, moves[1:], command_times, command_times[1:]):
+        window = (fine >= t0 - motion_start - 1e-9) & (fine <= t1 - motion_start + 1e-9)
+        commanded = np.abs(target - previous) / move_time
+        assert np.all(commanded <= 1.1 * planned_speed[window].max(axis=0) + np.radians(0.1) / move_time)
+    # And the arm tracks the plan, behind it by the pipeline's delay: a target goes out a cycle after
+    # it is formed, the servo's ramp takes another, its lag the time constant; the read is mid-cycle.
+    delay = 2.5 * model_cycle + 0.03
+    delayed_phase = np.clip((starts - motion_start - delay) / duration, 0, 1)
+    delayed_plan = start + (10 * delayed_phase**3 - 15 * delayed_phase**4 + 6 * delayed_phase**5)[:, None] * distance
+    error = np.array([c.measured[:6] for c in cycles]) - delayed_plan
+    assert np.abs(error).max() < np.radians(1.0)
+    np.testing.assert_allclose(cycles[-1].measured[:6], start + distance, atol=np.radians(0.5))
+
+
+def test_a_late_write_moves_no_faster_than_the_joint_velocity_limit(rig):
+    cell, clock, buses, driver = rig
+    run(driver, clock, 0.1)
+    here, t0 = driver.read(clock.now), clock.now
+    velocity = np.zeros(12)
+    velocity[0] = 1.0  # arm_joint1 at its limit, 1 rad/s
+    for _ in range(10):
+        driver.set_joint_command(here + velocity * (clock.now - t0), clock.now)
+        assert driver.cycle(clock.now).verdict.accepted
+        clock.now += PERIOD
+    clock.now += 2 * PERIOD  # this cycle comes 40 ms late: its step is three cycles' worth
+    driver.set_joint_command(here + velocity * (clock.now - t0), clock.now)
+    assert driver.cycle(clock.now).verdict.accepted
+    (previous, _), (target, move_time) = written_moves(buses["left"], driver.arms["left"].servo_map)[-2:]
+    # The measured write interval is still about 20 ms; the step of 0.06 rad takes 60 ms at 1 rad/s.
+    assert driver.write_rate.interval_s == pytest.approx(PERIOD + 0.2 * 2 * PERIOD, rel=0.01)
+    assert target[0] - previous[0] == pytest.approx(3 * PERIOD, abs=0.002)
+    assert move_time == pytest.approx(3 * PERIOD, abs=0.0015)
