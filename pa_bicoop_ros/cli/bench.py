@@ -13,6 +13,7 @@ import json
 
 # target -> "module:function" returning a flat dict of figures.
 BENCHMARKS: dict[str, str] = {
+    "bus": "pa_bicoop_ros.hardware.benchmark:bus_benchmark",
     "control": "pa_bicoop_ros.control.benchmark:run",
     "dataset": "pa_bicoop_ros.data.dataset_benchmark:dataset_benchmark",
     "model": "pa_bicoop_ros.policy_benchmark:model_benchmark",

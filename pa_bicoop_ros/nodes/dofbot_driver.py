@@ -3,12 +3,14 @@
 Parameters: cell; backend (simulated | i2c | serial); left_bus / right_bus (the I2C bus number,
 e.g. "1", or the serial device, e.g. "/dev/ttyUSB0"); control_rate_hz; gripper_open_rad /
 gripper_closed_rad (for the toggle service); simulated_time_constant_s,
-simulated_read_noise_counts (simulated backend); topic names.
+simulated_read_noise_counts, simulated_bus_timing ("none", or the bus whose time each
+transaction takes: "i2c", "i2c@400000", "serial@115200") (simulated backend); topic names.
 Subscribes: streamed joint commands (sensor_msgs/JointState, all twelve joints, from
 trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics), the e-stop
 (std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle) and
 diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
-bus errors). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
+bus errors; and once a second, named "dofbot_driver/bus", the achieved write and joint-state
+read rates and the retried and failed reads, WARN when a read failed twice since the last). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
 ~/toggle_right_gripper (Trigger).
 
 Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
@@ -33,6 +35,7 @@ from pa_bicoop_ros.cell import ARM_SIDES, CellConfig, load_cell
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
 from pa_bicoop_ros.hardware import DofbotArm, I2CBus, SerialBus, ServoBus, ServoBusError, SimulatedServoBus
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
+from pa_bicoop_ros.hardware.bus_timing import BusTiming
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
@@ -44,14 +47,16 @@ BACKENDS = ("simulated", "i2c", "serial")
 ArmFactory = Callable[[CellConfig], dict[str, DofbotArm]]
 
 
-def open_bus(backend: str, address: str, simulated_time_constant_s: float, simulated_read_noise_counts: float) -> ServoBus:
+def open_bus(backend: str, address: str, simulated_time_constant_s: float, simulated_read_noise_counts: float,
+             simulated_bus_timing: str = "none") -> ServoBus:
     """One arm's servo bus; the real backends import their optional package (smbus2, pyserial) here."""
     if backend == "i2c":
         return I2CBus.open(int(address))
     if backend == "serial":
         return SerialBus.open(address)
     if backend == "simulated":
-        return SimulatedServoBus(time_constant_s=simulated_time_constant_s, read_noise_counts=simulated_read_noise_counts)
+        return SimulatedServoBus(time_constant_s=simulated_time_constant_s, read_noise_counts=simulated_read_noise_counts,
+                                 timing=BusTiming.parse(simulated_bus_timing))
     raise ValueError(f"parameter backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
 
 
@@ -85,13 +90,16 @@ class DofbotDriverNode(Node):
             DiagnosticStatus, parameter("diagnostics_topic", "/pa_bicoop/driver_status"), COMMAND_QOS)
         self._last_problem = ""
         self.control_timer = self.create_timer(1.0 / rate_hz, self._on_cycle)
+        self._failed_reads_reported = 0
+        self.create_timer(1.0, self._on_bus_report)
 
     def _servo_arms(self, cell: CellConfig) -> dict[str, DofbotArm]:
         """The real (or bus-simulated) DoFbots, on the buses the parameters name."""
         parameter = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
         backend = parameter("backend", "simulated")
         buses = {"left": parameter("left_bus", "1"), "right": parameter("right_bus", "2")}
-        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0))
+        simulated = (parameter("simulated_time_constant_s", 0.05), parameter("simulated_read_noise_counts", 0.0),
+                     parameter("simulated_bus_timing", "none"))
         return {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
                 for side in ARM_SIDES}
 
@@ -172,6 +180,18 @@ class DofbotDriverNode(Node):
     def _bus_error(self, error: ServoBusError) -> None:
         self.counters["bus_errors"] += 1
         self._report(DiagnosticStatus.ERROR, f"bus error: {error}")
+
+    def _on_bus_report(self) -> None:
+        """What the bus really carries (the rates), and the reads that needed a retry or failed."""
+        statistics = self.driver.bus_statistics()
+        failed = statistics["failed_reads"] - self._failed_reads_reported
+        self._failed_reads_reported = statistics["failed_reads"]
+        message = f"bus: writes {statistics['write_rate_hz']:g} Hz, joint-state reads {statistics['read_rate_hz']:g} Hz"
+        if failed:
+            message += f", {failed} reads failed twice"
+        self.diagnostics_publisher.publish(DiagnosticStatus(
+            level=DiagnosticStatus.WARN if failed else DiagnosticStatus.OK, name="dofbot_driver/bus", message=message,
+            values=[KeyValue(key=key, value=str(value)) for key, value in statistics.items()]))
 
     def _report(self, level: int, message: str) -> None:
         """Publish a diagnostic when the problem changes (not every cycle), and log it."""
