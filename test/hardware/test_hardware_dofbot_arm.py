@@ -5,6 +5,8 @@ import pytest
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.hardware import DofbotArm, JointServoMap, ServoCommandError, SimulatedServoBus
+from pa_bicoop_ros.hardware.dofbot_arm import ReadCounters, read_arms_together
+from pa_bicoop_ros.hardware.simulated_bus import VENDOR_HOME_DEG
 
 # One count of the position encoding, the read-back resolution: 180/2200 deg (270/3320 for servo 5).
 COUNT_RAD = np.radians(180 / 2200)
@@ -74,3 +76,29 @@ def test_servo_map_needs_every_joint():
     del calibration["grip_joint"]
     with pytest.raises(ValueError, match="left arm: no servo calibration for grip_joint"):
         JointServoMap(calibration, "left")
+
+
+def test_arms_on_their_own_buses_are_asked_before_either_answers():
+    cell = load_cell()
+    log = []
+
+    class LoggingBus(SimulatedServoBus):
+        def __init__(self, name):
+            super().__init__()
+            self.name = name
+
+        def request_count(self, servo_id):
+            log.append((self.name, "request", servo_id))
+            super().request_count(servo_id)
+
+        def fetch_count(self, servo_id):
+            log.append((self.name, "fetch", servo_id))
+            return super().fetch_count(servo_id)
+
+    arms = [DofbotArm.from_arm_config(LoggingBus(side), cell.arms[side]) for side in ("left", "right")]
+    left, right = read_arms_together(arms, ReadCounters())
+    np.testing.assert_allclose(left, arms[0].servo_map.to_joint_rad(VENDOR_HOME_DEG), atol=COUNT_RAD)
+    np.testing.assert_allclose(right, arms[1].servo_map.to_joint_rad(VENDOR_HOME_DEG), atol=COUNT_RAD)
+    assert log[:8] == [("left", "request", 1), ("right", "request", 1), ("left", "fetch", 1), ("right", "fetch", 1),
+                       ("left", "request", 2), ("right", "request", 2), ("left", "fetch", 2), ("right", "fetch", 2)]
+    assert len(log) == 24

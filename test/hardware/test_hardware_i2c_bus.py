@@ -7,6 +7,7 @@ import pytest
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.hardware import BackendPackageMissing, DofbotArm, I2CBus, ServoBusError, ServoCommandError
+from pa_bicoop_ros.hardware.dofbot_arm import ReadCounters
 from pa_bicoop_ros.hardware.i2c_bus import swap_word_bytes
 
 
@@ -156,3 +157,47 @@ def test_leaving_teach_mode_holds_where_the_hand_left_the_arm(cell):
 def test_choosing_i2c_without_smbus2_names_the_package():
     with pytest.raises(BackendPackageMissing, match="the I2C servo backend needs the Python package 'smbus2'.*pip install smbus2"):
         I2CBus.open()
+
+
+def test_an_empty_read_is_retried_once_and_counted(cell):
+    class EmptyOnce(FakeSMBus):
+        """Answers 0 (the board had nothing yet) the first time servo 2 is read."""
+
+        def __init__(self, counts):
+            super().__init__(counts)
+            self.empty_left = 1
+
+        def read_word_data(self, i2c_addr, register):
+            if register == 0x32 and self.empty_left:
+                self.empty_left -= 1
+                self.transactions.append(("read", i2c_addr, register, None))
+                return 0
+            return super().read_word_data(i2c_addr, register)
+
+    device = EmptyOnce({1: 2000, 2: 1976, 3: 1976, 4: 1976, 5: 1462, 6: 900})
+    counters = ReadCounters()
+    q = make_arm(cell, device).read_positions(counters)
+    np.testing.assert_allclose(q, np.zeros(6), atol=np.radians(0.12))
+    assert counters == ReadCounters(retried=1, failed=0)
+    assert [t[2] for t in device.transactions][:6] == [0x31, 0x31, 0x32, 0x32, 0x32, 0x32]
+
+
+def test_the_answer_is_fetched_after_the_boards_settle_time():
+    now = [0.0]
+    sleeps = []
+
+    def sleep(seconds):
+        sleeps.append(seconds)
+        now[0] += seconds
+
+    bus = I2CBus(FakeSMBus({1: 2000, 2: 2000}), sleep=sleep, clock=lambda: now[0])
+    bus.request_count(1)
+    now[0] += 0.001  # another arm's bus was asked meanwhile
+    assert bus.fetch_count(1) == 2000
+    assert sleeps == [pytest.approx(0.002)]
+    bus.request_count(2)
+    now[0] += 0.005
+    bus.fetch_count(2)
+    assert len(sleeps) == 1  # the settle time had passed
+    with pytest.raises(ServoBusError, match=r"read servo \(servo 2\): fetched without a request"):
+        bus.fetch_count(2)
