@@ -41,6 +41,10 @@ class ArmConfig:
     prefix: str
     base_pose: np.ndarray  # 4x4, the arm's base_link in the cell frame
     servo_calibration: dict[str, ServoCalibration]
+    # Measured geometry (`pa-bicoop calibrate arm`); None: the URDF's. The shoulder axis's height
+    # above base_link, the gripping point's distance past the wrist-pitch axis.
+    shoulder_height_m: float | None = None
+    tool_offset_m: float | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -192,8 +196,14 @@ def _read_arm(node: ConfigNode, side: str, joint_limits: tuple[JointLimit, ...])
     for joint, limit in zip(ARM_JOINTS, joint_limits):
         calibration[joint] = _read_servo_calibration(calibration_node.child(joint), joint, limit)
     calibration_node.finish()
+    geometry = {}
+    if node.has("geometry"):
+        geometry_node = node.child("geometry")
+        geometry = {key: geometry_node.number(key, positive=True)
+                    for key in ("shoulder_height_m", "tool_offset_m") if geometry_node.has(key)}
+        geometry_node.finish()
     node.finish()
-    return ArmConfig(side=side, prefix=prefix, base_pose=base_pose, servo_calibration=calibration)
+    return ArmConfig(side=side, prefix=prefix, base_pose=base_pose, servo_calibration=calibration, **geometry)
 
 
 def _read_servo_calibration(node: ConfigNode, joint: str, limit: JointLimit) -> ServoCalibration:

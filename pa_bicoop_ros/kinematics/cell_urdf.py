@@ -3,7 +3,9 @@
 One source of truth for kinematics: Pinocchio (control), MuJoCo (simulation) and the visualisers
 all load this document. Each arm's links and joints get the arm's prefix (left_, right_), its base
 is fixed to the `cell` root link at the calibrated base pose, and the cell's (possibly narrower)
-joint limits replace the URDF's.
+joint limits replace the URDF's. An arm's measured geometry in the cell file (shoulder height,
+tool offset: `pa-bicoop calibrate arm`) moves its shoulder joint and its tool point along the arm
+axis to the measured distances.
 """
 
 from __future__ import annotations
@@ -14,12 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, CellConfig
+from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, ArmConfig, CellConfig
 from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.geometry.rotations import matrix_to_euler
 
 CELL_ROOT_LINK = "cell"
 _LIMIT_TOLERANCE = 1e-6
+# The measured distances and the URDF joints they set: (the joint moved, the joint whose axis the
+# distance is measured from; None: from base_link).
+SHOULDER_JOINTS = ("arm_joint2", None)  # the shoulder axis's height above base_link
+TOOL_JOINTS = ("tool_joint", "arm_joint4")  # the gripping point past the wrist-pitch axis
 
 
 @dataclass(frozen=True)
@@ -63,11 +69,48 @@ def build_cell_urdf(cell: CellConfig) -> str:
         ET.SubElement(base_joint, "parent", link=CELL_ROOT_LINK)
         ET.SubElement(base_joint, "child", link=prefix + arm.base_link)
         ET.SubElement(base_joint, "origin", **_origin_attributes(arm_config.base_pose))
+        offsets = _measured_offsets(arm, arm_config, cell)
         for element in arm.robot:
             if element.tag in ("link", "joint"):
-                cell_robot.append(_prefixed(element, prefix, cell))
+                prefixed = _prefixed(element, prefix, cell)
+                if element.get("name") in offsets:
+                    prefixed.find("origin").set("xyz", f"0 0 {offsets[element.get('name')]!r}")
+                cell_robot.append(prefixed)
     ET.indent(cell_robot)
     return ET.tostring(cell_robot, encoding="unicode")
+
+
+def _measured_offsets(arm: ArmUrdf, arm_config: ArmConfig, cell: CellConfig) -> dict[str, float]:
+    """URDF joint -> the z offset of its origin that puts it at the cell file's measured distance."""
+    offsets = {}
+    joints = {joint.get("name"): joint for joint in arm.robot.findall("joint")}
+    for (moved, reference), distance, key in ((SHOULDER_JOINTS, arm_config.shoulder_height_m, "shoulder_height_m"),
+                                              (TOOL_JOINTS, arm_config.tool_offset_m, "tool_offset_m")):
+        if distance is None:
+            continue
+        # The joints from the moved one up to the reference, every origin on the arm axis (z).
+        carrying = {joint.find("child").get("link"): joint for joint in joints.values()}
+        chain, joint = [], joints.get(moved)
+        while joint is not None and joint.get("name") != reference:
+            chain.append(joint)
+            joint = carrying.get(joint.find("parent").get("link"))
+        if not chain or (reference is not None and joint is None):
+            raise ConfigError(str(cell.urdf_path), moved, f"{key}: no joint chain from {reference or 'base_link'} to {moved}")
+        for joint in chain:
+            origin = joint.find("origin")
+            if origin is None or _floats(origin, "xyz")[:2] != [0, 0] or any(_floats(origin, "rpy")):
+                raise ConfigError(str(cell.urdf_path), joint.get("name"),
+                                  f"{key} needs the joints from {reference or 'base_link'} to {moved} offset along z only")
+        fixed = sum(_floats(joint.find("origin"), "xyz")[2] for joint in chain[1:])
+        offsets[moved] = distance - fixed
+        if offsets[moved] <= 0:
+            raise ConfigError(str(cell.source), f"arms.{arm_config.side}.geometry.{key}",
+                              f"{distance:g} m is not beyond the URDF's fixed part of it ({fixed:g} m)")
+    return offsets
+
+
+def _floats(origin: ET.Element, key: str) -> list[float]:
+    return [float(value) for value in origin.get(key, "0 0 0").split()]
 
 
 def _check_limits_narrow_the_urdf(cell: CellConfig, arm: ArmUrdf) -> None:
