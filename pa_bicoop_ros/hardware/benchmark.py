@@ -19,22 +19,11 @@ from pa_bicoop_ros.control.safety import SafetyLayer
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.hardware.bus_timing import BusTiming
 from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm
-from pa_bicoop_ros.hardware.simulated_bus import SimulatedServoBus
+from pa_bicoop_ros.hardware.simulated_bus import SimulatedServoBus, SteppedClock
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
 BUSES = ("i2c@100000", "i2c@400000", "serial@115200")
 CYCLES = 50
-
-
-class _SteppedTime:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-    def sleep(self, seconds: float) -> None:
-        self.now += seconds
 
 
 def bus_benchmark(args: argparse.Namespace) -> dict[str, float]:
@@ -42,7 +31,7 @@ def bus_benchmark(args: argparse.Namespace) -> dict[str, float]:
     kinematics = CellKinematics(cell)
     figures: dict[str, float] = {}
     for spec in BUSES:
-        clock = _SteppedTime()
+        clock = SteppedClock()
         timing = BusTiming.parse(spec)
         arms = {side: DofbotArm.from_arm_config(
             SimulatedServoBus(clock=clock, sleep=clock.sleep, timing=timing), cell.arms[side]) for side in ARM_SIDES}

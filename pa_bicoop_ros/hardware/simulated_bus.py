@@ -46,6 +46,22 @@ SERVO_COUNT = len(JOINT_OF_SERVO)
 _SERVO_IDS = tuple(JOINT_OF_SERVO)
 
 
+class SteppedClock:
+    """A clock that stands still until `sleep` moves it: with it, a timed bus's transactions (and
+    whatever else the caller sleeps) are all that pass time, exactly and reproducibly."""
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        self.now = start_s
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        if seconds < 0:
+            raise ValueError(f"cannot sleep {seconds:g} s")
+        self.now += seconds
+
+
 class SimulatedServoBus:
     """Six simulated bus servos; `clock` (seconds, monotonic) and `sleep` are injectable so tests step time exactly."""
 

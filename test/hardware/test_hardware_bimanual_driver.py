@@ -9,17 +9,10 @@ from pa_bicoop_ros.hardware import DofbotArm, SimulatedServoBus
 from pa_bicoop_ros.hardware import dofbot_protocol as protocol
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.hardware.bus_timing import BusTiming
+from pa_bicoop_ros.hardware.simulated_bus import SteppedClock
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
 PERIOD = 0.02
-
-
-class SteppedClock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 class RecordingBus(SimulatedServoBus):
@@ -121,13 +114,6 @@ def test_teach_mode_reads_back_hand_motion_without_commanding(rig):
     assert target == pytest.approx(1.35)
 
 
-class SteppedTime(SteppedClock):
-    """A clock only the timed bus's transactions (and the test's waits) move."""
-
-    def sleep(self, seconds):
-        self.now += seconds
-
-
 def written_moves(bus, servo_map):
     """(joint positions, move time s) of every six-servo write that went out on a bus."""
     moves = []
@@ -141,7 +127,7 @@ def written_moves(bus, servo_map):
 
 def test_full_speed_motion_on_the_timed_i2c_bus_keeps_its_planned_speed():
     cell = load_cell()
-    clock = SteppedTime()
+    clock = SteppedClock()
     timing = BusTiming.i2c(100_000)
     buses = {side: RecordingBus(time_constant_s=0.03, clock=clock, sleep=clock.sleep, timing=timing)
              for side in ("left", "right")}

@@ -6,6 +6,7 @@ import pytest
 from pa_bicoop_ros.hardware import ServoBusError, SimulatedServoBus
 from pa_bicoop_ros.hardware import dofbot_protocol as protocol
 from pa_bicoop_ros.hardware.bus_timing import BusTiming
+from pa_bicoop_ros.hardware.simulated_bus import SteppedClock
 from pa_bicoop_ros.hardware.servo_bus import BusWrite, read_count
 
 
@@ -133,16 +134,8 @@ def test_bad_settings_are_refused():
         SimulatedServoBus(initial_angles_deg=[90, 90, 90, 90, 300, 50])
 
 
-class SteppedTime(Clock):
-    """A clock that only a sleep moves: the timed bus's transactions are all that pass time."""
-
-    def sleep(self, seconds):
-        assert seconds >= 0
-        self.now += seconds
-
-
 def timed_bus(timing):
-    clock = SteppedTime()
+    clock = SteppedClock(100.0)
     return SimulatedServoBus(clock=clock, sleep=clock.sleep, timing=timing), clock
 
 
@@ -183,4 +176,4 @@ def test_bus_timing_settings():
     with pytest.raises(ValueError, match="bit_rate_hz must be finite and positive"):
         BusTiming.parse("i2c@0")
     with pytest.raises(ValueError, match="a clock and a sleep that agree"):
-        SimulatedServoBus(clock=SteppedTime(), timing=BusTiming.i2c())
+        SimulatedServoBus(clock=SteppedClock(), timing=BusTiming.i2c())
