@@ -128,8 +128,7 @@ class BimanualDriver:
             return DriverCycle(measured, self.safety.check(None, now_s))
         verdict = self.safety.check(self._command(now_s), now_s)
         if verdict.target is not None:
-            for side, move_time_s in zip(ARM_SIDES, self.move_times_s(verdict.target)):
-                index = ARM_SIDES.index(side)
+            for index, (side, move_time_s) in enumerate(zip(ARM_SIDES, self.move_times_s(verdict.target))):
                 self.arms[side].command(verdict.target[index * _JOINTS:(index + 1) * _JOINTS], move_time_s)
             self._written = verdict.target.copy()
             self.write_rate.tick(now_s)
