@@ -18,7 +18,8 @@ from typing import Protocol
 
 @dataclass(frozen=True)
 class BusWrite:
-    """One register write: an I2C block write, or the command and payload of one serial frame."""
+    """One protocol command as the serial board takes it: its frame's command byte and payload
+    (the I2C backend splits the one command that travels differently there, `i2c_block_writes`)."""
 
     register: int
     data: bytes
