@@ -46,6 +46,6 @@ def bus_benchmark(args: argparse.Namespace) -> dict[str, float]:
         begin = clock.now
         measured = [arms[side].read_positions() for side in ARM_SIDES]
         for side, positions in zip(ARM_SIDES, measured):
-            arms[side].command(positions, driver.write_rate.interval_s)
+            arms[side].command(positions, driver.write_rate.typical_interval_s)
         figures[f"{name}_sequential_cycle_ms"] = (clock.now - begin) * 1e3
     return figures

@@ -9,9 +9,9 @@ last point the arm keeps that point). The newest of the two wins for each arm. S
 sampled trajectories (trajectory_node samples at the control period): between coarse points the
 linear interpolation's velocity jumps, and the safety layer refuses such an acceleration.
 
-Move times: each write's move time is the measured interval between writes (the cycle the bus
-really carries, docs/dofbot-protocol.md "Timing"), so each target is reached as the next one
-arrives: no sprint and stop when the cycle is slower than the control period. It is never shorter
+Move times: each write's move time is the typical measured interval between writes (the cycle
+the bus really carries, docs/dofbot-protocol.md "Timing"), so each target is reached as the next
+one arrives: no sprint and stop when the cycle is slower than the control period. It is never shorter
 than the largest joint step at that joint's velocity limit, so a late write does not make the
 servos race to catch up: the bus rate-limits itself.
 
@@ -135,11 +135,11 @@ class BimanualDriver:
         return DriverCycle(measured, verdict)
 
     def move_times_s(self, target: np.ndarray) -> list[float]:
-        """Each arm's move time to `target` (twelve positions): the measured write interval, or
+        """Each arm's move time to `target` (twelve positions): the typical write interval, or
         longer where a joint's step from the last target would otherwise beat its velocity limit."""
         start = self._written if self._written is not None else self._measured
         needed = np.abs(target - start) / self._max_velocity
-        return [max(self.write_rate.interval_s, float(needed[i * _JOINTS:(i + 1) * _JOINTS].max()))
+        return [max(self.write_rate.typical_interval_s, float(needed[i * _JOINTS:(i + 1) * _JOINTS].max()))
                 for i in range(len(ARM_SIDES))]
 
     def bus_statistics(self) -> dict[str, float | int]:

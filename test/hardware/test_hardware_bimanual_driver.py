@@ -204,7 +204,7 @@ def test_a_late_write_moves_no_faster_than_the_joint_velocity_limit(rig):
     driver.set_joint_command(here + velocity * (clock.now - t0), clock.now)
     assert driver.cycle(clock.now).verdict.accepted
     (previous, _), (target, move_time) = written_moves(buses["left"], driver.arms["left"].servo_map)[-2:]
-    # The measured write interval is still about 20 ms; the step of 0.06 rad takes 60 ms at 1 rad/s.
-    assert driver.write_rate.interval_s == pytest.approx(PERIOD + 0.2 * 2 * PERIOD, rel=0.01)
+    # The typical write interval is still 20 ms; the step of 0.06 rad takes 60 ms at 1 rad/s.
+    assert driver.write_rate.typical_interval_s == pytest.approx(PERIOD)
     assert target[0] - previous[0] == pytest.approx(3 * PERIOD, abs=0.002)
     assert move_time == pytest.approx(3 * PERIOD, abs=0.0015)
