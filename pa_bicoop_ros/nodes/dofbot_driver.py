@@ -10,8 +10,8 @@ trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics)
 (std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle) and
 diagnostics (diagnostic_msgs/DiagnosticStatus: the safety verdict when it is not "accepted",
 bus errors; and once a second, named "dofbot_driver/bus", the achieved write and joint-state
-read rates and the retried and failed reads, WARN when a read failed twice since the last). Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and
-~/toggle_right_gripper (Trigger).
+read rates and the retried and failed reads, WARN when a read failed twice since the last).
+Services: ~/set_teach_mode (SetBool), ~/toggle_left_gripper and ~/toggle_right_gripper (Trigger).
 
 Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
 DofbotArm's interface (command, command_joint, read_positions, set_teach_mode); sim_node drives
@@ -184,13 +184,13 @@ class DofbotDriverNode(Node):
     def _on_bus_report(self) -> None:
         """What the bus really carries (the rates), and the reads that needed a retry or failed."""
         statistics = self.driver.bus_statistics()
-        failed = statistics["failed_reads"] - self._failed_reads_reported
+        failed = statistics["failed_reads"] - self._failed_reads_reported  # < 0 after restart_driver
         self._failed_reads_reported = statistics["failed_reads"]
         message = f"bus: writes {statistics['write_rate_hz']:g} Hz, joint-state reads {statistics['read_rate_hz']:g} Hz"
-        if failed:
+        if failed > 0:
             message += f", {failed} reads failed twice"
         self.diagnostics_publisher.publish(DiagnosticStatus(
-            level=DiagnosticStatus.WARN if failed else DiagnosticStatus.OK, name="dofbot_driver/bus", message=message,
+            level=DiagnosticStatus.WARN if failed > 0 else DiagnosticStatus.OK, name="dofbot_driver/bus", message=message,
             values=[KeyValue(key=key, value=str(value)) for key, value in statistics.items()]))
 
     def _report(self, level: int, message: str) -> None:
