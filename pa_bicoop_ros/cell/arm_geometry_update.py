@@ -13,12 +13,13 @@ import re
 
 import numpy as np
 
+from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.se3 import pose_from_transform
 
 _DIGITS = 6  # micrometres and micro-units of a quaternion
 
 
-class CellFileEditError(ValueError):
+class CellFileEditError(InputError):
     """The cell file's text is not laid out so that the fit can be written into it."""
 
 

@@ -23,7 +23,8 @@ from pa_bicoop_ros.cell import ARM_SIDES, load_cell
 from pa_bicoop_ros.cell.arm_geometry_update import update_arm_geometry
 from pa_bicoop_ros.cli.cell import add_cell_argument, format_pose
 from pa_bicoop_ros.configuration import ConfigNode
-from pa_bicoop_ros.hardware import DofbotArm, I2CBus, SerialBus
+from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.hardware import BackendPackageMissing, DofbotArm, I2CBus, SerialBus, ServoBusError
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.kinematics.touch_calibration import ArmFit, Touch, fit_arm
 
@@ -85,16 +86,18 @@ def write_fit(cell_file: Path, out: Path, side: str, fit: ArmFit) -> None:
 
 def run_calibrate_arm(args: argparse.Namespace) -> int:
     if args.cell is None and args.out is None:
-        raise SystemExit("calibrate arm: name the cell file to update (--cell) or a new one (--out)")
+        raise InputError("calibrate arm: name the cell file to update (--cell) or a new one (--out)")
     cell = load_cell(args.cell)
     points = read_points(args.points)
-    bus = I2CBus.open(int(args.bus)) if args.backend == "i2c" else SerialBus.open(args.bus)
     try:
-        arm = DofbotArm.from_arm_config(bus, cell.arms[args.side])
-        touches = touch_points(arm, points, input)
-    finally:
-        bus.close()
-    fit = fit_arm(CellKinematics(cell), args.side, touches)
+        bus = I2CBus.open(int(args.bus)) if args.backend == "i2c" else SerialBus.open(args.bus)
+        try:
+            touches = touch_points(DofbotArm.from_arm_config(bus, cell.arms[args.side]), points, input)
+        finally:
+            bus.close()
+        fit = fit_arm(CellKinematics(cell), args.side, touches)
+    except (BackendPackageMissing, ServoBusError, ValueError) as error:
+        raise InputError(f"calibrate arm: {error}") from error
     for name, residual in zip(points, fit.residuals_m):
         print(f"{name:<12} {residual * 1000:6.2f} mm")
     print(f"tool offset  {fit.tool_offset_m:.4f} m past the wrist pitch")
