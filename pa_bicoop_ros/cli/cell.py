@@ -49,6 +49,10 @@ def summarise_cell(cell: CellConfig, kinematics: CellKinematics) -> Iterator[str
         )
         yield f"  {side} arm: joints {arm.joint_names[0]} .. {arm.joint_names[-1]}"
         yield f"    base       {format_pose(arm.base_pose)}"
+        measured = [f"{label} {value:.4f} m" for label, value in
+                    (("shoulder height", arm.shoulder_height_m), ("tool offset", arm.tool_offset_m)) if value is not None]
+        if measured:
+            yield f"    geometry   {', '.join(measured)} (measured; the rest as the URDF)"
         yield f"    home q     [{home}] rad -> servo [{servo}] deg"
         yield f"    home tool  {format_pose(home_poses[side])}"
     yield "  joint limits (both arms): lower..upper rad, velocity rad/s, acceleration rad/s^2, jerk rad/s^3"
