@@ -8,6 +8,7 @@ import pytest
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cell.arm_geometry_update import CellFileEditError, update_arm_geometry
 from pa_bicoop_ros.cli.calibrate import touch_points, write_fit
+from pa_bicoop_ros.cli.cell import summarise_cell
 from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.geometry.se3 import make_transform
 from pa_bicoop_ros.hardware import DofbotArm, SimulatedServoBus
@@ -77,6 +78,7 @@ def test_tool_offset_and_base_pose_are_recovered_from_touches(tmp_path):
     np.testing.assert_allclose(fitted.arms["left"].base_pose, fit.base_pose, atol=1e-5)
     np.testing.assert_array_equal(fitted.arms["right"].base_pose, nominal.arms["right"].base_pose)
     model = CellKinematics(fitted)
+    assert f"geometry   tool offset {fit.tool_offset_m:.4f} m" in "\n".join(summarise_cell(fitted, model))
     for q, point in zip(configurations, points.values()):
         assert np.linalg.norm(model.tool_pose("left", q)[:3, 3] - point) < 0.002
     # A second calibration replaces the values instead of adding a block.
