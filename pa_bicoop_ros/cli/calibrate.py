@@ -1,4 +1,5 @@
-"""`pa-bicoop calibrate board | camera`: print the ChArUco board; find the camera's pose in the cell from it."""
+"""`pa-bicoop calibrate board | camera | arm`: print the ChArUco board; find the camera's pose in the
+cell from it; fit an arm's tool offset and base pose by touch (cli/calibrate_arm.py)."""
 
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from pa_bicoop_ros.calibration.extrinsics import (
 )
 from pa_bicoop_ros.calibration.recorded_frames import RecordedFrames, read_recorded_frames
 from pa_bicoop_ros.cell import CellConfig, load_cell
+from pa_bicoop_ros.cli.calibrate_arm import add_arm_action
 from pa_bicoop_ros.cli.cell import add_camera_source_arguments, add_cell_argument, format_pose
 from pa_bicoop_ros.errors import InputError
 
@@ -30,8 +32,9 @@ SIMULATED_FRAMES = 3  # each rendering costs a second on a CPU; their noise alon
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("calibrate", help="calibrate the cell's camera from a ChArUco board")
+    parser = subparsers.add_parser("calibrate", help="calibrate the cell: its camera from a ChArUco board, an arm by touch")
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    add_arm_action(actions)
 
     board = actions.add_parser("board", help="write a printable ChArUco board (PNG) and its spec (.yaml beside it)")
     board.add_argument("--out", type=Path, required=True, metavar="FILE", help="the PNG to write")

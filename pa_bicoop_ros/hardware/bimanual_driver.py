@@ -14,11 +14,16 @@ the node has drained its subscription), each against the one before over their o
 driver cycle that comes late sees the same continuous stream trajectory_node sent; the newest
 accepted one is written. Freshness is judged by when a command was received.
 
-Each written target is approached from the last one at no more than each joint's velocity limit
-over the interval since the last write (one to two periods), which is also its move time: after a
-late cycle or a pause the servos follow the stream at their speed instead of sprinting after it,
-and catch up as it slows. (The target written then lies on
-the joint-space segment towards the newest accepted command, which the safety layer checked.)
+Writes: each written target is approached from the last one at no more than each joint's velocity
+limit over the interval since the last write (one to two periods, or the typical measured write
+interval when the bus is slower: docs/dofbot-protocol.md "Timing"), which is also its move time,
+so each target is reached as the next one arrives. After a late cycle or a pause the servos follow
+the stream at their speed instead of sprinting after it, and catch up as it slows: the bus
+rate-limits itself. (The target written then lies on the joint-space segment towards the newest
+accepted command, which the safety layer checked.)
+
+Reads: servo buses are read together (dofbot_arm.read_arms_together); read retries and failures
+are counted, and the achieved write and read rates measured (`bus_statistics`).
 """
 
 from __future__ import annotations
@@ -29,9 +34,11 @@ import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, GRIPPER_INDEX
 from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
-from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm
+from pa_bicoop_ros.hardware.dofbot_arm import DofbotArm, ReadCounters, read_arms_together
+from pa_bicoop_ros.hardware.rate_meter import RateMeter
 
 _JOINTS = len(ARM_JOINTS)
+GRIPPER_TOGGLE_MOVE_TIME_S = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +74,10 @@ class BimanualDriver:
         self.arms = arms
         self.safety = safety
         self.period_s = safety.parameters.control_period_s
-        self._max_velocity = safety.limits.velocity
+        self.read_counters = ReadCounters()
+        self.write_rate = RateMeter(self.period_s)
+        self.read_rate = RateMeter(self.period_s)
+        self._max_velocity = np.asarray(safety.limits.velocity, dtype=np.float64)
         self._last_write_s = 0.0
         self._last_target: np.ndarray | None = None  # the last positions written to the servos
         self._queued: list[JointCommand] = []  # streamed commands received since the last cycle
@@ -111,7 +121,12 @@ class BimanualDriver:
 
     def read(self, now_s: float) -> np.ndarray:
         """Both arms' twelve joint positions, read back from the servos (and given to the safety layer)."""
-        measured = np.concatenate([self.arms[side].read_positions() for side in ARM_SIDES])
+        arms = [self.arms[side] for side in ARM_SIDES]
+        if all(isinstance(arm, DofbotArm) for arm in arms):
+            measured = np.concatenate(read_arms_together(arms, self.read_counters))
+        else:  # arms that are no servo buses (the simulator's) read one after the other
+            measured = np.concatenate([arm.read_positions() for arm in arms])
+        self.read_rate.tick(now_s)
         self.safety.observe_joint_state(measured, now_s)
         self._measured = measured
         return measured
@@ -138,34 +153,46 @@ class BimanualDriver:
         if verdict.target is not None:
             window = self._write_window(now_s)
             target = self._rate_limited(verdict, window)
-            move_time = window  # each target is reached as the next write comes
             for index, side in enumerate(ARM_SIDES):
-                self.arms[side].command(target[index * _JOINTS:(index + 1) * _JOINTS], move_time)
+                self.arms[side].command(target[index * _JOINTS:(index + 1) * _JOINTS], window)
             self._last_write_s, self._last_target = now_s, target
+            self.write_rate.tick(now_s)
         refused = next((v for v in verdicts if v.kind is VerdictKind.REFUSED), None)
         return DriverCycle(measured, refused or verdict)
 
     def _write_window(self, now_s: float) -> float:
-        """The time the next write covers: the interval since the last one, from one period up to
-        two (after a longer pause the servos do not make up for it by going faster)."""
-        interval = self.period_s if self._last_target is None else now_s - self._last_write_s
-        return min(max(interval, self.period_s), 2.0 * self.period_s)
+        """The time the next write covers, and its move time: the interval since the last one,
+        from one period (or the bus's typical write interval, if longer) up to two periods (after
+        a longer pause the servos do not make up for it by going faster)."""
+        shortest = max(self.period_s, self.write_rate.typical_interval_s)
+        interval = shortest if self._last_target is None else now_s - self._last_write_s
+        return min(max(interval, shortest), 2.0 * shortest)
 
     def _rate_limited(self, verdict: SafetyVerdict, window_s: float) -> np.ndarray:
         """The target to write now: the verdict's, approached from the last written target by at
-        most each joint's velocity limit over the window (after a late cycle or a pause the servos
-        follow the stream at their speed instead of sprinting after it); an e-stop stops at once."""
+        most each joint's velocity limit over the window; an e-stop stops at once."""
         target = verdict.target
         if self._last_target is None or verdict.kind is VerdictKind.STOPPED:
             return target.copy()
         reach = self._max_velocity * window_s
         return self._last_target + np.clip(target - self._last_target, -reach, reach)
 
+    def bus_statistics(self) -> dict[str, float | int]:
+        """The achieved rates (Hz) of writes and of joint-state reads, and the reads retried or failed."""
+        return {
+            "write_rate_hz": round(self.write_rate.rate_hz, 2),
+            "read_rate_hz": round(self.read_rate.rate_hz, 2),
+            "retried_reads": self.read_counters.retried,
+            "failed_reads": self.read_counters.failed,
+        }
+
     def set_teach_mode(self, enabled: bool) -> None:
         """Torque off on both arms so a person can move them; positions are still read back."""
         for arm in self.arms.values():
             arm.set_teach_mode(enabled)
         self.teaching = enabled
+        self._last_target = None  # the hands moved the arms: steps count from where they are
+        self.write_rate.restart()  # no writes while teaching: that pause is not the bus's rate
         self._streamed.clear()
         self._trajectories.clear()
         self._queued.clear()
@@ -176,7 +203,7 @@ class BimanualDriver:
         """Open a closed gripper or close an open one (also in teach mode); returns the new target."""
         current = self.arms[side].read_positions()[GRIPPER_INDEX]
         target = open_rad if abs(current - closed_rad) < abs(current - open_rad) else closed_rad
-        self.arms[side].command_joint("grip_joint", target, max(self.period_s, 0.5))
+        self.arms[side].command_joint("grip_joint", target, GRIPPER_TOGGLE_MOVE_TIME_S)
         return target
 
     def _arm_command(self, side: str, now_s: float) -> np.ndarray | None:

@@ -3,7 +3,8 @@
 Parameters: cell; backend (simulated | i2c | serial); left_bus / right_bus (the I2C bus number,
 e.g. "1", or the serial device, e.g. "/dev/ttyUSB0"); control_rate_hz; gripper_open_rad /
 gripper_closed_rad (for the toggle service); simulated_time_constant_s,
-simulated_read_noise_counts (simulated backend); topic names.
+simulated_read_noise_counts, simulated_bus_timing ("none", or the bus whose time each
+transaction takes: "i2c", "i2c@400000", "serial@115200") (simulated backend); topic names.
 Subscribes: streamed joint commands (sensor_msgs/JointState, all twelve joints, from
 trajectory_node), one JointTrajectory per arm (JointTrajectoryController topics), the e-stop
 (std_msgs/Bool). Publishes /joint_states (read back from the servos every cycle), /diagnostics
@@ -14,7 +15,8 @@ errors; not every cycle; trajectory_node ends its motion when it says "refused")
 are dropped, counted and logged at most every 2 s per reason. Streamed commands are drained
 from their queue at the start of each cycle and judged in order. Services: ~/set_teach_mode
 (SetBool), ~/toggle_left_gripper and
-~/toggle_right_gripper (Trigger).
+~/toggle_right_gripper (Trigger). The bus's achieved write and joint-state read rates and the
+retried and failed reads are the "bus" status on /diagnostics (WARN when a read failed twice).
 
 Other arms: `DofbotDriverNode(node_name, make_arms)` builds the same node over any arms with
 DofbotArm's interface (command, command_joint, read_positions, set_teach_mode); sim_node drives
@@ -39,6 +41,7 @@ from pa_bicoop_ros.cell import ARM_SIDES, CellConfig, load_cell
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
 from pa_bicoop_ros.hardware import DofbotArm, I2CBus, SerialBus, ServoBus, ServoBusError, SimulatedServoBus
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
+from pa_bicoop_ros.hardware.bus_timing import BusTiming
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
@@ -59,14 +62,16 @@ BACKENDS = ("simulated", "i2c", "serial")
 ArmFactory = Callable[[CellConfig], dict[str, DofbotArm]]
 
 
-def open_bus(backend: str, address: str, simulated_time_constant_s: float, simulated_read_noise_counts: float) -> ServoBus:
+def open_bus(backend: str, address: str, simulated_time_constant_s: float, simulated_read_noise_counts: float,
+             simulated_bus_timing: str = "none") -> ServoBus:
     """One arm's servo bus; the real backends import their optional package (smbus2, pyserial) here."""
     if backend == "i2c":
         return I2CBus.open(int(address))
     if backend == "serial":
         return SerialBus.open(address)
     if backend == "simulated":
-        return SimulatedServoBus(time_constant_s=simulated_time_constant_s, read_noise_counts=simulated_read_noise_counts)
+        return SimulatedServoBus(time_constant_s=simulated_time_constant_s, read_noise_counts=simulated_read_noise_counts,
+                                 timing=BusTiming.parse(simulated_bus_timing))
     raise ValueError(f"parameter backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
 
 
@@ -113,6 +118,7 @@ class DofbotDriverNode(Node):
         self._last_summary = ""
         self._measured: np.ndarray | None = None
         self.control_timer = self.create_timer(1.0 / rate_hz, self._on_cycle)
+        self._failed_reads_reported = 0
 
     def _servo_arms(self, cell: CellConfig) -> dict[str, DofbotArm]:
         """The real (or bus-simulated) DoFbots, on the buses the parameters name."""
@@ -124,7 +130,8 @@ class DofbotDriverNode(Node):
             parameter("simulated_time_constant_s", 0.05, "simulated backend: servo response time constant",
                       minimum=0.001, maximum=10.0),
             parameter("simulated_read_noise_counts", 0.0, "simulated backend: read-back noise (servo counts)",
-                      minimum=0.0, maximum=100.0))
+                      minimum=0.0, maximum=100.0),
+            parameter("simulated_bus_timing", "none", "simulated backend: the bus timing model (none, i2c-100k, ...)"))
         self.arm_hardware_ids = {side: f"{side} DoFbot on {backend} bus {buses[side]}" for side in ARM_SIDES}
         return {side: DofbotArm.from_arm_config(open_bus(backend, buses[side], *simulated), cell.arms[side])
                 for side in ARM_SIDES}
@@ -232,7 +239,16 @@ class DofbotDriverNode(Node):
             values=[KeyValue(key=key, value=str(value)) for key, value in self.counters.items()]))
 
     def _report_arms(self) -> None:
-        """One status per arm, its bus the hardware_id: torque or teach mode, the positions read back."""
+        """One status per arm, its bus the hardware_id: torque or teach mode, the positions read
+        back; and the bus: what it really carries (the rates), the reads retried or failed."""
+        statistics = self.driver.bus_statistics()
+        failed = statistics["failed_reads"] - self._failed_reads_reported  # < 0 after restart_driver
+        self._failed_reads_reported = statistics["failed_reads"]
+        message = f"writes {statistics['write_rate_hz']:g} Hz, joint-state reads {statistics['read_rate_hz']:g} Hz"
+        if failed > 0:
+            message += f", {failed} reads failed twice"
+        self.diagnostics.report(DiagnosticStatus.WARN if failed > 0 else DiagnosticStatus.OK, message, statistics,
+                                component="bus")
         if self._measured is None:
             return
         mode = "teach mode" if self.driver.teaching else "torque on"
