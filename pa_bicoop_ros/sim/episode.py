@@ -54,7 +54,8 @@ def start_episode(task: Task, sim: CellSimulation, seed: int) -> str:
     rng = np.random.default_rng(seed)
     sim.reset()
     task.randomise(sim, rng)
-    return str(task.instructions[int(rng.integers(len(task.instructions)))])
+    instructions = task.episode_instructions(sim)
+    return str(instructions[int(rng.integers(len(instructions)))])
 
 
 def run_episode(

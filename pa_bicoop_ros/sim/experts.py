@@ -43,7 +43,7 @@ from pa_bicoop_ros.sim.episode import PolicyGaveUp
 from pa_bicoop_ros.sim.mjcf import FingerGeometry
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks import handover_item, lift_tray, push_box, put_item_in_bin
-from pa_bicoop_ros.sim.tasks.base import Task
+from pa_bicoop_ros.sim.tasks.base import Task, other_side
 
 # Forward tilts of the approach axis from straight down, smallest first; a negative tilt leans the
 # approach back towards the base, which is how the arm reaches low targets close to itself.
@@ -100,11 +100,18 @@ class ScriptedExpert(ABC):
             stamp_ns=int(self.sim.time * 1e9), frame_id=CELL_FRAME,
         )
 
-    def reachable_poses(self, side: str, positions: list[np.ndarray], closing: np.ndarray | None = None) -> list[np.ndarray]:
-        """Tool poses at `positions` sharing the smallest tilt that reaches them all with margin."""
+    def reachable_poses(
+        self, side: str, positions: list[np.ndarray], closing: np.ndarray | None = None, carrying_from: np.ndarray | None = None
+    ) -> list[np.ndarray]:
+        """Tool poses at `positions` sharing the smallest tilt that reaches them all with margin.
+        `carrying_from`: the tool pose that grasped what the arm now carries; the poses keep its
+        fingers' order (the closing axis and its sign), or the carried object turns half a turn."""
+        if carrying_from is not None:
+            closing = carrying_from[:3, 1]
+        flips = (1.0,) if carrying_from is not None else (1.0, -1.0)
         best_margin, best = -math.inf, None
         for tilt in TILTS_DEG:
-            for flip in (1.0, -1.0):  # the wrist roll's range is under a turn: one finger order may be out
+            for flip in flips:  # the wrist roll's range is under a turn: one finger order may be out
                 poses = [make_transform(self._grasp_rotation(side, p, tilt, closing, flip), p) for p in positions]
                 margin = min(self._joint_margin(side, pose) for pose in poses)
                 if margin >= JOINT_MARGIN_RAD:
@@ -120,8 +127,10 @@ class ScriptedExpert(ABC):
         result = self.ik[side].solve(pose, self.cell.home)
         return self.ik[side].chain.limit_margin(result.q) if result.success else -math.inf
 
-    def reachable_pose(self, side: str, position: np.ndarray, closing: np.ndarray | None = None) -> np.ndarray:
-        return self.reachable_poses(side, [position], closing)[0]
+    def reachable_pose(
+        self, side: str, position: np.ndarray, closing: np.ndarray | None = None, carrying_from: np.ndarray | None = None
+    ) -> np.ndarray:
+        return self.reachable_poses(side, [position], closing, carrying_from)[0]
 
     def _grasp_rotation(self, side: str, position: np.ndarray, tilt_deg: float, closing: np.ndarray | None, flip: float) -> np.ndarray:
         base = self.cell.arms[side].base_pose[:3, 3]
@@ -159,8 +168,10 @@ class LiftTrayExpert(ScriptedExpert):
         poses = {}
         for side in ARM_SIDES:
             handle = self.sim.site_position(lift_tray.HANDLE_SITES[side])
-            waypoints = [lifted(handle, 0.05), handle, lifted(handle, lift_tray.LIFT_HEIGHT / 2), lifted(handle, lift_tray.LIFT_HEIGHT)]
-            poses[side] = self.reachable_poses(side, waypoints, across_handle)
+            # The approach from above needs its own tilt only: the carried waypoints share one.
+            above = self.reachable_pose(side, lifted(handle, 0.05), across_handle)
+            carried = [handle, lifted(handle, lift_tray.LIFT_HEIGHT / 2), lifted(handle, lift_tray.LIFT_HEIGHT)]
+            poses[side] = [above, *self.reachable_poses(side, carried, across_handle)]
         yield self.keyframe("left", **both_arms(poses, 0, closed=False))
         yield self.keyframe("left", **both_arms(poses, 1, closed=False, ignore_collisions=True))
         yield self.keyframe("left", **both_arms(poses, 1, closed=True, ignore_collisions=True))
@@ -197,79 +208,85 @@ class PushBoxExpert(ScriptedExpert):
 
 
 class HandoverItemExpert(ScriptedExpert):
-    HANDOVER_POINT = np.array([0.13, -0.06, 0.04])  # where the right arm presents its end of the bar
+    # Where the giver presents its end of the bar: in front of the cell's centre, on its own side.
+    HANDOVER_POINT = np.array([0.13, 0.06, 0.04])  # for the left arm; y mirrored for the right
     PLACE_CLEARANCE = 0.004  # the bar is let go this far above the table
 
     def plan(self) -> Iterator[BimanualKeyframe]:
         sim = self.sim
+        giver = self.task.giver(sim)
+        taker = other_side(giver)
         bar = sim.body_pose(handover_item.BAR)
-        right_end = sim.site_position(handover_item.END_SITES["right"])
+        giver_end = sim.site_position(handover_item.END_SITES[giver])
         across_bar = bar[:3, 1]
-        above, at = (self.reachable_pose("right", p, across_bar) for p in (lifted(right_end, 0.04), right_end))
-        yield self.keyframe("right", right=ArmGoal(above, False))
-        yield self.keyframe("right", right=ArmGoal(at, False, True))
-        yield self.keyframe("right", right=ArmGoal(at, True, True))
-        presented = self.reachable_pose("right", self.HANDOVER_POINT, across_bar)
-        yield self.keyframe("right", right=ArmGoal(presented, True))
+        above, at = (self.reachable_pose(giver, p, across_bar) for p in (lifted(giver_end, 0.04), giver_end))
+        yield self.keyframe(giver, **{giver: ArmGoal(above, False)})
+        yield self.keyframe(giver, **{giver: ArmGoal(at, False, True)})
+        yield self.keyframe(giver, **{giver: ArmGoal(at, True, True)})
+        point = self.HANDOVER_POINT * np.array([1.0, 1.0 if giver == "left" else -1.0, 1.0])
+        presented = self.reachable_pose(giver, point, carrying_from=at)
+        yield self.keyframe(giver, **{giver: ArmGoal(presented, True)})
 
         # Take the bar where it really is now, fingers across it.
         bar = sim.body_pose(handover_item.BAR)
-        left_end = sim.site_position(handover_item.END_SITES["left"])
-        before, grasp = (self.reachable_pose("left", p, bar[:3, 1]) for p in (lifted(left_end, 0.04), left_end))
-        yield self.keyframe("left", left=ArmGoal(before, False))
-        yield self.keyframe("left", left=ArmGoal(grasp, False, True))
-        yield self.keyframe("left", left=ArmGoal(grasp, True, True))
-        yield self.keyframe("right", right=ArmGoal(presented, False, True))
-        retreat = self.raised("right", presented, 0.04)
-        yield self.keyframe("right", right=ArmGoal(retreat, False))
+        taker_end = sim.site_position(handover_item.END_SITES[taker])
+        before, grasp = (self.reachable_pose(taker, p, bar[:3, 1]) for p in (lifted(taker_end, 0.04), taker_end))
+        yield self.keyframe(taker, **{taker: ArmGoal(before, False)})
+        yield self.keyframe(taker, **{taker: ArmGoal(grasp, False, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(grasp, True, True)})
+        yield self.keyframe(giver, **{giver: ArmGoal(presented, False, True)})
+        retreat = self.raised(giver, presented, 0.04)
+        yield self.keyframe(giver, **{giver: ArmGoal(retreat, False)})
 
         # Place: the bar's centre over the target, at its resting height.
         bar = sim.body_pose(handover_item.BAR)
-        tool_to_centre = bar[:3, 3] - sim.tool_pose("left")[:3, 3]
+        tool_to_centre = bar[:3, 3] - sim.tool_pose(taker)[:3, 3]
         target = self.task.target_position(sim)
         centre = np.array([target[0], target[1], handover_item.BAR_HALF[2] + self.PLACE_CLEARANCE])
         place_tool_position = centre - tool_to_centre
-        above_place, place = (self.reachable_pose("left", p, bar[:3, 1]) for p in (lifted(place_tool_position, 0.04), place_tool_position))
-        yield self.keyframe("left", left=ArmGoal(above_place, True))
-        yield self.keyframe("left", left=ArmGoal(place, True, True))
-        yield self.keyframe("left", left=ArmGoal(place, False, True))
-        yield self.keyframe("left", left=ArmGoal(self.raised("left", place, 0.04), False))
+        above_place, place = (
+            self.reachable_pose(taker, p, carrying_from=grasp) for p in (lifted(place_tool_position, 0.04), place_tool_position)
+        )
+        yield self.keyframe(taker, **{taker: ArmGoal(above_place, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(place, True, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(place, False, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(self.raised(taker, place, 0.04), False)})
 
 
 class PutItemInBinExpert(ScriptedExpert):
     DROP_HEIGHT = 0.075  # above the rim
-    DROP_OFFSET_Y = -0.035  # towards the right arm, away from the left gripper on the wall
+    DROP_OFFSET = 0.035  # from the bin's centre towards the picker, away from the holder's gripper on the wall
 
     def plan(self) -> Iterator[BimanualKeyframe]:
         sim = self.sim
-        wall = sim.site_position(put_item_in_bin.BIN_HANDLE_SITE)
+        picker = self.task.picker(sim)
+        holder = other_side(picker)
+        wall = sim.site_position(put_item_in_bin.BIN_HANDLE_SITES[holder])
         bin_pose = sim.body_pose(put_item_in_bin.BIN)
-        across_wall = bin_pose[:3, 1]
-        above_wall, at_wall, wall_lifted = (
-            self.reachable_pose("left", p, across_wall) for p in (lifted(wall, 0.04), wall, lifted(wall, put_item_in_bin.BIN_LIFT))
-        )
+        above_wall, at_wall = (self.reachable_pose(holder, p, bin_pose[:3, 1]) for p in (lifted(wall, 0.04), wall))
+        wall_lifted = self.reachable_pose(holder, lifted(wall, put_item_in_bin.BIN_LIFT), carrying_from=at_wall)
         item = sim.site_position(put_item_in_bin.ITEM_SITE)
         item_pose = sim.body_pose(put_item_in_bin.ITEM)
-        above_item, at_item, item_lifted = (
-            self.reachable_pose("right", p, item_pose[:3, 0]) for p in (lifted(item, 0.04), item, lifted(item, 0.08))
-        )
+        above_item, at_item = (self.reachable_pose(picker, p, item_pose[:3, 0]) for p in (lifted(item, 0.04), item))
+        item_lifted = self.reachable_pose(picker, lifted(item, 0.08), carrying_from=at_item)
 
-        yield self.keyframe("left", left=ArmGoal(above_wall, False))
-        yield self.keyframe("left", left=ArmGoal(at_wall, False, True))
-        yield self.keyframe("left", left=ArmGoal(at_wall, True, True))
-        yield self.keyframe("left", left=ArmGoal(wall_lifted, True, True), right=ArmGoal(above_item, False))
-        yield self.keyframe("right", right=ArmGoal(at_item, False, True))
-        yield self.keyframe("right", right=ArmGoal(at_item, True, True))
-        yield self.keyframe("right", right=ArmGoal(item_lifted, True))
+        yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True)})
+        yield self.keyframe(holder, **{holder: ArmGoal(wall_lifted, True, True), picker: ArmGoal(above_item, False)})
+        yield self.keyframe(picker, **{picker: ArmGoal(at_item, False, True)})
+        yield self.keyframe(picker, **{picker: ArmGoal(at_item, True, True)})
+        yield self.keyframe(picker, **{picker: ArmGoal(item_lifted, True)})
 
         bin_pose = sim.body_pose(put_item_in_bin.BIN)
-        drop = bin_pose[:3, 3] + np.array([0.0, self.DROP_OFFSET_Y, put_item_in_bin.BIN_HALF[2] + self.DROP_HEIGHT])
-        (over_bin,) = self.reachable_poses("right", [drop])
-        yield self.keyframe("right", right=ArmGoal(over_bin, True))
-        yield self.keyframe("right", right=ArmGoal(over_bin, False))
-        yield self.keyframe("left", left=ArmGoal(at_wall, True, True), right=ArmGoal(self.raised("right", over_bin, 0.03), False))
-        yield self.keyframe("left", left=ArmGoal(at_wall, False, True))
-        yield self.keyframe("left", left=ArmGoal(above_wall, False))
+        towards_picker = bin_pose[:3, 1] * (1.0 if picker == "left" else -1.0)
+        drop = bin_pose[:3, 3] + self.DROP_OFFSET * towards_picker + np.array([0.0, 0.0, put_item_in_bin.BIN_HALF[2] + self.DROP_HEIGHT])
+        over_bin = self.reachable_pose(picker, drop)
+        yield self.keyframe(picker, **{picker: ArmGoal(over_bin, True)})
+        yield self.keyframe(picker, **{picker: ArmGoal(over_bin, False)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True), picker: ArmGoal(self.raised(picker, over_bin, 0.03), False)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
+        yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
 
 
 EXPERTS: dict[str, type[ScriptedExpert]] = {

@@ -2,9 +2,13 @@
 
 Tasks follow RLBench2's bimanual categories (the paper's Simulation section), sized to the DoFbot's
 reach: the tool point reaches about 0.31 m from the shoulder (z 0.1075) of each arm, whose bases
-stand at y = +-0.16 facing +x, and top-down grasps on the table only about 0.15 m from the base
-axis, so every object starts in the strip between and in front of the two bases. Success is
-computed from the simulator's state alone (object poses and what the grippers hold).
+stand at y = +-0.16 facing +x; with the approach tilted inside the arm's plane (the experts'
+grasps), a tool point on the table is reachable with joint margin from about x 0.06 to 0.22 in
+front of the bases and up to about 0.08 past the cell's centre line (docs/tasks.md has the map).
+Every task draws its objects and targets from regions as wide as that reach allows for the arms
+that must serve them (a policy that does not look cannot succeed), and an asymmetric task also
+draws which arm plays which role. Success is computed from the simulator's state alone (object
+poses and what the grippers hold).
 """
 
 from __future__ import annotations
@@ -16,9 +20,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pa_bicoop_ros.geometry.rotations import euler_to_matrix
+from pa_bicoop_ros.cell.config import ARM_SIDES
+from pa_bicoop_ros.geometry.rotations import euler_to_matrix, matrix_to_quaternion, quaternion_to_matrix
 from pa_bicoop_ros.geometry.se3 import make_transform
-from pa_bicoop_ros.sim.mjcf import element_id
+from pa_bicoop_ros.sim.mjcf import element_id, mujoco_quaternion
 from pa_bicoop_ros.sim.simulation import CellSimulation, SceneBuilder
 
 
@@ -36,6 +41,16 @@ class Region:
         yaw = rng.uniform(*self.yaw_deg)
         return make_transform(euler_to_matrix(np.array([0.0, 0.0, yaw])), np.array([x, y, height]))
 
+    def mirrored(self) -> Region:
+        """The region reflected across the cell's x axis (y -> -y), for the other arm's side.
+        Yaw ranges are kept: the tasks' are symmetric under the reflection (about 0 or 90 deg)."""
+        return Region(self.x, (-self.y[1], -self.y[0]), self.yaw_deg)
+
+    def describe(self) -> str:
+        """E.g. 'x 0.13..0.20 m, y -0.04..0.04 m, yaw -25..25 deg'."""
+        text = f"x {self.x[0]:.2f}..{self.x[1]:.2f} m, y {self.y[0]:.2f}..{self.y[1]:.2f} m"
+        return text + (f", yaw {self.yaw_deg[0]:g}..{self.yaw_deg[1]:g} deg" if self.yaw_deg != (0.0, 0.0) else "")
+
 
 class Task(SceneBuilder):
     """One bimanual task. Subclasses add their bodies to the spec and say what success is."""
@@ -46,11 +61,28 @@ class Task(SceneBuilder):
 
     @abstractmethod
     def randomise(self, sim: CellSimulation, rng: np.random.Generator) -> None:
-        """Place the task's objects for one episode (the arms are at home)."""
+        """Place the task's objects (and draw its arms' roles) for one episode (the arms are at home)."""
+
+    def regions(self) -> dict[str, Region]:
+        """What `randomise` draws from, by name (for the documentation and the tests)."""
+        return {}
+
+    def episode_instructions(self, sim: CellSimulation) -> tuple[str, ...]:
+        """The instructions that fit the scene `randomise` set up (which arm does what)."""
+        return self.instructions
 
     @abstractmethod
     def success(self, sim: CellSimulation) -> bool:
         """Whether the task is done, from the simulator's state."""
+
+
+def draw_side(rng: np.random.Generator) -> str:
+    """One of the two arms, evenly (the side of an asymmetric task's first role)."""
+    return ARM_SIDES[int(rng.integers(len(ARM_SIDES)))]
+
+
+def other_side(side: str) -> str:
+    return ARM_SIDES[1 - ARM_SIDES.index(side)]
 
 
 def add_box(
@@ -73,9 +105,11 @@ def add_table_marker(spec: mujoco.MjSpec, name: str, half_xy: tuple[float, float
     )
 
 
-def place_marker(sim: CellSimulation, name: str, position: np.ndarray) -> None:
+def place_marker(sim: CellSimulation, name: str, pose: np.ndarray) -> None:
+    """Put a target marker at a pose on the table (4x4, cell frame; its yaw turns the mark)."""
     mocap = sim.model.body_mocapid[element_id(sim.model, mujoco.mjtObj.mjOBJ_BODY, name)]
-    sim.data.mocap_pos[mocap] = position
+    sim.data.mocap_pos[mocap] = pose[:3, 3]
+    sim.data.mocap_quat[mocap] = mujoco_quaternion(matrix_to_quaternion(pose[:3, :3]))
     mujoco.mj_forward(sim.model, sim.data)
 
 
@@ -88,6 +122,8 @@ def is_held(sim: CellSimulation, body: str) -> bool:
     return bool(sim.grasping.holders(body))
 
 
-def marker_position(sim: CellSimulation, name: str) -> np.ndarray:
+def marker_pose(sim: CellSimulation, name: str) -> np.ndarray:
+    """A target marker's pose (4x4, cell frame)."""
     mocap = sim.model.body_mocapid[element_id(sim.model, mujoco.mjtObj.mjOBJ_BODY, name)]
-    return sim.data.mocap_pos[mocap].copy()
+    w, x, y, z = sim.data.mocap_quat[mocap]
+    return make_transform(quaternion_to_matrix(np.array([x, y, z, w])), sim.data.mocap_pos[mocap].copy())

@@ -27,7 +27,8 @@ class LiftTray(Task):
         "raise the tray off the table, keeping it level",
     )
     time_limit_s = 20.0
-    region = Region(x=(0.155, 0.175), y=(-0.01, 0.01), yaw_deg=(-5.0, 5.0))
+    # Each handle must stay inside its own arm's reach: the yaw swings them +-0.04 m in x.
+    region = Region(x=(0.17, 0.23), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
     graspables = (Graspable(TRAY, tuple(HANDLE_SITES.values())),)
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
@@ -40,6 +41,9 @@ class LiftTray(Task):
 
     def randomise(self, sim: CellSimulation, rng: np.random.Generator) -> None:
         sim.place_body(TRAY, self.region.sample(rng, PLATE_HALF[2]))
+
+    def regions(self) -> dict[str, Region]:
+        return {"tray": self.region}
 
     def success(self, sim: CellSimulation) -> bool:
         pose = sim.body_pose(TRAY)

@@ -1,8 +1,10 @@
-"""put_item_in_bin: the left arm lifts and holds the bin while the right arm drops the cube into it.
+"""put_item_in_bin: one arm lifts and holds the bin while the other drops the cube into it.
 
-A longer task with role switches: left primary (takes the bin), right primary (picks the cube and
-puts it in), left primary again (sets the bin down). The item must end inside the bin, the bin
-upright on the table, nothing held.
+A longer task with role switches: the holder primary (takes the bin), the picker primary (picks
+the cube and puts it in), the holder primary again (sets the bin down). Each episode draws the
+picker: the cube lies on its side of the table, the bin between the arms, and the holder takes
+the bin by its wall nearer to it. The item must end inside the bin, the bin upright on the table,
+nothing held.
 """
 
 from __future__ import annotations
@@ -13,13 +15,14 @@ import numpy as np
 from pa_bicoop_ros.geometry.se3 import invert
 from pa_bicoop_ros.sim.grasping import Graspable
 from pa_bicoop_ros.sim.simulation import CellSimulation
-from pa_bicoop_ros.sim.tasks.base import Region, Task, add_box, add_free_body, is_held, tilt_deg
+from pa_bicoop_ros.sim.tasks.base import Region, Task, add_box, add_free_body, draw_side, is_held, other_side, tilt_deg
 
 BIN = "bin"
 ITEM = "bin_item"
 BIN_HALF = (0.045, 0.045, 0.02)  # outer half size; walls and floor WALL thick
 WALL = 0.004
-BIN_HANDLE_SITE = "bin_wall_left"  # the top of the wall nearer the left arm
+# The tops of the bin's two walls along its y axis, by the arm they are nearer to.
+BIN_HANDLE_SITES = {"left": "bin_wall_left", "right": "bin_wall_right"}
 ITEM_HALF = 0.0125
 ITEM_SITE = "bin_item_centre"
 BIN_LIFT = 0.03
@@ -28,14 +31,15 @@ BIN_LIFT = 0.03
 class PutItemInBin(Task):
     name = "put_item_in_bin"
     instructions = (
-        "hold the bin up with the left arm and put the cube in it with the right arm",
+        "hold the bin up with the {holder} arm and put the cube in it with the {picker} arm",
         "lift the bin and drop the cube into it",
         "put the red cube into the bin while the other arm holds the bin",
     )
     time_limit_s = 40.0
-    bin_region = Region(x=(0.11, 0.13), y=(-0.01, 0.01), yaw_deg=(-5.0, 5.0))
-    item_region = Region(x=(0.11, 0.13), y=(-0.10, -0.08), yaw_deg=(-20.0, 20.0))
-    graspables = (Graspable(BIN, (BIN_HANDLE_SITE,)), Graspable(ITEM, (ITEM_SITE,)))
+    bin_region = Region(x=(0.10, 0.16), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
+    # For a right-arm picker; a left-arm picker's cube lies in this region mirrored.
+    item_region = Region(x=(0.10, 0.16), y=(-0.11, -0.07), yaw_deg=(-45.0, 45.0))
+    graspables = (Graspable(BIN, tuple(BIN_HANDLE_SITES.values())), Graspable(ITEM, (ITEM_SITE,)))
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         colour = (0.3, 0.6, 0.35, 1.0)
@@ -45,14 +49,28 @@ class PutItemInBin(Task):
         for sign in (1.0, -1.0):
             add_box(container, (WALL / 2, hy, hz), (sign * (hx - WALL / 2), 0.0, 0.0), colour, mass=0.01)
             add_box(container, (hx - WALL, WALL / 2, hz), (0.0, sign * (hy - WALL / 2), 0.0), colour, mass=0.01)
-        container.add_site(name=BIN_HANDLE_SITE, pos=[0.0, hy - WALL / 2, hz - 0.008])
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            container.add_site(name=BIN_HANDLE_SITES[side], pos=[0.0, sign * (hy - WALL / 2), hz - 0.008])
         item = add_free_body(spec, ITEM)
         add_box(item, (ITEM_HALF,) * 3, (0.0, 0.0, 0.0), (0.85, 0.15, 0.15, 1.0), mass=0.02)
         item.add_site(name=ITEM_SITE)
 
     def randomise(self, sim: CellSimulation, rng: np.random.Generator) -> None:
+        picker = draw_side(rng)
         sim.place_body(BIN, self.bin_region.sample(rng, BIN_HALF[2]))
-        sim.place_body(ITEM, self.item_region.sample(rng, ITEM_HALF))
+        item_region = self.item_region if picker == "right" else self.item_region.mirrored()
+        sim.place_body(ITEM, item_region.sample(rng, ITEM_HALF))
+
+    def regions(self) -> dict[str, Region]:
+        return {"bin": self.bin_region, "cube (right arm picks; mirrored in y for the left)": self.item_region}
+
+    def picker(self, sim: CellSimulation) -> str:
+        """The arm that puts the cube in: the one on whose side the cube starts."""
+        return "right" if sim.body_pose(ITEM)[1, 3] < 0.0 else "left"
+
+    def episode_instructions(self, sim: CellSimulation) -> tuple[str, ...]:
+        picker = self.picker(sim)
+        return tuple(text.format(holder=other_side(picker), picker=picker) for text in self.instructions)
 
     def success(self, sim: CellSimulation) -> bool:
         bin_pose = sim.body_pose(BIN)
