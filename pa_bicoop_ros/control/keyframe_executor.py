@@ -8,7 +8,11 @@ whole. Each cycle: the trajectory's setpoint at this instant through the full sa
 (limits, step, velocity, acceleration, jerk, watchdog, e-stop). After arrival the final setpoint
 keeps being commanded, as a trajectory controller holds position.
 
-Status: idle (no keyframe yet), moving, arrived, refused (with the reason; a refusal also ends
+With a `TargetProjection`, a keyframe's near misses (a tool under the table margin, a pose just
+out of reach, a motion ending too close to the other arm) are first projected onto what can be
+done; the moving status's reason then says what was changed ("projected: left z +0.8 cm").
+
+Status: idle (no keyframe yet), moving (reason: the projection's notes, if any), arrived, refused (with the reason; a refusal also ends
 the motion in progress and the safety layer holds the arms where they are), stopped (e-stop
 engaged, until released; then idle).
 """
@@ -23,6 +27,7 @@ import numpy as np
 from pa_bicoop_ros.cell.config import ARM_JOINTS, GRIPPER_INDEX
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
+from pa_bicoop_ros.control.target_projection import TargetProjection
 from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlanner, MotionState, TrajectoryError
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 
@@ -56,10 +61,12 @@ class CycleOutput:
 
 
 class KeyframeExecutor:
-    def __init__(self, solver: KeyframeSolver, planner: CellTrajectoryPlanner, safety: SafetyLayer) -> None:
+    def __init__(self, solver: KeyframeSolver, planner: CellTrajectoryPlanner, safety: SafetyLayer,
+                 projection: TargetProjection | None = None) -> None:
         self.solver = solver
         self.planner = planner
         self.safety = safety
+        self.projection = projection  # near-miss targets projected before planning (None: refused)
         self.status = ExecutorStatus(ExecutorState.IDLE)
         self._trajectory: CellTrajectory | None = None
         # When the first command of the trajectory went out: None until then. The arms are held
@@ -97,6 +104,10 @@ class KeyframeExecutor:
         if start is None:
             return self._refuse("no joint state received yet", stamp)
         try:
+            # --- target projection (issue #14): near misses moved onto what can be done, noted in the status
+            projected = self.projection.project(keyframe, start.position) if self.projection else None
+            keyframe, notes = (projected.keyframe, projected.status) if projected else (keyframe, "")
+            # --- end of target projection
             solution = self.solver.solve(keyframe, start.position)
             trajectory = self.planner.plan(start, solution.target)
         except (KeyframeRefused, TrajectoryError) as error:
@@ -113,7 +124,7 @@ class KeyframeExecutor:
         start_s = now_s if moving else None
         self._trajectory, self._trajectory_start_s, self._goal = trajectory, start_s, solution.target
         self._setpoint = None
-        return self._set(ExecutorState.MOVING, "", stamp)
+        return self._set(ExecutorState.MOVING, notes, stamp)
 
     def _resume_after_a_hold(self) -> str | None:
         """The watchdog held the arms mid-motion (the joint states stalled): the motion's time ran

@@ -22,6 +22,7 @@ from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS
 from pa_bicoop_ros.control.keyframe_executor import ExecutorState, KeyframeExecutor
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyVerdict
+from pa_bicoop_ros.control.target_projection import TargetProjection
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
@@ -45,9 +46,10 @@ def arms_settled(q_measured: np.ndarray, setpoint: np.ndarray | None, seconds_si
 class KeyframeController:
     """One `KeyframeExecutor` per episode, stepped by the simulation's clock."""
 
-    def __init__(self, cell: CellConfig, kinematics: CellKinematics | None = None) -> None:
+    def __init__(self, cell: CellConfig, kinematics: CellKinematics | None = None, project_near_misses: bool = True) -> None:
         self.cell = cell
         self.kinematics = kinematics or CellKinematics(cell)
+        self.project_near_misses = project_near_misses  # the executor's TargetProjection, or hard refusals
         self._solver = KeyframeSolver(cell, self.kinematics)
         self._planner = CellTrajectoryPlanner(cell)
         self.executor = self._new_executor()
@@ -61,16 +63,18 @@ class KeyframeController:
         self._final_setpoint = None
         self._arrived_at = None
 
-    def execute(self, keyframe: BimanualKeyframe, now: float) -> None:
-        """Plan the motion to a keyframe from the present motion state; it starts at `now`."""
+    def execute(self, keyframe: BimanualKeyframe, now: float) -> str:
+        """Plan the motion to a keyframe from the present motion state; it starts at `now`.
+        Returns what the executor projected to make it executable ("projected: ...", or "")."""
         status = self.executor.on_keyframe(keyframe, now)
-        if status.state is ExecutorState.REFUSED:
-            raise KeyframeRefused(status.reason)
         if status.state is not ExecutorState.MOVING:
-            raise KeyframeRefused(f"{status.state.value}: {status.reason}")
+            self._final_setpoint = None  # the arms hold where they are: ready for the next keyframe
+            reason = status.reason if status.state is ExecutorState.REFUSED else f"{status.state.value}: {status.reason}"
+            raise KeyframeRefused(reason)
         trajectory = self.executor.trajectory
         self._final_setpoint = trajectory.state_at(trajectory.duration).position
         self._arrived_at = None
+        return status.reason
 
     def step(self, now: float, q_measured: np.ndarray) -> SafetyVerdict:
         """This control step's verdict; its `target` (if any) is what the servos get."""
@@ -78,6 +82,8 @@ class KeyframeController:
         output = self.executor.step(now)
         if output.status.state is ExecutorState.ARRIVED and self._arrived_at is None:
             self._arrived_at = now
+        elif output.status.state is ExecutorState.REFUSED:
+            self._final_setpoint = None  # refused mid-motion: held, ready for the next keyframe
         return output.verdict
 
     def arrived(self, now: float, q_measured: np.ndarray) -> bool:
@@ -89,4 +95,6 @@ class KeyframeController:
         return arms_settled(q_measured, self._final_setpoint, now - self._arrived_at)
 
     def _new_executor(self) -> KeyframeExecutor:
-        return KeyframeExecutor(self._solver, self._planner, SafetyLayer(self.cell, self.kinematics))
+        safety = SafetyLayer(self.cell, self.kinematics)
+        projection = TargetProjection(self._solver, self.kinematics, safety) if self.project_near_misses else None
+        return KeyframeExecutor(self._solver, self._planner, safety, projection)

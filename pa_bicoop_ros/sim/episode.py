@@ -4,8 +4,12 @@ The loop is the one a closed-loop evaluation runs: whenever the controller repor
 keyframe arrived (or before the first), the task's success is checked and the policy is asked
 for its next keyframe; every control step the controller's command (after the safety layer) goes
 to the servos and physics advances one control period. The episode ends on success, when the
-policy has no more keyframes, at the task's time limit, or on a refused keyframe or command
-(the reason is kept). A policy is anything with `next_keyframe(sim) -> BimanualKeyframe | None`.
+policy has no more keyframes, at the task's time limit, or after `MAX_REFUSALS_IN_A_ROW` refusals
+in a row. A refusal (of a keyframe, or of a command mid-motion) does not end it: the safety layer
+holds the arms where they are, and the policy is asked again from the new observation (a policy
+with `on_refused(keyframe, reason)` is told first). Every refusal's reason and every near-miss the
+executor projected into what it can do (`projected: ...`) are kept in the result. A policy is
+anything with `next_keyframe(sim) -> BimanualKeyframe | None`.
 """
 
 from __future__ import annotations
@@ -18,9 +22,13 @@ import numpy as np
 
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused
+from pa_bicoop_ros.control.safety import VerdictKind
 from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Task
+
+
+MAX_REFUSALS_IN_A_ROW = 3
 
 
 class PolicyGaveUp(RuntimeError):
@@ -45,8 +53,10 @@ class EpisodeResult:
     instruction: str
     success: bool
     duration_s: float
-    keyframes: list[BimanualKeyframe] = field(default_factory=list)
+    keyframes: list[BimanualKeyframe] = field(default_factory=list)  # the keyframes executed
     failure: str | None = None  # why the episode stopped early, if it did
+    refusals: list[str] = field(default_factory=list)  # every refusal's reason, in order
+    projections: list[str] = field(default_factory=list)  # "projected: ..." of every projected keyframe
 
 
 def start_episode(task: Task, sim: CellSimulation, seed: int) -> str:
@@ -72,6 +82,20 @@ def run_episode(
     controller.reset(sim.joint_positions(), sim.time)
     policy = make_policy(sim, instruction)
     result = EpisodeResult(task.name, seed, instruction, success=False, duration_s=0.0)
+    in_a_row = 0  # refusals since the last keyframe that was accepted
+
+    def refused(reason: str, keyframe: BimanualKeyframe | None) -> bool:
+        """Keeps the reason, tells the policy; True when the episode has to end."""
+        nonlocal in_a_row
+        in_a_row += 1
+        result.refusals.append(reason)
+        if hasattr(policy, "on_refused"):
+            policy.on_refused(keyframe, reason)
+        if in_a_row >= MAX_REFUSALS_IN_A_ROW:
+            result.failure = f"{in_a_row} refusals in a row, the last: {reason}"
+            return True
+        return False
+
     if on_step is not None:
         on_step(sim)
     while sim.time < task.time_limit_s:
@@ -86,17 +110,22 @@ def run_episode(
             if keyframe is None:
                 break
             try:
-                controller.execute(keyframe, sim.time)
+                projected = controller.execute(keyframe, sim.time)
             except KeyframeRefused as error:
-                result.failure = f"keyframe {len(result.keyframes)} refused: {error}"
-                break
-            result.keyframes.append(keyframe)
+                if refused(f"keyframe {len(result.keyframes) + len(result.refusals)} refused: {error}", keyframe):
+                    break
+            else:
+                in_a_row = 0
+                result.keyframes.append(keyframe)
+                if projected:
+                    result.projections.append(projected)
         verdict = controller.step(sim.time, sim.joint_positions())
         if verdict.target is not None:
             sim.command(verdict.target)
-        if not verdict.accepted:
-            result.failure = f"safety {verdict.kind.value} ({verdict.reason.value}): {verdict.message}"
-            break
+        # A hold (nothing to command after a refusal) keeps the arms still; a refused command is a refusal.
+        if verdict.kind is VerdictKind.REFUSED:
+            if refused(f"safety refused ({verdict.reason.value}): {verdict.message}", result.keyframes[-1]):
+                break
         sim.step()
         if on_step is not None:
             on_step(sim)
