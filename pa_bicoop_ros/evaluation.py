@@ -1,5 +1,9 @@
 """Closed-loop evaluation of a policy in the simulated cell: success rate per task with a 95 % interval.
 
+The policy is a checkpoint, or one of the references it is compared with (sim/baselines.py): the
+scripted expert, optionally with noise (how precise a policy must be), and the blind replay of the
+experts' mean keyframes (what a policy that does not look achieves).
+
 Each episode is the same loop the nodes run (sim/episode.py: render the cameras, predict a
 keyframe, IK + one synchronised trajectory through the safety layer, physics), from a seed that
 fixes the scene and the instruction. Evaluation seeds must not be seeds the policy was trained
@@ -21,7 +25,8 @@ from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.policy import Policy
 from pa_bicoop_ros.sim.controller import KeyframeController
-from pa_bicoop_ros.sim.episode import EpisodeResult, run_episode
+from pa_bicoop_ros.sim.baselines import MeanKeyframes, Noise, NoisyExpert, expert_keyframes, mean_keyframes
+from pa_bicoop_ros.sim.episode import EpisodeResult, KeyframePolicy, run_episode
 from pa_bicoop_ros.sim.learned_policy import LearnedPolicy
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
@@ -59,6 +64,8 @@ class TaskScore:
             "ci95": [low, high],
             "seeds": [result.seed for result in self.results],
             "failures": failures,
+            "refusals": sum(len(result.refusals) for result in self.results),
+            "projections": sum(len(result.projections) for result in self.results),
         }
 
 
@@ -82,8 +89,29 @@ def check_disjoint_seeds(evaluation: dict[str, list[int]], training: dict[str, I
             )
 
 
+@dataclass(frozen=True)
+class PolicySpec:
+    """What an evaluation runs: a checkpoint, the scripted expert (with noise), or the blind
+    replay of the experts' mean keyframes over `train_seeds` (sim/baselines.py)."""
+
+    kind: str  # one of POLICY_KINDS
+    checkpoint: Policy | None = None
+    noise: Noise = Noise()
+    train_seeds: tuple[int, ...] = ()
+
+    def describe(self) -> dict:
+        if self.kind == "expert":
+            return {"kind": "expert", "noise_cm": self.noise.position_cm, "noise_deg": self.noise.rotation_deg}
+        if self.kind == "mean-keyframes":
+            return {"kind": "mean-keyframes", "train_seeds": list(self.train_seeds)}
+        return {"kind": "checkpoint"}
+
+
+POLICY_KINDS = ("checkpoint", "expert", "mean-keyframes")
+
+
 def evaluate(
-    policy: Policy,
+    spec: PolicySpec,
     cell: CellConfig,
     tasks: list[str],
     episodes: int,
@@ -91,33 +119,45 @@ def evaluate(
     camera_size: tuple[int, int],
     on_episode: Callable[[EpisodeResult, float], None] | None = None,
     failure_strips: Path | None = None,
+    project_near_misses: bool = True,
 ) -> dict[str, TaskScore]:
     """`episodes` closed-loop episodes per task from seeds seed_base, seed_base + 1, ...; with
-    failure_strips, a PNG of the first camera at each keyframe and at the end of every failed
-    episode goes there as TASK_SEED.png."""
+    failure_strips, a PNG of the first camera at each keyframe (a checkpoint's) and at the end of
+    every failed episode goes there as TASK_SEED.png."""
+    if spec.kind not in POLICY_KINDS:
+        raise InputError(f"unknown policy {spec.kind!r}; the policies are: {', '.join(POLICY_KINDS)}")
     cameras = [resized_camera(camera, *camera_size) for camera in cell.cameras.values()]
     render_cell = with_cameras(cell, cameras)
     kinematics = CellKinematics(cell)
+    renders = spec.kind == "checkpoint" or failure_strips is not None
     scores = {}
     for name in tasks:
         task = make_task(name)
         model = compile_cell_model(render_cell, task)
         sim = CellSimulation(render_cell, model, task.graspables)
-        renderers = [CameraRenderer(model, camera) for camera in cameras]
+        renderers = [CameraRenderer(model, camera) for camera in cameras] if renders else []
+        replay = mean_keyframes(expert_keyframes(task, sim, cell, kinematics, spec.train_seeds)) if spec.kind == "mean-keyframes" else []
         score = TaskScore(name)
         try:
             for seed in range(seed_base, seed_base + episodes):
                 started = time.perf_counter()
-                policies: list[LearnedPolicy] = []
+                made: list[KeyframePolicy] = []
 
-                def make_policy(sim_: CellSimulation, instruction: str) -> LearnedPolicy:
-                    policies.append(LearnedPolicy(policy, renderers, instruction))
-                    return policies[-1]
+                def make_policy(sim_: CellSimulation, instruction: str) -> KeyframePolicy:
+                    if spec.kind == "expert":
+                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise, np.random.default_rng([seed, 14])))
+                    elif spec.kind == "mean-keyframes":
+                        made.append(MeanKeyframes(replay))
+                    else:
+                        made.append(LearnedPolicy(spec.checkpoint, renderers, instruction))
+                    return made[-1]
 
-                result = run_episode(task, sim, KeyframeController(cell, kinematics), seed, make_policy)
+                controller = KeyframeController(cell, kinematics, project_near_misses)
+                result = run_episode(task, sim, controller, seed, make_policy)
                 if failure_strips is not None and not result.success:
                     final = renderers[0].render(sim.data).rgb
-                    write_strip([*policies[-1].images, final], failure_strips / f"{name}_{seed}.png")
+                    seen = getattr(made[-1], "images", [])  # a checkpoint's camera at each keyframe
+                    write_strip([*seen, final], failure_strips / f"{name}_{seed}.png")
                 score.results.append(result)
                 if on_episode is not None:
                     on_episode(result, time.perf_counter() - started)
@@ -128,12 +168,14 @@ def evaluate(
     return scores
 
 
-def evaluation_report(scores: dict[str, TaskScore], checkpoint: str | Path, seed_base: int) -> dict:
+def evaluation_report(scores: dict[str, TaskScore], policy: dict, seed_base: int, project_near_misses: bool = True) -> dict:
+    """The JSON report; `policy` names what ran (PolicySpec.describe, plus the checkpoint's path)."""
     tasks = {name: score.summary() for name, score in scores.items()}
     rates = [summary["success_rate"] for summary in tasks.values()]
     return {
         "tasks": tasks,
         "average_success": float(np.mean(rates)) if rates else float("nan"),
-        "checkpoint": str(checkpoint),
+        "policy": policy,
+        "projection": project_near_misses,
         "seed_base": seed_base,
     }
