@@ -4,6 +4,7 @@
     sim expert --task T --episodes N --seed S   run the scripted expert on N seeded episodes, print
                                                 each episode and the success rate
     sim snapshots --out DIR --seed S            first and last frame PNGs of each task's expert episode
+    sim grid --out DIR --seeds N                each task's first frame on seeds 0..N-1, as one grid PNG
     sim record --task T --episodes N --seed S --out DIR [--camera-width W --camera-height H]
                                                 expert demonstrations through sim_node, trajectory_node
                                                 and the recorder, one rosbag2 per episode
@@ -40,6 +41,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     snapshots.add_argument("--out", type=Path, default=Path("docs/sim"), help="output folder (default docs/sim)")
     snapshots.add_argument("--seed", type=int, default=0)
     snapshots.set_defaults(handler=run_snapshots)
+
+    grid = actions.add_parser("grid", help="write each task's first frames of several seeds as one grid PNG")
+    add_cell_argument(grid)
+    grid.add_argument("--out", type=Path, default=Path("docs/sim"), help="output folder (default docs/sim)")
+    grid.add_argument("--seeds", type=_positive_int, default=9, help="seeds 0..N-1 (default 9)")
+    grid.set_defaults(handler=run_grid)
 
     record = actions.add_parser("record", help="record expert episodes through the ROS stack, one rosbag2 each")
     add_cell_argument(record)
@@ -109,6 +116,16 @@ def run_snapshots(args: argparse.Namespace) -> int:
         result, paths = write_snapshots(cell, name, args.seed, args.out)
         status = "success" if result.success else f"FAILED: {result.failure}"
         print(f"{name} seed {args.seed}: {status}; wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def run_grid(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.sim.snapshots import write_seed_grid
+    from pa_bicoop_ros.sim.tasks import TASKS
+
+    cell = load_cell(args.cell)
+    for name in TASKS:
+        print(f"{name}: wrote {write_seed_grid(cell, name, list(range(args.seeds)), args.out)}")
     return 0
 
 
