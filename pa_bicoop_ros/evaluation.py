@@ -85,7 +85,7 @@ def check_disjoint_seeds(evaluation: dict[str, list[int]], training: dict[str, I
         if overlap:
             raise SeedOverlapError(
                 f"task {task}: evaluation seeds {overlap[:10]}{' ...' if len(overlap) > 10 else ''} were "
-                "training seeds of this checkpoint; choose another --seed-base"
+                "training seeds of this policy; choose another --seed-base"
             )
 
 

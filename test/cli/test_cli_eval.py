@@ -40,3 +40,33 @@ def test_eval_refuses_training_seeds(cell, tmp_path, capsys):
     code = main(["eval", "--checkpoint", str(checkpoint), "--tasks", "push_box", "--episodes", "2", "--seed-base", "4"])
     assert code == 2
     assert "were training seeds" in capsys.readouterr().err
+
+
+def test_eval_runs_the_expert_and_names_it_in_the_json(capsys):
+    code = main(["eval", "--policy", "expert", "--noise-cm", "0.5", "--noise-deg", "2", "--tasks", "lift_tray",
+                 "--episodes", "1", "--seed-base", "500", "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["policy"] == {"kind": "expert", "noise_cm": 0.5, "noise_deg": 2.0}
+    assert summary["projection"] is True
+    assert summary["tasks"]["lift_tray"]["success_rate"] == 1.0
+
+
+def test_eval_replays_the_mean_keyframes_of_the_training_seeds_blind(capsys):
+    code = main(["eval", "--policy", "mean-keyframes", "--train-seeds", "0-1", "--tasks", "push_box", "--episodes", "1",
+                 "--seed-base", "500", "--no-projection", "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["policy"] == {"kind": "mean-keyframes", "train_seeds": [0, 1]} and summary["projection"] is False
+    assert summary["tasks"]["push_box"]["episodes"] == 1
+
+
+def test_eval_needs_what_each_policy_runs_on(capsys):
+    assert main(["eval", "--tasks", "push_box"]) == 2
+    assert "needs --checkpoint" in capsys.readouterr().err
+    assert main(["eval", "--policy", "mean-keyframes", "--tasks", "push_box"]) == 2
+    assert "needs --train-seeds" in capsys.readouterr().err
+    # The mean of the evaluation seeds themselves would not be blind.
+    code = main(["eval", "--policy", "mean-keyframes", "--train-seeds", "3-5", "--tasks", "push_box", "--episodes", "2",
+                 "--seed-base", "4"])
+    assert code == 2 and "were training seeds" in capsys.readouterr().err

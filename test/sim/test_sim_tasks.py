@@ -12,21 +12,45 @@ from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.se3 import transform_from_pose
 from pa_bicoop_ros.kinematics.ik import ArmIK
 from pa_bicoop_ros.sim.controller import KeyframeController
+from pa_bicoop_ros.sim import episode
 from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
 from pa_bicoop_ros.sim.experts import READY_JOINTS, make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
 from pa_bicoop_ros.sim.tasks import TASKS, make_task
 from pa_bicoop_ros.sim.tasks.base import Region
 
-# The body whose start pose each task randomises, and the region it is drawn from.
+# The body whose start pose each task randomises, and the region it is drawn from (mirrored in y
+# for the other arm's role where the task draws roles).
 RANDOMISED = {
     "lift_tray": ("tray", "region"),
     "push_box": ("push_box", "region"),
     "handover_item": ("handover_bar", "region"),
     "put_item_in_bin": ("bin", "bin_region"),
 }
+ROLE_DRAWN = {"handover_item", "put_item_in_bin"}
 
 
+class RegionCorners:
+    """Stands in for the episode's numpy Generator: every uniform draw is one end of its range and
+    every integer draw (a role, an instruction) one end too, by a fixed pattern of bits."""
+
+    def __init__(self, bits):
+        self.bits, self.draws = bits, 0
+
+    def _bit(self):
+        bit = self.bits[self.draws % len(self.bits)]
+        self.draws += 1
+        return bit
+
+    def uniform(self, low, high):
+        return high if self._bit() else low
+
+    def integers(self, n):
+        return n - 1 if self._bit() else 0
+
+
+# All low, all high, and patterns that pair a near x with a far y and a turned yaw, on both roles.
+CORNERS = ((0,), (1,), (0, 1), (1, 0), (0, 0, 1), (1, 1, 0))
 @pytest.fixture(scope="module", params=sorted(TASKS))
 def scene(request, cell):
     task = make_task(request.param)
@@ -39,20 +63,49 @@ def test_the_four_rlbench2_style_tasks_are_there():
         make_task("fold_towel")
 
 
-def test_randomisation_is_seeded_and_inside_its_region(scene):
+def test_randomisation_is_seeded_wide_and_inside_its_region(scene):
     task, sim = scene
     body, region_name = RANDOMISED[task.name]
     region: Region = getattr(task, region_name)
-    positions = []
-    for seed in (0, 1, 0):
+    assert region.x[1] - region.x[0] >= 0.05 and region.y[1] - region.y[0] >= 0.04  # +-3 cm in x, +-2 cm or more in y
+    assert region in task.regions().values()
+    positions, instructions = [], set()
+    for seed in (0, 1, 0, 2, 3, 4, 5):
         instruction = start_episode(task, sim, seed)
-        assert instruction in task.instructions
+        assert instruction in task.episode_instructions(sim)
+        instructions.add(instruction)
         positions.append(sim.body_pose(body)[:3, 3])
+        assert not task.success(sim)  # a fresh scene is never already solved
     np.testing.assert_array_equal(positions[0], positions[2])
-    assert not np.allclose(positions[0], positions[1])
+    assert np.linalg.norm(positions[0][:2] - positions[1][:2]) > 0.01  # really spread, not a centimetre
+    spread = np.ptp(np.array(positions)[:, :2], axis=0)
+    assert spread.min() > 0.01
     for position in positions:
-        assert region.x[0] <= position[0] <= region.x[1] and region.y[0] <= position[1] <= region.y[1]
-    assert not task.success(sim)  # a fresh scene is never already solved
+        inside = [region.x[0] <= position[0] <= region.x[1] and r.y[0] <= position[1] <= r.y[1]
+                  for r in (region, region.mirrored())]
+        assert inside[0] or (task.name in ROLE_DRAWN and inside[1])
+
+
+def test_asymmetric_tasks_draw_both_roles_and_say_so(cell):
+    for name, role in (("handover_item", "giver"), ("put_item_in_bin", "picker")):
+        task = make_task(name)
+        sim = CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
+        roles = set()
+        for seed in range(8):
+            start_episode(task, sim, seed)
+            side = getattr(task, role)(sim)
+            roles.add(side)
+            assert f"{side} arm" in task.episode_instructions(sim)[0]
+        assert roles == set(ARM_SIDES)
+
+
+def test_the_expert_succeeds_on_the_regions_corners(scene, cell, kinematics, monkeypatch):
+    task, sim = scene
+    controller = KeyframeController(cell, kinematics)
+    for bits in CORNERS:
+        monkeypatch.setattr(episode.np.random, "default_rng", lambda seed, bits=bits: RegionCorners(bits))
+        result = run_episode(task, sim, controller, 0, lambda s, _: make_expert(task, s, kinematics))
+        assert result.success, f"{task.name} corner {bits}: {result.failure}"
 
 
 def test_doing_nothing_does_not_succeed(scene, cell, kinematics):

@@ -28,7 +28,7 @@ class LiftTray(Task):
     )
     time_limit_s = 20.0
     # Each handle must stay inside its own arm's reach: the yaw swings them +-0.04 m in x.
-    region = Region(x=(0.17, 0.23), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
+    region = Region(x=(0.17, 0.23), y=(-0.04, 0.04), yaw_deg=(-20.0, 20.0))
     graspables = (Graspable(TRAY, tuple(HANDLE_SITES.values())),)
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:

@@ -29,7 +29,7 @@ class PushBox(Task):
         "use both grippers to push the box to the target",
     )
     time_limit_s = 20.0
-    region = Region(x=(0.14, 0.19), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
+    region = Region(x=(0.13, 0.19), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
     # The mark's centre in the box's start frame: how far ahead (x) and aside (y) it is pushed.
     goal_region = Region(x=(0.04, 0.07), y=(-0.01, 0.01))
 
