@@ -49,8 +49,10 @@ class RegionCorners:
         return n - 1 if self._bit() else 0
 
 
-# All low, all high, and patterns that pair a near x with a far y and a turned yaw, on both roles.
-CORNERS = ((0,), (1,), (0, 1), (1, 0), (0, 0, 1), (1, 1, 0))
+# All low, all high, and x at one end with y and yaw at the other: for lift_tray those are the
+# four hardest reaches (a handle swung towards its arm's base, or away to the far edge); the
+# role-drawing tasks get each role at least once.
+CORNERS = ((0,), (1,), (0, 1, 1), (1, 0, 0))
 @pytest.fixture(scope="module", params=sorted(TASKS))
 def scene(request, cell):
     task = make_task(request.param)
