@@ -108,6 +108,8 @@ class PolicySpec:
 
 
 POLICY_KINDS = ("checkpoint", "expert", "mean-keyframes")
+# The expert's noise is drawn from (episode seed, NOISE_STREAM): reproducible, apart from the scene's draws.
+NOISE_STREAM = 14
 
 
 def evaluate(
@@ -145,7 +147,7 @@ def evaluate(
 
                 def make_policy(sim_: CellSimulation, instruction: str) -> KeyframePolicy:
                     if spec.kind == "expert":
-                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise, np.random.default_rng([seed, 14])))
+                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise, np.random.default_rng([seed, NOISE_STREAM])))
                     elif spec.kind == "mean-keyframes":
                         made.append(MeanKeyframes(replay))
                     else:
