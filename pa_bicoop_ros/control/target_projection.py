@@ -8,13 +8,14 @@ motion, so a keyframe first goes through `TargetProjection.project`:
 1. table: a tool target below the safety layer's table margin is raised to the margin plus
    `ProjectionLimits.floor_clearance_m`;
 2. reach: an arm whose target the keyframe solver cannot reach goes to the nearest reachable
-   position within `max_reach_shift_m` (searched on shells of growing radius); its orientation
+   position within `max_reach_shift_m` (searched at growing distances, along the line to the arm's
+   shoulder first, then along the cell's axes); its orientation
    is the requested one, so the turn is 0 deg, inside `max_reach_turn_deg` (turning the approach
    within the arm's plane and dropping the yaw no DoFbot has is the solver's own job);
-3. arm distance: when the joint-space path from the start to the solved target brings the arms
-   closer than the safety layer's minimum distance, the target is shortened along that path to
-   the last safe point (with a margin of `shorten_backoff` of the path, since the planned motion
-   does not follow the straight joint-space line exactly).
+3. arm distance: when the solved target brings the arms closer than the safety layer's minimum
+   distance, it is shortened along the joint-space path from the start to the last safe point
+   (with a margin of `shorten_backoff` of the path, since the planned motion does not follow the
+   straight joint-space line exactly).
 
 Each step that changes the keyframe adds a note ("left z +0.8 cm"); anything beyond the bounds
 is refused (`KeyframeRefused`), as before. Nothing here weakens the safety layer: the executor
@@ -23,7 +24,6 @@ still checks every sample of the motion it plans from the projected keyframe, an
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -34,11 +34,12 @@ from pa_bicoop_ros.control.safety import TABLE_HEIGHT_M, SafetyLayer, SafetyReas
 from pa_bicoop_ros.geometry.se3 import pose_from_transform
 from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.kinematics.ik import ArmChain
 
 _JOINTS_PER_ARM = len(ARM_JOINTS)
-# The 26 directions of a cube's faces, edges and corners: the shells the reach search tries.
-_DIRECTIONS = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)], dtype=np.float64)
-_DIRECTIONS /= np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
+# Besides the line to the shoulder (where an arm out of reach nearly always gets back into it),
+# the reach search tries the cell's six axis directions.
+_AXES = np.vstack([np.eye(3), -np.eye(3)])
 
 
 @dataclass(frozen=True)
@@ -46,8 +47,8 @@ class ProjectionLimits:
     floor_clearance_m: float = 0.002  # a target under the table margin goes this far above it
     max_reach_shift_m: float = 0.02
     max_reach_turn_deg: float = 15.0
-    reach_step_m: float = 0.0025  # the radius step of the reach search
-    path_samples: int = 50  # joint-space path samples of the arm-distance check
+    reach_step_m: float = 0.005  # the radius step of the reach search
+    path_samples: int = 20  # joint-space path samples of the arm-distance check
     shorten_backoff: float = 0.1  # fraction of the path kept clear short of the first unsafe sample
 
     def __post_init__(self) -> None:
@@ -76,6 +77,10 @@ class TargetProjection:
         self.kinematics = kinematics
         self.safety = safety
         self.limits = limits
+        self._shoulders = {}
+        for side in ARM_SIDES:
+            chain = ArmChain.from_model(kinematics, side)
+            self._shoulders[side] = (chain.T_cell_joint1 @ np.array([0.0, 0.0, chain.shoulder_height, 1.0]))[:3]
 
     def project(self, keyframe: BimanualKeyframe, q_start: np.ndarray) -> Projection:
         """The keyframe moved onto what can be executed from `q_start` (12,), with notes; raises
@@ -102,8 +107,11 @@ class TargetProjection:
             return target
         steps = int(round(self.limits.max_reach_shift_m / self.limits.reach_step_m)) if self.limits.reach_step_m else 0
         floor = TABLE_HEIGHT_M + self.safety.parameters.tool_floor_margin_m
+        to_shoulder = self._shoulders[side] - target.position
+        to_shoulder /= max(np.linalg.norm(to_shoulder), 1e-9)
+        directions = np.vstack([to_shoulder, -to_shoulder, _AXES])
         for radius in self.limits.reach_step_m * np.arange(1, steps + 1):
-            for direction in _DIRECTIONS:
+            for direction in directions:
                 position = target.position + radius * direction
                 if position[2] < floor:
                     continue
@@ -132,6 +140,9 @@ class TargetProjection:
 
     def _clear_of_the_other_arm(self, keyframe: BimanualKeyframe, q_start: np.ndarray, notes: list[str]) -> BimanualKeyframe:
         q_goal = self.solver.solve(keyframe, q_start).target
+        end = self.safety.check_configuration(q_goal)
+        if end is None or end.reason is not SafetyReason.ARM_DISTANCE:
+            return keyframe  # the target itself is clear (a path that is not stays the executor's to refuse)
         fractions = np.linspace(0.0, 1.0, self.limits.path_samples)
         for fraction in fractions:
             refusal = self.safety.check_configuration(q_start + fraction * (q_goal - q_start))
