@@ -47,8 +47,8 @@ class Region:
         return Region(self.x, (-self.y[1], -self.y[0]), self.yaw_deg)
 
     def describe(self) -> str:
-        """E.g. 'x 0.13..0.20 m, y -0.04..0.04 m, yaw -25..25 deg'."""
-        text = f"x {self.x[0]:.2f}..{self.x[1]:.2f} m, y {self.y[0]:.2f}..{self.y[1]:.2f} m"
+        """E.g. 'x 0.17..0.23 m, y -0.045..-0.005 m, yaw -20..20 deg'."""
+        text = f"x {self.x[0]:g}..{self.x[1]:g} m, y {self.y[0]:g}..{self.y[1]:g} m"
         return text + (f", yaw {self.yaw_deg[0]:g}..{self.yaw_deg[1]:g} deg" if self.yaw_deg != (0.0, 0.0) else "")
 
 
