@@ -22,7 +22,12 @@ the waypoint with `JOINT_MARGIN_RAD` to spare on every joint (one tilt shared by
 rigid move such as a lift, so a carried object does not turn), with the fingers closing along a
 requested direction (projected across the approach axis) or across the arm's plane. When no tilt
 leaves that margin (low targets near the base bind the wrist pitch), the tilt with the most margin
-is taken: a demonstration at a joint limit teaches a policy whose small errors cross it.
+is taken: a demonstration at a joint limit teaches a policy whose small errors cross it. An arm
+carrying an object keeps the fingers' order of its grasp (`carrying_from`): the other order would
+turn the object half a turn about the approach axis.
+
+Roles: where a task draws them (the handover's giver, the bin task's picker), the expert reads
+them from the scene through the task (`HandoverItem.giver`, `PutItemInBin.picker`).
 """
 
 from __future__ import annotations

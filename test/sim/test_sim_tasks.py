@@ -17,7 +17,7 @@ from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
 from pa_bicoop_ros.sim.experts import READY_JOINTS, make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
 from pa_bicoop_ros.sim.tasks import TASKS, make_task
-from pa_bicoop_ros.sim.tasks.base import Region
+from pa_bicoop_ros.sim.tasks.base import Region, other_side
 
 # The body whose start pose each task randomises, and the region it is drawn from (mirrored in y
 # for the other arm's role where the task draws roles).
@@ -69,7 +69,10 @@ def test_randomisation_is_seeded_wide_and_inside_its_region(scene):
     task, sim = scene
     body, region_name = RANDOMISED[task.name]
     region: Region = getattr(task, region_name)
-    assert region.x[1] - region.x[0] >= 0.05 and region.y[1] - region.y[0] >= 0.04  # +-3 cm in x, +-2 cm or more in y
+    # +-3 cm in x and y (per role where roles are drawn: +-2 cm, the two mirrored halves span more).
+    assert region.x[1] - region.x[0] >= 0.06 - 1e-9
+    assert region.y[1] - region.y[0] >= (0.04 if task.name in ROLE_DRAWN else 0.06) - 1e-9
+    assert region.yaw_deg[1] - region.yaw_deg[0] >= 40.0
     assert region in task.regions().values()
     positions, instructions = [], set()
     for seed in (0, 1, 0, 2, 3, 4, 5):
@@ -149,17 +152,18 @@ def test_the_experts_keyframes_keep_clear_of_the_joint_limits(scene, cell, kinem
 
 
 def test_an_idle_arm_waits_at_the_ready_pose_where_centimetre_errors_stay_reachable(cell, kinematics):
-    task = make_task("handover_item")  # the left arm has nothing to do until the bar is presented
+    task = make_task("handover_item")  # the taker has nothing to do until the bar is presented
     sim = CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
     start_episode(task, sim, 0)
+    taker = other_side(task.giver(sim))
     first = make_expert(task, sim, kinematics).next_keyframe(sim)
-    ready = kinematics.tool_pose("left", READY_JOINTS)
-    np.testing.assert_allclose(first.left.position, ready[:3, 3], atol=1e-9)
-    ik = ArmIK(kinematics, "left")
+    ready = kinematics.tool_pose(taker, READY_JOINTS)
+    np.testing.assert_allclose(first.arm(taker).position, ready[:3, 3], atol=1e-9)
+    ik = ArmIK(kinematics, taker)
     for offset in np.vstack([np.eye(3), -np.eye(3)]) * 0.01:
         shifted = ready.copy()
         shifted[:3, 3] += offset
         assert ik.solve(shifted, cell.home).success
-    above_home = kinematics.home_tool_poses()["left"].copy()
+    above_home = kinematics.home_tool_poses()[taker].copy()
     above_home[2, 3] += 0.01
     assert not ik.solve(above_home, cell.home).success  # home, straight up, is the edge of the reach
