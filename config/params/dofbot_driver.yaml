@@ -12,6 +12,7 @@ dofbot_driver:
     gripper_closed_rad: 1.35
     simulated_time_constant_s: 0.05   # simulated backend only
     simulated_read_noise_counts: 0.0
+    simulated_bus_timing: none        # simulated backend: none, or a bus whose time each transaction takes (e.g. i2c@100000)
     joint_command_topic: /pa_bicoop/joint_commands
     left_controller_topic: /left_arm_controller/joint_trajectory
     right_controller_topic: /right_arm_controller/joint_trajectory

@@ -8,6 +8,7 @@ trajectory_node:
     gripper_open_rad: 0.0             # the gripper angles of an open and a closed keyframe
     gripper_closed_rad: 1.35
     max_pitch_change_deg: 30.0        # an unreachable approach is tilted in the arm's plane by at most this
+    project_near_misses: true         # near-miss targets (under the table margin, just out of reach) projected, reported
     publish_controller_trajectories: false
     keyframe_topic: /pa_bicoop/keyframe
     joint_states_topic: /joint_states
@@ -16,3 +17,4 @@ trajectory_node:
     left_controller_topic: /left_arm_controller/joint_trajectory
     right_controller_topic: /right_arm_controller/joint_trajectory
     status_topic: /pa_bicoop/trajectory_status
+    driver_status_topic: /pa_bicoop/driver_status  # a "refused" there ends the motion

@@ -29,6 +29,10 @@ command the safety layer refused, or a fault the driver reported; the reason), s
 engaged, until released; then idle). After arrived or aborted the final setpoint keeps being
 commanded; after refused and stopped nothing is, and the next motion starts only after G, from
 rest.
+
+With a `TargetProjection`, a keyframe's near misses (a tool under the table margin, a pose just
+out of reach, a motion ending too close to the other arm) are first projected onto what can be
+done; the moving status's reason then says what was changed ("projected: left z +0.8 cm").
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ import numpy as np
 from pa_bicoop_ros.control.gripper import ARM_JOINT_DOFS, GRIPPER_DOFS
 from pa_bicoop_ros.control.keyframe_solver import KeyframeRefused, KeyframeSolver
 from pa_bicoop_ros.control.safety import JointCommand, SafetyLayer, SafetyVerdict, VerdictKind
+from pa_bicoop_ros.control.target_projection import TargetProjection
 from pa_bicoop_ros.control.trajectory import CellTrajectory, CellTrajectoryPlanner, MotionState, TrajectoryError
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 
@@ -108,6 +113,7 @@ class Plan:
     trajectory: CellTrajectory | None  # None: refused, see `problem`
     goal: np.ndarray | None
     problem: str | None = None
+    notes: str = ""  # what a projection changed (the moving status's reason)
 
 
 @dataclass(eq=False)
@@ -137,12 +143,15 @@ class KeyframeExecutor:
         solver: KeyframeSolver,
         planner: CellTrajectoryPlanner,
         safety: SafetyLayer,
+        *,
         tolerances: ExecutionTolerances = ExecutionTolerances(),
+        projection: TargetProjection | None = None,
     ) -> None:
         self.solver = solver
         self.planner = planner
         self.safety = safety
         self.tolerances = tolerances
+        self.projection = projection  # near-miss targets projected before planning (None: refused)
         self.gap_s = safety.parameters.command_timeout_s
         self.status = ExecutorStatus(ExecutorState.IDLE)
         self._lock = threading.RLock()
@@ -208,14 +217,18 @@ class KeyframeExecutor:
     def plan(self, request: PlanRequest) -> Plan:
         """IK, the trajectory and the check of every sample; touches no state (any thread)."""
         try:
-            solution = self.solver.solve(request.keyframe, request.start.position)
+            keyframe, notes = request.keyframe, ""
+            if self.projection is not None:  # near misses moved onto what can be done, noted in the status
+                projected = self.projection.project(keyframe, request.start.position)
+                keyframe, notes = projected.keyframe, projected.status
+            solution = self.solver.solve(keyframe, request.start.position)
             trajectory = self.planner.plan(request.start, solution.target)
         except (KeyframeRefused, TrajectoryError) as error:
             return Plan(request, None, None, str(error))
         problem = self._first_unsafe_sample(trajectory)
         if problem is not None:
             return Plan(request, None, None, problem)
-        return Plan(request, trajectory, solution.target)
+        return Plan(request, trajectory, solution.target, notes=notes)
 
     def finish_plan(self, plan: Plan) -> ExecutorStatus | None:
         """Take on a finished plan; None if it is stale (its splice time passed, or the motion was
@@ -237,7 +250,7 @@ class KeyframeExecutor:
                 self._next = (motion, request.splice_s)
             else:
                 self._motion, self._next, self._setpoint = motion, None, None
-            return self._set(ExecutorState.MOVING, "", stamp)
+            return self._set(ExecutorState.MOVING, plan.notes, stamp)
 
     def refuse(self, reason: str, stamp_ns: int) -> ExecutorStatus:
         """Refuse a keyframe for a reason found outside (its planning never kept up): the motion ends."""

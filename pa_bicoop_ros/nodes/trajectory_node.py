@@ -34,6 +34,7 @@ from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.control.keyframe_executor import ExecutorState, ExecutorStatus, KeyframeExecutor
 from pa_bicoop_ros.control.keyframe_solver import DEFAULT_MAX_PITCH_CHANGE_DEG, GripperPositions, KeyframeSolver
 from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
+from pa_bicoop_ros.control.target_projection import TargetProjection
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
@@ -75,12 +76,15 @@ class TrajectoryNode(Node):
         # The cell file's safety section, as the driver reads it: one set of limits for both layers.
         safety = SafetyParameters.from_cell(cell, control_period_s=1.0 / rate_hz)
         kinematics = CellKinematics(cell)
+        solver = KeyframeSolver(cell, kinematics, grippers, parameter(
+            "max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG,
+            "an unreachable approach is tilted in the arm's plane by at most this", minimum=0.0, maximum=90.0))
+        safety_layer = SafetyLayer(cell, kinematics, safety)
+        project = parameter("project_near_misses", True,
+                            "move near-miss targets (under the table margin, just out of reach) onto what can be done")
         self.motion = KeyframeExecutor(
-            KeyframeSolver(cell, kinematics, grippers, parameter(
-                "max_pitch_change_deg", DEFAULT_MAX_PITCH_CHANGE_DEG,
-                "an unreachable approach is tilted in the arm's plane by at most this", minimum=0.0, maximum=90.0)),
-            CellTrajectoryPlanner(cell),
-            SafetyLayer(cell, kinematics, safety),
+            solver, CellTrajectoryPlanner(cell), safety_layer,
+            projection=TargetProjection(solver, kinematics, safety_layer) if project else None,
         )
         self.names = cell_joint_names(cell)
         self.dropped = {"keyframe": 0, "joint_states": 0}

@@ -301,7 +301,7 @@ def test_arrived_only_when_the_measured_joints_reach_the_goal(cell, kinematics, 
 
 def test_a_path_tolerance_aborts_a_motion_the_arms_do_not_follow(cell, kinematics):
     executor = KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics),
-                                ExecutionTolerances(path_rad=0.2))
+                                tolerances=ExecutionTolerances(path_rad=0.2))
     home = np.concatenate([cell.home, cell.home])
     executor.observe_joint_state(home, 0.0)
     executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
