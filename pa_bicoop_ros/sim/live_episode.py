@@ -4,15 +4,17 @@ This is episode.run_episode turned inside out for a live system: the simulator s
 clock and the keyframes are executed by a separate trajectory_node, so instead of a loop this is
 called once per control step with what the node knows: the trajectory node's latest status for
 the last keyframe sent and the latest joint command it streamed. A keyframe has arrived when the
-trajectory node reports `arrived` for it and the measured arm joints have settled as
+trajectory node reports `arrived` (or `aborted`: it ended short of its goal) for it and the
+measured arm joints have settled as
 sim/controller.py judges it (within SETTLE_TOLERANCE_RAD of the commanded final setpoint, grippers
 not waited for, or SETTLE_TIMEOUT_S after the arrival). Then the task's success is checked and the
 expert asked for its next keyframe. The episode is done on success, when the expert has no more
 keyframes or gives up, at the task's time limit, or when the trajectory node refuses or stops.
 Without the expert (a policy drives), success is checked every step, the keyframes the trajectory
-node starts are counted and the episode ends when it refuses one or stops.
+node starts are counted and the episode ends when it stops or refuses MAX_REFUSALS_IN_A_ROW
+keyframes in a row (the policy is asked again after each refusal, as in sim.episode).
 The expert waits `start_delay_s` after the reset (so a recorder started after the reset sees the
-first motion) and until the trajectory node is ready (it reported idle or arrived).
+first motion) and until the trajectory node is ready (it reported idle, arrived or aborted).
 """
 
 from __future__ import annotations
@@ -25,19 +27,20 @@ import numpy as np
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.sim.controller import arms_settled
-from pa_bicoop_ros.sim.episode import PolicyGaveUp, start_episode
+from pa_bicoop_ros.sim.episode import MAX_REFUSALS_IN_A_ROW, PolicyGaveUp, start_episode
 from pa_bicoop_ros.sim.experts import ScriptedExpert, make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Task
 
-READY_STATES = ("idle", "arrived")  # trajectory_node states in which it takes a new keyframe
+# trajectory_node states in which it takes a new keyframe (aborted: the motion ended short of its goal).
+READY_STATES = ("idle", "arrived", "aborted")
 
 
 @dataclass(frozen=True)
 class TrajectoryReport:
     """The trajectory node's status message: its state and the stamp of the keyframe it is about."""
 
-    state: str  # idle | moving | arrived | refused | stopped
+    state: str  # idle | moving | arrived | aborted | refused | stopped
     reason: str
     keyframe_stamp_ns: int
 
@@ -67,6 +70,7 @@ class LiveEpisode:
         self._arrived_at: float | None = None
         self._started_ns: int | None = None  # the clock at the episode's first step
         self._policy_stamps: set[int] = set()  # keyframes of a policy seen moving
+        self._refused_stamps: list[int] = []  # the policy's keyframes refused since the last that moved
 
     def step(
         self, report: TrajectoryReport | None, command: np.ndarray | None, stamp_ns: int
@@ -93,7 +97,7 @@ class LiveEpisode:
                 return None  # the trajectory node has not reported on this keyframe yet
             if report.state in ("refused", "stopped"):
                 return self._finish(False, f"keyframe {self.keyframes - 1} {report.state}: {report.reason}")
-            if report.state != "arrived" or not self._settled(now, command):
+            if report.state not in ("arrived", "aborted") or not self._settled(now, command):
                 return None
             self._sent_stamp_ns = None
         elif report.state not in READY_STATES:
@@ -118,8 +122,15 @@ class LiveEpisode:
         if report.state == "moving":
             self._policy_stamps.add(report.keyframe_stamp_ns)
             self.keyframes = len(self._policy_stamps)
-        elif report.state in ("refused", "stopped"):
-            return self._finish(False, f"keyframe {report.state}: {report.reason}")
+            self._refused_stamps.clear()
+        elif report.state == "stopped":
+            return self._finish(False, f"keyframe stopped: {report.reason}")
+        elif report.state == "refused" and report.keyframe_stamp_ns not in self._refused_stamps:
+            # The policy is asked again (inference_node re-triggers); as in sim.episode, the
+            # episode fails only after MAX_REFUSALS_IN_A_ROW refusals in a row.
+            self._refused_stamps.append(report.keyframe_stamp_ns)
+            if len(self._refused_stamps) >= MAX_REFUSALS_IN_A_ROW:
+                return self._finish(False, f"{len(self._refused_stamps)} keyframes refused in a row, the last: {report.reason}")
         return None
 
     def _settled(self, now: float, command: np.ndarray | None) -> bool:
