@@ -331,8 +331,8 @@ class _RevoluteChain:
 
     def __init__(self, model: pin.Model, last_joint: int) -> None:
         self.parents = [int(model.parents[j]) for j in range(last_joint + 1)]
-        self.local_placements = [model.jointPlacements[j].homogeneous for j in range(last_joint + 1)]
-        self.q_index, self.axes = [0], [np.zeros(3)]
+        self.local_placements = np.array([model.jointPlacements[j].homogeneous for j in range(1, last_joint + 1)])
+        q_index, axes = [], []
         for j in range(1, last_joint + 1):
             joint = model.joints[j]
             name = joint.shortname()
@@ -342,28 +342,28 @@ class _RevoluteChain:
                 axis = np.array(joint.axis, dtype=np.float64)
             else:
                 raise ValueError(f"joint {model.names[j]} is a {name}: only revolute joints are supported")
-            self.q_index.append(int(joint.idx_q))
-            self.axes.append(axis / np.linalg.norm(axis))
+            q_index.append(int(joint.idx_q))
+            axes.append(axis / np.linalg.norm(axis))
+        self.q_index = np.array(q_index)
+        axes = np.array(axes)
+        # Rodrigues per joint: R = I + sin(q) K + (1 - cos(q)) K^2, K the axis' cross-product matrix.
+        cross = np.zeros((len(axes), 3, 3))
+        cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+        cross -= cross.transpose(0, 2, 1)
+        self._cross, self._cross2 = cross, cross @ cross
 
     def world_placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(k, joints, 3, 3) rotations and (k, joints, 3) translations of every joint frame in the world."""
-        k = len(q)
-        world = np.empty((k, len(self.parents), 4, 4))
+        angles = q[:, self.q_index][..., None, None]  # (k, joints - 1, 1, 1)
+        rotations = np.zeros((len(q), len(self.q_index), 4, 4))
+        rotations[..., :3, :3] = np.eye(3) + np.sin(angles) * self._cross + (1.0 - np.cos(angles)) * self._cross2
+        rotations[..., 3, 3] = 1.0
+        local = self.local_placements @ rotations
+        world = np.empty((len(q), len(self.parents), 4, 4))
         world[:, 0] = np.eye(4)
         for j in range(1, len(self.parents)):
-            local = np.broadcast_to(self.local_placements[j], (k, 4, 4)) @ _rotations_about(self.axes[j], q[:, self.q_index[j]])
-            world[:, j] = world[:, self.parents[j]] @ local
+            world[:, j] = world[:, self.parents[j]] @ local[:, j - 1]
         return world[..., :3, :3], world[..., :3, 3]
-
-
-def _rotations_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """(k, 4, 4) homogeneous rotations about the unit `axis` by each of the (k,) angles (Rodrigues)."""
-    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    sin, cos = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    out = np.zeros((len(angles), 4, 4))
-    out[:, :3, :3] = np.eye(3) + sin * cross + (1.0 - cos) * (cross @ cross)
-    out[:, 3, 3] = 1.0
-    return out
 
 
 # --- the layer -------------------------------------------------------------------------------

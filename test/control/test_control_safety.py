@@ -399,3 +399,36 @@ def test_segment_distances_match_brute_force(values):
     spacing = (np.linalg.norm(p1 - p0) + np.linalg.norm(q1 - q0)) / 200
     assert exact <= sampled + 1e-9  # nanometres of rounding on degenerate (zero-length) segments
     assert sampled - exact <= spacing / 2 + 1e-12
+
+
+def test_batched_placement_equals_pinocchio_forward_kinematics(layer, kinematics, cell):
+    """CellCapsules.place_all (vectorised over configurations) against Pinocchio, one at a time."""
+    rng = np.random.default_rng(3)
+    q = rng.uniform(np.tile(cell.lower_limits, 2), np.tile(cell.upper_limits, 2), size=(20, 12))
+    capsules = layer.capsules
+    placed = capsules.place_all(q)
+    data = kinematics.model.createData()
+    for k, q_cell in enumerate(q):
+        pin.forwardKinematics(kinematics.model, data, kinematics.configuration(q_cell[:6], q_cell[6:]))
+        for n, capsule in enumerate(capsules.capsules):
+            frame = data.oMi[capsule.joint_id]
+            ends = np.array([capsule.start, capsule.end]) @ frame.rotation.T + frame.translation
+            np.testing.assert_allclose(placed.ends[k, n], ends, atol=1e-12)
+        for s, side in enumerate(("left", "right")):
+            tool = pin.updateFramePlacement(kinematics.model, data, kinematics.tool_frame_ids[side]).translation
+            np.testing.assert_allclose(placed.tools[k, s], tool, atol=1e-12)
+
+
+def test_checking_all_samples_at_once_finds_the_first_unsafe_one(layer, cell):
+    planner = CellTrajectoryPlanner(cell)
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        left = rng.uniform(cell.lower_limits, cell.upper_limits)
+        target = np.concatenate([left, left * np.array([-1, 1, 1, 1, 1, 1])])
+        samples = planner.plan(MotionState.at_rest(np.zeros(12)), target).sample(DT).positions
+        one_by_one = [layer.check_configuration(q) for q in samples]
+        first = next((i for i, refusal in enumerate(one_by_one) if refusal is not None), None)
+        found = layer.check_configurations(samples)
+        assert (found is None) == (first is None)
+        if first is not None:
+            assert found[0] == first and found[1] == one_by_one[first]
