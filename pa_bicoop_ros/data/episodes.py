@@ -1,7 +1,11 @@
 """The on-disk layout of recorded demonstrations: one rosbag2 per episode, its metadata beside it.
 
     DIR/episode_0000/          the rosbag2 bag (metadata.yaml + the .mcap or .db3 file)
-    DIR/episode_0000.yaml      the episode's metadata (task, instruction, seed, success, notes, counts)
+    DIR/episode_0000.yaml      the episode's metadata (task, instruction, seed, success, notes, counts),
+                               written when the episode starts and again when it ends (or is recovered)
+
+The bag's own metadata (rosbag2 custom_data) carries the same task, instruction, seed and success,
+so a bag copied without its sidecar still says what it shows.
 
 Episode numbers resume after the highest one present and an existing episode is never overwritten.
 """
@@ -29,9 +33,17 @@ class EpisodeMetadata:
     start_time_ns: int = 0
     end_time_ns: int = 0
     message_counts: dict[str, int] = field(default_factory=dict)
+    recovered: bool = False  # rebuilt by `pa-bicoop bag recover` after the recorder died
 
     def write(self, path: Path) -> None:
-        path.write_text(yaml.safe_dump(asdict(self), sort_keys=False))
+        temporary = path.with_name(path.name + ".tmp")  # a crash mid-write keeps the previous version
+        temporary.write_text(yaml.safe_dump(asdict(self), sort_keys=False))
+        temporary.replace(path)
+
+    def custom_data(self) -> dict[str, str]:
+        """The bag's rosbag2 custom_data: strings only, "" for what is not known."""
+        return {"task": self.task, "instruction": self.instruction, "seed": _text(self.seed),
+                "success": _text(self.success), "notes": self.notes, "recovered": _text(self.recovered)}
 
     @classmethod
     def read(cls, path: Path) -> "EpisodeMetadata":
@@ -48,9 +60,16 @@ class EpisodeMetadata:
             start_time_ns=node.integer("start_time_ns", 0),
             end_time_ns=node.integer("end_time_ns", 0),
             message_counts={str(k): int(v) for k, v in dict(counts).items()},
+            recovered=bool(node.raw("recovered", False)),
         )
         node.finish()
         return metadata
+
+
+def _text(value: bool | int | None) -> str:
+    if value is None:
+        return ""
+    return str(value).lower() if isinstance(value, bool) else str(value)
 
 
 def episode_number(name: str) -> int | None:

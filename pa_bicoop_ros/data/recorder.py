@@ -5,6 +5,13 @@ writer thread does the disk I/O so a slow write never stalls the executor that r
 A message is *acknowledged* once `on_message` returns True: from then on it reaches the bag, also
 when the episode is stopped or the process is interrupted (stop/close drain the queue first).
 Only a full queue (the disk cannot keep up) refuses a message, and every refusal is counted.
+
+Crash safety (MCAP storage): the episode's sidecar is written when it starts, and the bag's data
+reaches the file while recording (data/mcap_storage.py: a chunk at least every 0.25 s, fsynced),
+so after a SIGKILL or a power cut `pa-bicoop bag recover` rebuilds a bag missing at most the
+last fraction of a second. Chunk compression (lz4, zstd) runs in the writer thread, never in the
+receiving one. A per-topic rate limit (`max_rates`) keeps one message per period, by choice: every
+message it leaves out is counted as rate-limited.
 """
 
 from __future__ import annotations
@@ -21,12 +28,14 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path, next_episode_path
+from pa_bicoop_ros.data.mcap_storage import COMPRESSIONS, DurableWriter
 
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 _BAG_FORMAT_VERSION = 9  # rosbag2 metadata version of Jazzy
 _LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, QosTime(0, 0),
                    QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 _STOP = object()
+_WRITER_TICK_S = 0.05  # the writer thread wakes at least this often to flush a chunk that is due
 
 
 class RecorderError(RuntimeError):
@@ -39,6 +48,7 @@ class TopicCounts:
     recorded: int = 0  # acknowledged: queued for this episode's bag
     dropped: int = 0  # refused because the writer queue was full
     ignored: int = 0  # arrived while no episode was being recorded
+    rate_limited: int = 0  # left out by the topic's chosen maximum rate
 
 
 @dataclass
@@ -58,11 +68,25 @@ class EpisodeRecorder:
         topics: dict[str, str],
         storage: str = "mcap",
         queue_limit_bytes: int = 1 << 30,
+        compression: str = "",
+        max_rates: dict[str, float] | None = None,
     ) -> None:
         if storage not in STORAGE_PLUGINS:
             raise ValueError(f"storage must be one of {', '.join(STORAGE_PLUGINS)}, got {storage!r}")
         if not topics:
             raise ValueError("no topics to record")
+        if compression not in COMPRESSIONS or (compression and storage != "mcap"):
+            raise ValueError(f"compression must be one of {', '.join(c or 'none' for c in COMPRESSIONS)} "
+                             f"(mcap storage only), got {compression or 'none'!r} with {storage}")
+        max_rates = dict(max_rates or {})
+        for topic, rate in max_rates.items():
+            if topic not in topics:
+                raise ValueError(f"a maximum rate for {topic}, which is not recorded")
+            if not rate > 0:
+                raise ValueError(f"the maximum rate of {topic} must be positive, got {rate}")
+        self.compression = compression
+        self._min_periods_ns = {topic: int(1e9 / rate) for topic, rate in max_rates.items()}
+        self._last_kept_ns: dict[str, int] = {}
         self.directory = Path(directory)
         self.topics = dict(topics)
         self.storage = storage
@@ -105,7 +129,10 @@ class EpisodeRecorder:
                 raise RecorderError(f"cannot open {episode}: {self._write_error}") from self._write_error
             self._metadata = metadata or EpisodeMetadata()
             self._metadata.start_time_ns = time.time_ns()
+            # Written now, so a recorder that dies still leaves what the episode is (recovery marks it).
+            self._metadata.write(metadata_path(episode))
             self._counts = {topic: TopicCounts() for topic in self.topics}
+            self._last_kept_ns.clear()
             self._episode = episode
             return episode
 
@@ -117,6 +144,9 @@ class EpisodeRecorder:
             if self._episode is None:
                 counts.ignored += 1
                 return False
+            if not self._within_rate(topic, timestamp_ns):
+                counts.rate_limited += 1
+                return False
             if self._queued_bytes + len(data) > self.queue_limit_bytes or self._write_error is not None:
                 counts.dropped += 1
                 return False
@@ -126,12 +156,9 @@ class EpisodeRecorder:
             return True
 
     def stop(self, success: bool | None = None, notes: str | None = None) -> Path:
-        """Finish the episode: every acknowledged message written, the bag closed, metadata beside it."""
-        episode, metadata = self._finish()
-        if success is not None:
-            metadata.success = success
-        if notes is not None:
-            metadata.notes = notes
+        """Finish the episode: every acknowledged message written, the bag closed, metadata beside it
+        and in the bag's custom_data."""
+        episode, metadata = self._finish(success, notes)
         metadata.write(metadata_path(episode))
         return episode
 
@@ -139,6 +166,7 @@ class EpisodeRecorder:
         """Finish the episode and delete it: its number is reused by the next one."""
         episode, _ = self._finish()
         shutil.rmtree(episode)
+        metadata_path(episode).unlink(missing_ok=True)
         return episode
 
     def close(self) -> Path | None:
@@ -154,47 +182,79 @@ class EpisodeRecorder:
                 topics={topic: TopicCounts(**vars(counts)) for topic, counts in self._counts.items()},
             )
 
-    def _finish(self) -> tuple[Path, EpisodeMetadata]:
+    def _within_rate(self, topic: str, timestamp_ns: int) -> bool:
+        """Whether a message of `topic` may be kept under its maximum rate (kept ones then count)."""
+        period = self._min_periods_ns.get(topic)
+        if period is None:
+            return True
+        last = self._last_kept_ns.get(topic)
+        # A tenth of a period of slack: a 30 Hz stream limited to 10 Hz keeps every third frame
+        # even when the stamps jitter.
+        if last is not None and timestamp_ns - last < period * 0.9:
+            return False
+        self._last_kept_ns[topic] = timestamp_ns
+        return True
+
+    def _finish(self, success: bool | None = None, notes: str | None = None) -> tuple[Path, EpisodeMetadata]:
         with self._lock:
             if self._episode is None:
                 raise RecorderError("not recording")
             episode, metadata, thread = self._episode, self._metadata, self._thread
             self._episode = None  # from here on, arriving messages are ignored, not queued
-        self._queue.put(_STOP)
-        thread.join()
+            metadata.message_counts = {topic: counts.recorded for topic, counts in self._counts.items()}
+        if success is not None:
+            metadata.success = success
+        if notes is not None:
+            metadata.notes = notes
         metadata.end_time_ns = time.time_ns()
-        metadata.message_counts = {topic: counts.recorded for topic, counts in self._counts.items()}
+        self._queue.put((_STOP, metadata.custom_data()))
+        thread.join()
         if self._write_error is not None:
             raise RecorderError(f"writing {episode} failed: {self._write_error}") from self._write_error
         return episode, metadata
 
     def _write_loop(self, episode: Path, opened: threading.Event) -> None:
         try:
-            writer = Writer(episode, version=_BAG_FORMAT_VERSION, storage_plugin=STORAGE_PLUGINS[self.storage])
+            if self.storage == "mcap":
+                writer = DurableWriter(episode, compression=self.compression)
+            else:
+                writer = Writer(episode, version=_BAG_FORMAT_VERSION, storage_plugin=STORAGE_PLUGINS[self.storage])
             writer.open()
         except Exception as error:  # reported by start()
             self._write_error = error
             return
         finally:
             opened.set()
+        flush_if_due = getattr(writer, "flush_if_due", lambda: None)  # sqlite3: written at close
         # A topic's connection is added with its first message: by then its subscription exists
         # and whether its publisher latches is known (one may start after the episode).
         connections = {}
         try:
-            while (item := self._queue.get()) is not _STOP:
-                topic, timestamp_ns, data = item
+            while True:
                 try:
-                    if self._write_error is None:
+                    item = self._queue.get(timeout=_WRITER_TICK_S)
+                except queue.Empty:
+                    item = None
+                if item is not None and item[0] is _STOP:
+                    for key, value in item[1].items():
+                        writer.set_custom_data(key, value)
+                    break
+                try:
+                    if item is not None and self._write_error is None:
+                        topic, timestamp_ns, data = item
                         if topic not in connections:
                             latched = [_LATCHED_QOS] if topic in self.latched_topics else []
                             connections[topic] = writer.add_connection(topic, self.topics[topic], typestore=self._typestore,
                                                                        offered_qos_profiles=latched)
                         writer.write(connections[topic], timestamp_ns, data)
+                    if self._write_error is None:
+                        flush_if_due()
                 except Exception as error:  # surfaced by stop(); never swallowed
                     self._write_error = error
                 finally:
-                    with self._lock:
-                        self._queued_bytes -= len(data)
+                    if item is not None:
+                        with self._lock:
+                            self._queued_bytes -= len(item[2])
         finally:
             try:
                 writer.close()

@@ -1,0 +1,146 @@
+"""An MCAP storage for rosbags' Writer whose data reaches the disk while recording, not at close.
+
+rosbags' own MCAP storage keeps a chunk in memory until it holds 1 MiB and writes the index only
+at close, so a killed recorder leaves a file no reader opens, and a slow topic's last messages sit
+in memory for as long as the chunk takes to fill. This one closes a chunk when it holds
+`chunk_bytes` or when its first message is `flush_interval_s` old (`flush_if_due`, called by the
+recorder's writer thread also while no message arrives), writes the chunk and its message indexes
+in one write, unbuffered, and fsyncs on every timed flush. After a SIGKILL everything older than
+the flush interval is in the file; after a power cut, everything fsynced. `pa-bicoop bag recover`
+(data/bag_recovery.py) then rebuilds the summary and metadata from what is there.
+
+The channel metadata carries the offered QoS profiles and the type hash (as rosbag2's own MCAP
+plugin does), so recovery can rebuild metadata.yaml from the file alone.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import defaultdict
+from importlib.metadata import version
+from pathlib import Path
+from typing import cast
+
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefinitionFormat
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from pa_bicoop_ros.data import mcap_file
+from pa_bicoop_ros.data.mcap_file import Channel, ChunkIndex, Schema
+
+FLUSH_INTERVAL_S = 0.25  # a message is in the file at most this (plus one writer-loop tick) after it is written
+CHUNK_BYTES = 8 << 20
+COMPRESSIONS = tuple(mcap_file.COMPRESSORS)  # "" (none), lz4, zstd: per chunk, in the writer thread
+QOS_KEY = "offered_qos_profiles"
+TYPE_HASH_KEY = "topic_type_hash"
+
+
+class DurableMcapStorage:
+    """rosbags' StorageWriter protocol (path, add_msgtype, add_connection, write, close, abort) + flush_if_due."""
+
+    def __init__(self, path: Path, compression_mode=None, *, compression: str = "",
+                 flush_interval_s: float = FLUSH_INTERVAL_S, chunk_bytes: int = CHUNK_BYTES) -> None:
+        if compression not in mcap_file.COMPRESSORS:
+            raise ValueError(f"compression must be one of {', '.join(map(repr, COMPRESSIONS))}, got {compression!r}")
+        self.path = path / f"{path.name}.mcap"
+        self.compression = compression
+        self.flush_interval_s = flush_interval_s
+        self.chunk_bytes = chunk_bytes
+        self._file = self.path.open("xb", buffering=0)
+        self._offset = 0
+        self.schemas: list[Schema] = []
+        self.channels: list[Channel] = []
+        self.chunks: list[ChunkIndex] = []
+        self.bytes_in = 0  # uncompressed record bytes, for the compression ratio
+        self._append(mcap_file.MAGIC + mcap_file.header_record(f"pa_bicoop_ros+rosbags-{version('rosbags')}"))
+        self._new_chunk()
+        self._unsynced = False
+
+    def add_msgtype(self, connection: Connection) -> None:
+        encoding = "ros2msg" if connection.msgdef.format == MessageDefinitionFormat.MSG else "ros2idl"
+        schema = Schema(len(self.schemas) + 1, connection.msgtype, encoding, connection.msgdef.data.encode())
+        self.schemas.append(schema)
+        self._append(mcap_file.schema_record(schema))
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        schema_id = next(schema.id for schema in self.schemas if schema.name == connection.msgtype)
+        ext = cast(ConnectionExtRosbag2, connection.ext)
+        channel = Channel(connection.id, schema_id, connection.topic, ext.serialization_format,
+                          {QOS_KEY: offered_qos_profiles, TYPE_HASH_KEY: connection.digest})
+        self.channels.append(channel)
+        self._append(mcap_file.channel_record(channel))
+        self._sync()  # a topic's channel is durable before its first message
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        if not self._chunk:
+            self._chunk_opened = time.monotonic()
+        self._entries[connection.id].append((timestamp, len(self._chunk)))
+        self._chunk += mcap_file.message_record_head(connection.id, timestamp, len(data))
+        self._chunk += data
+        self._start_time = min(self._start_time, timestamp)
+        self._end_time = max(self._end_time, timestamp)
+        if len(self._chunk) >= self.chunk_bytes:
+            self._close_chunk()
+
+    def flush_if_due(self) -> None:
+        """Close the open chunk if its first message is flush_interval_s old, then fsync."""
+        if self._chunk and time.monotonic() - self._chunk_opened >= self.flush_interval_s:
+            self._close_chunk()
+        if self._unsynced:
+            self._sync()
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the last chunk, rosbag2's metadata record, the summary and the footer."""
+        del version  # rosbags' protocol; the metadata text says it
+        if self._chunk:
+            self._close_chunk()
+        metadata_offset = self._offset
+        self._append(mcap_file.metadata_record("rosbag2", {"serialized_metadata": metadata}))
+        metadata_index = (metadata_offset, self._offset - metadata_offset, "rosbag2")
+        self._append(mcap_file.summary_and_footer(self._offset, self.schemas, self.channels, self.chunks,
+                                                  [metadata_index]))
+        self._sync()
+        self._file.close()
+
+    def abort(self) -> None:
+        """Close without a summary: what was written stays recoverable."""
+        self._file.close()
+
+    def _new_chunk(self) -> None:
+        self._chunk = bytearray()
+        self._entries: dict[int, list[tuple[int, int]]] = defaultdict(list)
+        self._start_time, self._end_time = 2**63 - 1, 0
+        self._chunk_opened = 0.0
+
+    def _close_chunk(self) -> None:
+        self.bytes_in += len(self._chunk)
+        data, index = mcap_file.chunk_with_indexes(bytes(self._chunk), self._start_time, self._end_time,
+                                                   self.compression, self._entries, self._offset)
+        self._append(data)
+        self.chunks.append(index)
+        self._new_chunk()
+
+    def _append(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:  # an unbuffered write may be partial
+            written = self._file.write(view)
+            view = view[written:]
+        self._offset += len(data)
+        self._unsynced = True
+
+    def _sync(self) -> None:
+        os.fsync(self._file.fileno())
+        self._unsynced = False
+
+
+class DurableWriter(Writer):
+    """rosbags' Writer with MCAP written by DurableMcapStorage (sqlite3 as rosbags writes it)."""
+
+    def __init__(self, path: Path | str, *, compression: str = "", **storage_options) -> None:
+        super().__init__(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.STORAGE_PLUGINS = {StoragePlugin.MCAP: lambda bag, mode: DurableMcapStorage(
+            bag, mode, compression=compression, **storage_options)}
+
+    def flush_if_due(self) -> None:
+        if self.storage is not None:
+            cast(DurableMcapStorage, self.storage).flush_if_due()

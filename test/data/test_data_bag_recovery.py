@@ -1,0 +1,98 @@
+"""Crash-safe recording: a recorder killed at any moment leaves a bag `recover_bag` makes whole."""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from pa_bicoop_ros.data.bag_recovery import RecoveryError, recover_bag, unfinished_bags
+from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
+from pa_bicoop_ros.data.mcap_storage import DurableWriter
+
+KILLS = 10
+DRIVER = Path(__file__).with_name("recording_to_kill.py")
+STORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def read_all(bag):
+    with AnyReader([Path(bag)], default_typestore=STORE) as reader:
+        return [(connection.topic, timestamp) for connection, timestamp, _ in reader.messages()]
+
+
+def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp_path):
+    rng = random.Random(os.getpid())
+    for attempt in range(KILLS):
+        out = tmp_path / f"run{attempt}"
+        driver = subprocess.Popen([sys.executable, str(DRIVER), str(out)], stdout=subprocess.PIPE, text=True)
+        try:
+            first = driver.stdout.readline()
+            assert first.startswith("started"), first
+            episode = Path(first.split()[1])
+            time.sleep(rng.uniform(1.1, 2.0))
+            killed_ns = time.time_ns()
+            driver.send_signal(signal.SIGKILL)
+        finally:
+            driver.kill()
+            acknowledged = [line.split() for line in driver.communicate()[0].splitlines()]
+        assert unfinished_bags(out) == [episode]
+        report = recover_bag(episode)
+        recorded = set(read_all(episode))
+        must_have = {(topic, int(stamp)) for topic, stamp in acknowledged if int(stamp) < killed_ns - 1_000_000_000}
+        assert {topic for topic, _ in must_have} == {"/camera/color/image_raw", "/joint_states"}
+        missing = must_have - recorded
+        assert not missing, f"kill {attempt}: {len(missing)} messages older than 1 s lost ({report.summary()})"
+        assert recorded <= {(topic, int(stamp)) for topic, stamp in acknowledged}
+        episode_metadata = EpisodeMetadata.read(metadata_path(episode))
+        assert (episode_metadata.task, episode_metadata.seed, episode_metadata.recovered) == ("lift_tray", 7, True)
+        assert sum(episode_metadata.message_counts.values()) == len(recorded)
+        custom = yaml.safe_load((episode / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+        assert (custom["task"], custom["seed"], custom["recovered"]) == ("lift_tray", "7", "true")
+        assert unfinished_bags(out) == []
+
+
+def write_bag(path, count, chunk_bytes):
+    """A complete bag of `count` strings, closed normally, in chunks of about chunk_bytes."""
+    msgtype = "std_msgs/msg/String"
+    with DurableWriter(path, chunk_bytes=chunk_bytes) as writer:
+        connection = writer.add_connection("/instruction", msgtype, typestore=STORE)
+        for index in range(count):
+            msg = STORE.types[msgtype](data=f"message {index}")
+            writer.write(connection, 1_000 + index, bytes(STORE.serialize_cdr(msg, msgtype)))
+    return path / f"{path.name}.mcap"
+
+
+def test_a_file_cut_anywhere_recovers_every_complete_chunk(tmp_path):
+    reference = write_bag(tmp_path / "reference", 200, chunk_bytes=1500)
+    data = reference.read_bytes()
+    # Every cut point of one region: mid-chunk, mid-index, at a record boundary, inside the summary.
+    for cut in list(range(len(data) // 3, len(data) // 3 + 400, 7)) + [len(data) - 10, len(data)]:
+        bag = tmp_path / f"cut_{cut}"
+        bag.mkdir()
+        (bag / f"{bag.name}.mcap").write_bytes(data[:cut])
+        recover_bag(bag)
+        timestamps = [timestamp for _, timestamp in read_all(bag)]
+        assert timestamps == list(range(1_000, 1_000 + len(timestamps))), cut  # a prefix, in order
+        assert len(timestamps) >= (200 * cut / len(data)) - 40, cut  # all but the chunk that was cut
+    assert len(read_all(tmp_path / f"cut_{len(data)}")) == 200
+
+
+def test_recovery_refuses_what_it_cannot_do(tmp_path):
+    complete = tmp_path / "complete"
+    write_bag(complete, 3, chunk_bytes=1 << 20)
+    with pytest.raises(RecoveryError, match="already has its metadata.yaml"):
+        recover_bag(complete)
+    garbage = tmp_path / "garbage"
+    garbage.mkdir()
+    (garbage / "garbage.mcap").write_bytes(os.urandom(100))
+    with pytest.raises(RecoveryError, match="not an MCAP file"):
+        recover_bag(garbage)
+    with pytest.raises(RecoveryError, match="no .mcap file"):
+        recover_bag(tmp_path / "nothing")
