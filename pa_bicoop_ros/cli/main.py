@@ -12,10 +12,10 @@ import sys
 from typing import Sequence
 
 from pa_bicoop_ros import __version__
-from pa_bicoop_ros.cli import bench, cell, dataset, demo, evaluate, record, replay, sim, train
+from pa_bicoop_ros.cli import bag, bench, cell, dataset, demo, evaluate, record, replay, sim, train
 from pa_bicoop_ros.errors import InputError
 
-COMMAND_GROUPS = (cell, demo, record, replay, dataset, sim, train, evaluate, bench)
+COMMAND_GROUPS = (cell, demo, record, replay, bag, dataset, sim, train, evaluate, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from pa_bicoop_ros.cli.bag import offer_recovery
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -11,14 +14,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="record topics to rosbag2 (MCAP), one bag per episode",
         description="Record raw messages of the given topics. Episodes are started and ended through "
         "the ~/start, ~/stop (SetBool: success) and ~/discard services, or with --autostart "
-        "for one episode that ends at Ctrl-C or SIGTERM with a complete, readable bag.",
+        "for one episode that ends at Ctrl-C or SIGTERM with a complete, readable bag. An episode "
+        "left unfinished in --out by a recorder that died is offered for recovery first.",
     )
     parser.add_argument("--out", required=True, help="folder of the episodes (numbering resumes)")
     parser.add_argument(
         "--topic", action="append", required=True, dest="topics", metavar="NAME[:pkg/msg/Type]",
         help="a topic to record (repeat); without a type it is taken from the publishers",
     )
-    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                        help="mcap (default) is crash-safe: a killed recording loses at most its last "
+                        "fraction of a second after `pa-bicoop bag recover`; sqlite3 is written at stop")
+    parser.add_argument("--compression", choices=("none", "lz4", "zstd"), default="none",
+                        help="MCAP chunk compression, done in the writer thread (default none)")
+    parser.add_argument("--max-rate", action="append", default=[], dest="max_rates", metavar="TOPIC:HZ",
+                        help="keep at most HZ messages a second of TOPIC (repeat); what it leaves out is counted")
+    recovery = parser.add_mutually_exclusive_group()
+    recovery.add_argument("--recover", action="store_const", const=True, dest="recover",
+                          help="recover unfinished episodes in --out before recording, without asking")
+    recovery.add_argument("--no-recover", action="store_const", const=False, dest="recover",
+                          help="leave unfinished episodes in --out as they are")
     parser.add_argument("--task", default="")
     parser.add_argument("--instruction", default="")
     parser.add_argument("--seed", type=int, default=-1)
@@ -28,6 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_record(args: argparse.Namespace) -> int:
+    offer_recovery(Path(args.out), args.recover)
     # rclpy is imported only when a ROS command runs: the other subcommands start faster without it.
     from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings
     from pa_bicoop_ros.nodes.ros_io import run_node
@@ -36,6 +52,8 @@ def run_record(args: argparse.Namespace) -> int:
         output_dir=args.out,
         topics=args.topics,
         storage=args.storage,
+        compression="" if args.compression == "none" else args.compression,
+        max_rates=args.max_rates,
         task=args.task,
         instruction=args.instruction,
         seed=args.seed,

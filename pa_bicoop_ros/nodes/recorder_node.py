@@ -1,8 +1,9 @@
 """recorder_node: records chosen topics, raw, into one rosbag2 per episode (pa_bicoop_ros.data.recorder).
 
 Parameters: output_dir, topics (entries `name` or `name:pkg/msg/Type`; a bare name takes its type
-from the publishers in the graph), storage (mcap | sqlite3), task, instruction, seed, autostart,
-status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
+from the publishers in the graph), storage (mcap | sqlite3), compression ("" | lz4 | zstd, MCAP
+chunks), max_rates (entries `name:HZ`: at most HZ messages a second of that topic, the rest counted
+as rate-limited), task, instruction, seed, autostart, status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
 ~/discard (Trigger). A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
 is recorded reliably and a best-effort one is still received.
 """
@@ -33,6 +34,8 @@ class RecorderSettings:
     output_dir: str = "recordings"
     topics: list[str] = field(default_factory=list)
     storage: str = "mcap"
+    compression: str = ""
+    max_rates: list[str] = field(default_factory=list)
     task: str = ""
     instruction: str = ""
     seed: int = -1  # -1: none
@@ -46,7 +49,8 @@ class RecorderNode(Node):
         settings = RecorderSettings(**{name: self._declare(name, value) for name, value in vars(defaults).items()})
         self.settings = settings
         topic_types = self._resolve_topic_types(settings.topics)
-        self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage)
+        self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage,
+                                        compression=settings.compression, max_rates=parse_max_rates(settings.max_rates))
         self._unsubscribed = dict(topic_types)
         self._subscribe_to_published_topics()
         self.create_timer(_SUBSCRIBE_POLL_S, self._subscribe_to_published_topics)
@@ -135,6 +139,20 @@ class RecorderNode(Node):
             print(f"recorder: closed {episode}", file=sys.stderr)
 
 
+def parse_max_rates(entries: Sequence[str]) -> dict[str, float]:
+    """`name:HZ` entries -> {name: HZ}; a malformed one is a ValueError naming it."""
+    rates = {}
+    for entry in entries:
+        topic, _, rate = entry.rpartition(":")
+        try:
+            rates[topic] = float(rate)
+        except ValueError:
+            topic = ""
+        if not topic:
+            raise ValueError(f"max_rates entry {entry!r}: expected TOPIC:HZ, e.g. /camera/color/image_raw:10")
+    return rates
+
+
 def _matching_qos(publishers) -> QoSProfile:
     """Reliable when every publisher is (nothing lost), else best effort (matches any publisher).
 
@@ -158,7 +176,8 @@ def format_status(status: RecorderStatus, previous: RecorderStatus, elapsed_s: f
     for topic, counts in status.topics.items():
         before = previous.topics.get(topic)
         rate = (counts.received - (before.received if before else 0)) / elapsed_s if elapsed_s > 0 else 0.0
-        parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop")
+        limited = f" {counts.rate_limited} rate-limited" if counts.rate_limited else ""
+        parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop{limited}")
     return f"{head} | " + " | ".join(parts) + f" | queue {status.queued_bytes / 1e6:.1f} MB"
 
 

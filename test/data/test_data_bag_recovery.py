@@ -96,3 +96,22 @@ def test_recovery_refuses_what_it_cannot_do(tmp_path):
         recover_bag(garbage)
     with pytest.raises(RecoveryError, match="no .mcap file"):
         recover_bag(tmp_path / "nothing")
+
+
+def test_bag_recover_command_and_the_recorders_offer(tmp_path, capsys):
+    from pa_bicoop_ros.cli.bag import offer_recovery
+    from pa_bicoop_ros.cli.main import main
+
+    data = write_bag(tmp_path / "reference", 50, chunk_bytes=500).read_bytes()
+    for name in ("episode_0000", "episode_0001"):
+        (tmp_path / "demos" / name).mkdir(parents=True)
+        (tmp_path / "demos" / name / f"{name}.mcap").write_bytes(data[: len(data) // 2])
+    offer_recovery(tmp_path / "demos", recover=False)
+    assert "pa-bicoop bag recover" in capsys.readouterr().err
+    assert main(["bag", "recover", str(tmp_path / "demos" / "episode_0000")]) == 0
+    assert "recovered" in capsys.readouterr().err
+    offer_recovery(tmp_path / "demos", recover=True)  # the one left
+    assert unfinished_bags(tmp_path / "demos") == []
+    assert EpisodeMetadata.read(metadata_path(tmp_path / "demos" / "episode_0001")).recovered
+    assert main(["bag", "recover", str(tmp_path / "demos")]) == 2  # nothing left to do: a clear error
+    assert "no unfinished bag" in capsys.readouterr().err
