@@ -3,6 +3,11 @@
 The player never deserialises: it hands each message's CDR bytes to a publish callback (the node
 shell publishes them raw). Timing follows the bag's receive timestamps relative to the first
 message played, divided by the rate factor.
+
+Any rosbag2 bag plays, also one written by another tool: a topic is replayed latched (reliable,
+transient local) when its recorded publisher latched, when this package's nodes latch it (the
+instruction, the statuses), or when the bag has no QoS for it, since a latched publisher reaches
+latched and volatile subscribers alike.
 """
 
 from __future__ import annotations
@@ -19,6 +24,10 @@ from rosbags.rosbag2 import Reader
 from pa_bicoop_ros.errors import InputError
 
 _NS = 1e9
+# What this package's nodes publish latched: a bag that lost their QoS still replays them so.
+PACKAGE_LATCHED_TOPICS = frozenset({
+    "/instruction", "/pa_bicoop/trajectory_status", "/pa_bicoop/inference_status", "/pa_bicoop/sim/task_status",
+})
 
 
 class BagError(InputError):
@@ -68,8 +77,7 @@ class BagPlayer:
         with open_bag(self.path) as reader:
             recorded = {connection.topic: connection.msgtype for connection in reader.connections}
             latched = {connection.topic for connection in reader.connections
-                       if any(qos.durability == QosDurability.TRANSIENT_LOCAL
-                              for qos in getattr(connection.ext, "offered_qos_profiles", ()))}
+                       if _replayed_latched(connection.topic, getattr(connection.ext, "offered_qos_profiles", ()))}
             self.bag_start_ns = reader.start_time
             self.bag_duration_s = reader.duration / _NS
         unknown = [topic for topic in options.topics if topic not in recorded]
@@ -78,9 +86,16 @@ class BagPlayer:
         selected = options.topics or tuple(recorded)
         # published topic -> message type
         self.topics = {options.remap.get(topic, topic): recorded[topic] for topic in selected}
-        # published topics whose recorded publishers latched (transient local): replayed latched
+        # published topics replayed latched (transient local)
         self.latched_topics = {options.remap.get(topic, topic) for topic in selected if topic in latched}
+        self.requested_topics = {options.remap.get(topic, topic) for topic in options.topics}  # named by the user
         self._selected = set(selected)
+
+    def withhold(self, topic: str) -> None:
+        """Do not play the published topic `topic` (e.g. one a live node already publishes)."""
+        self._selected = {recorded for recorded in self._selected if self.options.remap.get(recorded, recorded) != topic}
+        self.topics.pop(topic, None)
+        self.latched_topics.discard(topic)
 
     def play(
         self,
@@ -118,6 +133,12 @@ class BagPlayer:
                     bag_time_s = (timestamp_ns - self.bag_start_ns) / _NS
                     on_progress(PlaybackProgress(played_before + played, total, bag_time_s))
         return played
+
+
+def _replayed_latched(topic: str, offered_qos_profiles) -> bool:
+    """Latched when the package latches it, its recorded publisher did, or the bag does not say."""
+    return (topic in PACKAGE_LATCHED_TOPICS or not offered_qos_profiles
+            or any(qos.durability == QosDurability.TRANSIENT_LOCAL for qos in offered_qos_profiles))
 
 
 def _next_message(messages, path: Path, played: int):

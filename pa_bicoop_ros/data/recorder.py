@@ -32,8 +32,6 @@ from pa_bicoop_ros.data.mcap_storage import COMPRESSIONS, DurableWriter
 
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 _BAG_FORMAT_VERSION = 9  # rosbag2 metadata version of Jazzy
-_LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, QosTime(0, 0),
-                   QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 _STOP = object()
 _WRITER_TICK_S = 0.05  # the writer thread wakes at least this often to flush a chunk that is due
 
@@ -100,9 +98,11 @@ class EpisodeRecorder:
         self._write_error: BaseException | None = None
         self._episode: Path | None = None
         self._metadata: EpisodeMetadata | None = None
-        # Topics whose publishers latch (transient local: an instruction, a status): the bag says
-        # so, and a replay latches them too, or a latched subscriber would never match it.
+        # How each topic's publishers offer it (the node fills these in as it subscribes): the bag
+        # records the QoS, and a replay latches what latched (an instruction, a status), or a
+        # latched subscriber would never match it.
         self.latched_topics: set[str] = set()
+        self.best_effort_topics: set[str] = set()
 
     @property
     def recording(self) -> bool:
@@ -243,9 +243,9 @@ class EpisodeRecorder:
                     if item is not None and self._write_error is None:
                         topic, timestamp_ns, data = item
                         if topic not in connections:
-                            latched = [_LATCHED_QOS] if topic in self.latched_topics else []
+                            offered = _offered_qos(topic in self.latched_topics, topic not in self.best_effort_topics)
                             connections[topic] = writer.add_connection(topic, self.topics[topic], typestore=self._typestore,
-                                                                       offered_qos_profiles=latched)
+                                                                       offered_qos_profiles=[offered])
                         writer.write(connections[topic], timestamp_ns, data)
                     if self._write_error is None:
                         flush_if_due()
@@ -260,3 +260,12 @@ class EpisodeRecorder:
                 writer.close()
             except Exception as error:
                 self._write_error = self._write_error or error
+
+
+def _offered_qos(latched: bool, reliable: bool) -> Qos:
+    """The QoS profile a topic's publishers offered, as rosbag2 records it."""
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, 1 if latched else 10,
+               QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
+               QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)

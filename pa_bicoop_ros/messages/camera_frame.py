@@ -14,7 +14,8 @@ from pa_bicoop_ros.perception.point_cloud import CameraFrame
 def camera_frame_from_messages(
     color: Image, depth: Image, intrinsics: PinholeIntrinsics, camera: CameraConfig
 ) -> CameraFrame:
-    """The registered RGB-D frame; mismatched sizes or unsupported encodings raise ImageConversionError.
+    """The registered RGB-D frame; mismatched sizes or unsupported encodings raise ImageConversionError
+    (the caller's message names the camera).
 
     The pixels are copied: the conversions may return read-only views of the message buffers,
     which must not outlive the messages (and which torch refuses to wrap writable).
@@ -23,7 +24,7 @@ def camera_frame_from_messages(
     size = (intrinsics.height, intrinsics.width)
     if rgb.shape[:2] != size or depth_m.shape != size:
         raise ImageConversionError(
-            f"camera {camera.name}: colour {rgb.shape[1]}x{rgb.shape[0]}, depth {depth_m.shape[1]}x{depth_m.shape[0]} "
+            f"colour {rgb.shape[1]}x{rgb.shape[0]}, depth {depth_m.shape[1]}x{depth_m.shape[0]} "
             f"and camera info {intrinsics.width}x{intrinsics.height} must have one size"
         )
     return CameraFrame(rgb, depth_m, intrinsics, camera.pose_in_cell, camera.depth_range)

@@ -103,6 +103,8 @@ class RecorderNode(Node):
             )
             if any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in publishers):
                 self.recorder.latched_topics.add(topic)
+            if any(info.qos_profile.reliability != ReliabilityPolicy.RELIABLE for info in publishers):
+                self.recorder.best_effort_topics.add(topic)
             del self._unsubscribed[topic]
 
 
