@@ -65,6 +65,7 @@ class Policy:
     max_points: int = DEFAULT_MAX_POINTS
     seed: int = 0
     last_timings: PredictionTimings = field(default_factory=PredictionTimings)
+    trained_instructions: tuple[str, ...] | None = None  # from the checkpoint; None: not listed
 
     @property
     def config(self) -> ModelConfig:
@@ -84,7 +85,9 @@ class Policy:
         from pa_bicoop_ros.model.checkpoint import load_checkpoint
 
         checkpoint = load_checkpoint(path, expected_cell=cell)
-        return cls._on_device(checkpoint.network, checkpoint.renderer, cell, device)
+        policy = cls._on_device(checkpoint.network, checkpoint.renderer, cell, device)
+        policy.trained_instructions = checkpoint.trained_instructions
+        return policy
 
     @classmethod
     def _on_device(cls, network: PABiCoopNetwork, views: VirtualViews, cell: CellConfig, device: str) -> "Policy":

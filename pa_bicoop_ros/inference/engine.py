@@ -6,19 +6,26 @@ stamp, as the dataset builder pairs them; chosen by stamps, not by arrival times
 same keyframes every time. Everything that arrives is validated where it arrives and, if bad,
 dropped and counted with the reason; `infer` then either returns the policy's keyframe or says
 why it cannot act yet or at all (no instruction, stale joints, no frame since the trigger, images
-that do not decode or disagree in size, no depth inside the workspace). A refusal never produces a
-keyframe, so bad input never produces motion.
+that do not decode or disagree in size, no depth inside the workspace, a camera gone stale). A
+refusal never produces a keyframe, so bad input never produces motion.
+
+Every prediction is checked before it leaves: a target outside the cell's safety workspace or
+below the table's margin (control/safety.py's rule for the tools) is not published, counted by
+reason. An instruction the checkpoint was not trained on is reported, and with
+`refuse_unknown_instruction` acted on by no keyframe at all.
 """
 
 from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from pa_bicoop_ros.cell.config import CellConfig
+from pa_bicoop_ros.cell.config import CellConfig, WorkspaceBounds
+from pa_bicoop_ros.control.safety import TABLE_HEIGHT_M, SafetyParameters
 from pa_bicoop_ros.inference.frame_sync import RGBDSynchroniser
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
@@ -36,6 +43,14 @@ from pa_bicoop_ros.policy import (
 CELL_FRAME_ID = "cell"
 _JOINT_HISTORY = 256  # joint states kept for pairing with frames (2.5 s of a 100 Hz driver)
 _JOINT_PAIRING_TOLERANCE_NS = 50_000_000  # as the dataset builder's default joint tolerance
+CAMERA_TIMEOUT_S = 1.0  # a camera whose newest colour image is older is stale
+# The tools' lowest height, as the executor's safety layer checks it (control/safety.py).
+_TOOL_FLOOR_M = TABLE_HEIGHT_M + SafetyParameters().tool_floor_margin_m
+
+
+def normalised_instruction(text: str) -> str:
+    """The form instructions are compared in: case and spacing do not make a new instruction."""
+    return " ".join(text.split()).casefold()
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,13 +59,25 @@ class InferenceOutcome:
     prediction: KeyframePrediction | None
     problem: str = ""
     timings: PredictionTimings | None = None
+    # Waiting for frames taken at or after the trigger while the newest is older than it by this
+    # much (s): the trigger and the frames may be on different clocks (a replayed bag).
+    frames_behind_trigger_s: float | None = None
+    rejected: BimanualKeyframe | None = None  # a prediction refused for its targets (see `problem`)
 
 
 class InferenceEngine:
-    def __init__(self, policy: Policy, cell: CellConfig, joint_state_timeout_s: float = 0.5) -> None:
+    def __init__(self, policy: Policy, cell: CellConfig, joint_state_timeout_s: float = 0.5,
+                 trained_instructions: Iterable[str] | None = None, refuse_unknown_instruction: bool = False,
+                 camera_timeout_s: float = CAMERA_TIMEOUT_S) -> None:
         self.policy = policy
         self.cell = cell
         self.joint_state_timeout_s = joint_state_timeout_s
+        self.camera_timeout_s = camera_timeout_s
+        # None: the checkpoint does not list them, an instruction cannot be checked
+        self.trained_instructions = (None if trained_instructions is None
+                                     else {normalised_instruction(text): text for text in trained_instructions})
+        self.refuse_unknown_instruction = refuse_unknown_instruction
+        self._instruction_known = True
         self.synchronisers = {name: RGBDSynchroniser() for name in cell.cameras}
         self.names = cell_joint_names(cell)
         self.dropped: Counter[str] = Counter()  # reason -> count
@@ -59,8 +86,9 @@ class InferenceEngine:
         self._joint_history: deque[tuple[int, np.ndarray]] = deque(maxlen=_JOINT_HISTORY)  # (stamp ns, q)
         self._joints_time_s = -np.inf  # when the newest joint state arrived (node clock)
 
-    def on_color(self, camera: str, msg: Image) -> None:
-        self.synchronisers[camera].add_color(msg)
+    def on_color(self, camera: str, msg: Image, now_s: float | None = None) -> None:
+        """Take a colour image; `now_s` (the node's clock) dates its arrival, to tell a stale camera."""
+        self.synchronisers[camera].add_color(msg, now_s)
 
     def on_depth(self, camera: str, msg: Image) -> None:
         self.synchronisers[camera].add_depth(msg)
@@ -87,7 +115,17 @@ class InferenceEngine:
         for synchroniser in self.synchronisers.values():
             synchroniser.discard_all()
         self._instruction = text.strip()
-        return "" if self._instruction else self._drop("instruction", "the instruction is empty")
+        if not self._instruction:
+            return self._drop("instruction", "the instruction is empty")
+        known = self.trained_instructions
+        self._instruction_known = known is None or normalised_instruction(self._instruction) in known
+        if self._instruction_known:
+            return ""
+        consequence = ("no keyframe will be published (unknown_instruction: refuse)" if self.refuse_unknown_instruction
+                       else "its keyframes are a guess")
+        examples = "; ".join(repr(text) for text in sorted(known.values())[:3])
+        return (f"instruction {self._instruction!r} is not one of the {len(known)} the checkpoint was trained on "
+                f"(e.g. {examples}): {consequence}")
 
     def infer(self, now_s: float, after_ns: int | None) -> InferenceOutcome:
         """The keyframe for the first frames taken at or after `after_ns` (the trigger; None: the
@@ -97,12 +135,17 @@ class InferenceEngine:
             return self._refuse(problem)
         synced = {}
         for name, synchroniser in self.synchronisers.items():
+            stale = self._stale(name, now_s)
+            if stale:
+                return self._refuse(stale)
             synced[name] = synchroniser.frame(after_ns)
             if synced[name] is None:
                 newest = synchroniser.newest_stamp_ns()
                 seen = "no image yet" if newest is None else f"the newest colour image is stamped {newest} ns"
                 since = "" if after_ns is None else f" stamped at or after the trigger ({after_ns} ns)"
-                return self._refuse(f"camera {name}: no synchronised colour + depth + camera info{since} yet; {seen}")
+                behind = (after_ns - newest) / 1e9 if after_ns is not None and newest is not None and newest < after_ns else None
+                return self._refuse(f"camera {name}: no synchronised colour + depth + camera info{since} yet; {seen}",
+                                    frames_behind_trigger_s=behind)
         stamp = min(frame.stamp_ns for frame in synced.values())
         joints, problem = self._joints_at(stamp)
         if joints is None:
@@ -121,8 +164,24 @@ class InferenceEngine:
         except ObservationError as error:
             return self._refuse(str(error))
         keyframe = prediction_to_keyframe(prediction, stamp, CELL_FRAME_ID)
-        self.last_problem = ""
+        problem = self._unsafe_target(keyframe)
+        self.last_problem = problem
+        if problem:
+            return InferenceOutcome(None, prediction, problem, self.policy.last_timings, rejected=keyframe)
         return InferenceOutcome(keyframe, prediction, "", self.policy.last_timings)
+
+    def _unsafe_target(self, keyframe: BimanualKeyframe) -> str:
+        """Why a predicted keyframe must not be published (counted by reason), "" if it may."""
+        problem = target_problem(keyframe, self.cell.workspace)
+        return self._drop(*problem) if problem else ""
+
+    def _stale(self, camera: str, now_s: float) -> str:
+        """Why a camera counts as stopped: its newest colour image arrived too long ago ("" if not)."""
+        arrival = self.synchronisers[camera].color_arrival_s
+        if arrival is None or now_s - arrival <= self.camera_timeout_s:
+            return ""
+        return (f"camera {camera}: stale, the newest colour image arrived {now_s - arrival:.1f} s ago "
+                f"(timeout {self.camera_timeout_s:g} s): is the camera driver running?")
 
     def _joints_at(self, stamp_ns: int) -> tuple[np.ndarray | None, str]:
         """The joint state nearest in stamp to a frame, once one stamped at or after it has arrived
@@ -145,6 +204,9 @@ class InferenceEngine:
     def _not_ready(self, now_s: float) -> str:
         if not self._instruction:
             return "no instruction yet"
+        if not self._instruction_known and self.refuse_unknown_instruction:
+            return (f"instruction {self._instruction!r} is not one the checkpoint was trained on "
+                    "(unknown_instruction: refuse): no keyframe")
         if not self._joint_history:
             return "no joint state yet"
         age = now_s - self._joints_time_s
@@ -156,6 +218,33 @@ class InferenceEngine:
         self.dropped[kind] += 1
         return f"{kind} dropped: {reason}"
 
-    def _refuse(self, problem: str) -> InferenceOutcome:
+    def _refuse(self, problem: str, frames_behind_trigger_s: float | None = None) -> InferenceOutcome:
         self.last_problem = problem
-        return InferenceOutcome(None, None, problem)
+        return InferenceOutcome(None, None, problem, frames_behind_trigger_s=frames_behind_trigger_s)
+
+
+def target_problem(keyframe: BimanualKeyframe, workspace: WorkspaceBounds) -> tuple[str, str] | None:
+    """(reason, message) when a target lies below the table margin or outside the safety workspace."""
+    for side in ("left", "right"):
+        position = getattr(keyframe, side).position
+        where = f"{side} target at {np.round(position, 4).tolist()} m"
+        if position[2] < _TOOL_FLOOR_M:
+            return "keyframe_below_table", f"{where} is below the table margin (z >= {_TOOL_FLOOR_M:g} m)"
+        if not workspace.contains(position):
+            return "keyframe_outside_workspace", (f"{where} is outside the workspace {workspace.minimum.tolist()} .. "
+                                                  f"{workspace.maximum.tolist()} m")
+    return None
+
+
+def replay_clock_hint(use_sim_time: bool, clock_received: bool, frames_behind_trigger_s: float | None) -> str:
+    """What to do when the node waits on a clock that cannot come (a recorded bag, replayed), "" if
+    nothing points at that: frames older than the trigger, or simulated time without a /clock."""
+    if use_sim_time and not clock_received:
+        return "use_sim_time is true but no /clock has arrived: replay the bag with `pa-bicoop replay BAG --clock`"
+    if frames_behind_trigger_s is not None and frames_behind_trigger_s > 1.0:
+        if use_sim_time:
+            return (f"the frames are stamped {frames_behind_trigger_s:.1f} s before the trigger, on another clock: "
+                    "run on a bag with trigger:=rate, or replay its recorded trajectory status as the trigger")
+        return (f"the frames are stamped {frames_behind_trigger_s:.1f} s before the trigger: a replayed bag? "
+                "set use_sim_time:=true on the nodes and replay with `pa-bicoop replay BAG --clock`")
+    return ""

@@ -35,10 +35,12 @@ class RGBDSynchroniser:
         self._depths: deque[Image] = deque(maxlen=queue_length)
         self._info: CameraInfo | None = None
         self.dropped = 0  # images superseded or unmatched, never used
-        self._received = 0
+        self.color_arrival_s: float | None = None  # when the newest colour image arrived (receiver's clock)
 
-    def add_color(self, msg: Image) -> None:
+    def add_color(self, msg: Image, arrival_s: float | None = None) -> None:
         self._add(self._colors, msg)
+        if arrival_s is not None:
+            self.color_arrival_s = arrival_s
 
     def add_depth(self, msg: Image) -> None:
         self._add(self._depths, msg)

@@ -13,6 +13,9 @@ str, int, float, bool, None only)::
                       joint_order: the cell's twelve joint names, left arm first
     text_encoder      the text encoder's spec() (name, vocabulary, tokeniser rule)
     training          None, or the state to resume a run (optimizer, scheduler, iteration, RNG ...)
+    provenance        what it was trained on: data (the dataset), episode_seeds (per task), and
+                      instructions (every instruction of its training samples; checkpoints made
+                      before it was added lack it, and their instructions cannot be checked)
 
 Loading checks every field and raises CheckpointError naming what is wrong.
 """
@@ -81,6 +84,12 @@ class LoadedCheckpoint:
     text_encoder: dict[str, Any]
     training: dict[str, Any] | None
     provenance: dict[str, Any]
+
+    @property
+    def trained_instructions(self) -> tuple[str, ...] | None:
+        """The instructions the network was trained on; None for a checkpoint that does not list them."""
+        instructions = self.provenance.get("instructions")
+        return None if instructions is None else tuple(instructions)
 
 
 def save_checkpoint(
@@ -173,6 +182,9 @@ def load_checkpoint(path: str | Path, expected_cell: CellConfig | None = None) -
     provenance = content["provenance"]
     if not isinstance(provenance, dict):
         raise fail("provenance must be a mapping")
+    instructions = provenance.get("instructions", [])
+    if not (isinstance(instructions, list) and all(isinstance(text, str) for text in instructions)):
+        raise fail("provenance.instructions must be a list of strings")
     return LoadedCheckpoint(config, network, renderer, scene, dict(content["text_encoder"]), training, provenance)
 
 
@@ -201,13 +213,22 @@ def _read(path: Path) -> dict[str, Any]:
     try:
         content = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises many types here (unpickling, zip, weights-only refusals)
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise CheckpointError(
-            f"checkpoint {path}: not a checkpoint, or a corrupt or truncated file ({reason})"
+            f"checkpoint {path}: not a checkpoint, or a corrupt or truncated file ({_load_failure(error)})"
         ) from None
     if not isinstance(content, dict) or content.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"checkpoint {path}: not a PA-BiCoop checkpoint (no format {CHECKPOINT_FORMAT!r})")
     return content
+
+
+def _load_failure(error: Exception) -> str:
+    """torch's reason in one line, without its advice to load with weights_only=False: that would
+    run whatever code the file holds, and a checkpoint of ours never needs it."""
+    lines = [line.strip() for line in str(error).strip().splitlines() if line.strip()]
+    if any("weights_only" in line for line in lines):
+        unsupported = next((line for line in lines if "Unsupported" in line or "global" in line.lower()), "")
+        return f"it is not plain tensor data{': ' + unsupported if unsupported else ''}"
+    return lines[0] if lines else type(error).__name__
 
 
 def _read_scene(scene: Any, fail) -> SceneSpec:

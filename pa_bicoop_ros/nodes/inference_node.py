@@ -2,14 +2,19 @@
 
 Parameters: cell, checkpoint (default: the shipped models/pa_bicoop_cpu.pt), device (cpu, cuda),
 threads (torch intra-op threads; 0 keeps torch's default), trigger ("arrived": one keyframe each
-time trajectory_node reports idle or arrived, closed-loop keyframe stepping, from the first frames
-taken at or after the status's stamp_ns; "rate": at rate_hz, from the newest frames),
-rate_hz, joint_state_timeout_s, topic names.
+time trajectory_node reports idle, arrived, aborted or refused, closed-loop keyframe stepping, from
+the first frames taken at or after the status's stamp_ns; "rate": at rate_hz, from the newest
+frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a camera silent for longer is reported
+stale), unknown_instruction ("warn": an instruction the checkpoint was not trained on is reported;
+"refuse": and no keyframe follows it), topic names. With use_sim_time:=true and
+`pa-bicoop replay BAG --clock` the node runs on the bag's time (README, "Replaying a bag").
 Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
 (std_msgs/String, latched), /joint_states, trajectory_node's status.
 Publishes: the keyframe (messages/keyframe.py layout; it carries the primary arm and its
 probability), the heatmap overlay (sensor_msgs/Image rgb8) and diagnostics
 (diagnostic_msgs/DiagnosticStatus: latency of each stage, drops by reason, the last refusal).
+Every prediction is checked before it is published: one with a target outside the cell's
+workspace or below the table is not, and the diagnostic gives its targets (inference/engine.py).
 A checkpoint made for another cell or camera set is refused at start with a clear diagnostic;
 the node then stays up and publishes no keyframe.
 """
@@ -20,6 +25,7 @@ from typing import Sequence
 
 import torch
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
@@ -27,7 +33,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.errors import InputError
-from pa_bicoop_ros.inference.engine import InferenceEngine
+from pa_bicoop_ros.inference.engine import CAMERA_TIMEOUT_S, InferenceEngine, replay_clock_hint
 from pa_bicoop_ros.inference.heatmap_overlay import heatmap_overlay
 from pa_bicoop_ros.messages.image import numpy_to_image
 from pa_bicoop_ros.messages.keyframe import keyframe_to_message
@@ -36,7 +42,10 @@ from pa_bicoop_ros.policy import Policy, synthetic_observation
 from pa_bicoop_ros.resources import default_checkpoint_file
 
 TRIGGERS = ("arrived", "rate")
-_READY_STATES = ("idle", "arrived")
+UNKNOWN_INSTRUCTION = ("warn", "refuse")
+# trajectory_node's states after which the arms are still and wait for the next keyframe.
+_READY_STATES = ("idle", "arrived", "aborted", "refused")
+_CLOCK_CHECK_S = 2.0  # wall-clock period of the check that simulated time is running
 
 
 class InferenceNode(Node):
@@ -50,6 +59,10 @@ class InferenceNode(Node):
         self.trigger = parameter("trigger", "arrived")
         if self.trigger not in TRIGGERS:
             raise ValueError(f"parameter trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
+        unknown_instruction = parameter("unknown_instruction", "warn")
+        if unknown_instruction not in UNKNOWN_INSTRUCTION:
+            raise ValueError(f"parameter unknown_instruction must be one of {', '.join(UNKNOWN_INSTRUCTION)}, "
+                             f"got {unknown_instruction!r}")
         if threads > 0:
             torch.set_num_threads(threads)
         self.keyframe_publisher = self.create_publisher(
@@ -66,12 +79,15 @@ class InferenceNode(Node):
             self._diagnose(DiagnosticStatus.ERROR, f"checkpoint refused, no keyframes will be published: {error}")
             return
         policy.predict(synthetic_observation(cell))  # warm-up: the first real frame is not the slow one
-        self.engine = InferenceEngine(policy, cell, parameter("joint_state_timeout_s", 0.5))
+        self.engine = InferenceEngine(policy, cell, parameter("joint_state_timeout_s", 0.5),
+                                      trained_instructions=policy.trained_instructions,
+                                      refuse_unknown_instruction=unknown_instruction == "refuse",
+                                      camera_timeout_s=parameter("camera_timeout_s", CAMERA_TIMEOUT_S))
         self._pending = self.trigger == "rate"
         self._after_ns: int | None = None  # the trigger's moment, the observation is taken at or after it (rate: None)
         for name, camera in cell.cameras.items():
             self.create_subscription(Image, camera.topics.color,
-                                     lambda msg, name=name: self.engine.on_color(name, msg), SENSOR_QOS)
+                                     lambda msg, name=name: self.engine.on_color(name, msg, self.now_s()), SENSOR_QOS)
             self.create_subscription(Image, camera.topics.depth,
                                      lambda msg, name=name: self.engine.on_depth(name, msg), SENSOR_QOS)
             self.create_subscription(CameraInfo, camera.topics.camera_info,
@@ -82,8 +98,16 @@ class InferenceNode(Node):
         self.create_subscription(DiagnosticStatus, parameter("trajectory_status_topic", "/pa_bicoop/trajectory_status"),
                                  self._on_trajectory_status, LATCHED_QOS)
         period = 1.0 / parameter("rate_hz", 2.0) if self.trigger == "rate" else 0.02
-        self.create_timer(period, self._on_timer)
-        self._diagnose(DiagnosticStatus.OK, f"ready: {checkpoint} on {device}")
+        self.create_timer(period, self._on_timer)  # on the node's clock: the bag's with use_sim_time
+        # On simulated time without a /clock the timer above never fires: a wall-clock check says so.
+        self._use_sim_time = self.get_parameter("use_sim_time").value
+        if self._use_sim_time:
+            self.create_timer(_CLOCK_CHECK_S, self._check_clock, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if policy.trained_instructions is None:
+            self._diagnose(DiagnosticStatus.WARN, f"ready: {checkpoint} on {device}; the checkpoint does not list "
+                           "the instructions it was trained on, so an instruction cannot be checked")
+        else:
+            self._diagnose(DiagnosticStatus.OK, f"ready: {checkpoint} on {device}")
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -114,25 +138,34 @@ class InferenceNode(Node):
         if not self._pending:
             return
         outcome = self.engine.infer(self.now_s(), self._after_ns)
+        if outcome.rejected is not None:
+            # A prediction with an unsafe target: not published; the next frame gets a new one.
+            self._diagnose(DiagnosticStatus.WARN, f"keyframe not published: {outcome.problem}",
+                           _prediction_figures(outcome, outcome.rejected))
+            return
         if outcome.keyframe is None:
             # Not ready (no frame yet, no instruction...): try again next tick, report once.
-            if outcome.problem != self._last_diagnostic:
-                self._diagnose(DiagnosticStatus.WARN, outcome.problem)
+            hint = replay_clock_hint(self._use_sim_time, True, outcome.frames_behind_trigger_s)
+            problem = f"{outcome.problem}; {hint}" if hint else outcome.problem
+            if problem != self._last_diagnostic:
+                self._diagnose(DiagnosticStatus.WARN, problem)
             return
         self._pending = False
         self.keyframe_publisher.publish(keyframe_to_message(outcome.keyframe))
         self.overlay_publisher.publish(numpy_to_image(heatmap_overlay(outcome.prediction.heatmaps), "rgb8",
                                                       stamp=self.get_clock().now().to_msg(), frame_id="heatmaps"))
-        timings = outcome.timings
-        self._diagnose(DiagnosticStatus.OK, f"keyframe published, primary {outcome.keyframe.primary_arm}", {
-            "cloud_ms": timings.cloud_ms, "render_ms": timings.render_ms, "forward_ms": timings.forward_ms,
-            "decode_ms": timings.decode_ms, "total_ms": timings.total_ms,
-            "primary_probability": outcome.keyframe.primary_probability,
-        })
+        self._diagnose(DiagnosticStatus.OK, f"keyframe published, primary {outcome.keyframe.primary_arm}",
+                       _prediction_figures(outcome, outcome.keyframe))
+
+    def _check_clock(self) -> None:
+        if self.get_clock().now().nanoseconds == 0:  # simulated time that has not started
+            problem = replay_clock_hint(True, False, None)
+            if problem != self._last_diagnostic:
+                self._diagnose(DiagnosticStatus.WARN, problem)
 
     def _diagnose(self, level: int, message: str, figures: dict | None = None) -> None:
         self._last_diagnostic = message
-        values = {key: f"{value:.2f}" for key, value in (figures or {}).items()}
+        values = {key: value if isinstance(value, str) else f"{value:.2f}" for key, value in (figures or {}).items()}
         if self.engine is not None:
             values.update({f"dropped_{kind}": str(count) for kind, count in self.engine.dropped.items()})
             values["frames_dropped"] = str(self.engine.frames_dropped)
@@ -141,6 +174,18 @@ class InferenceNode(Node):
         self.diagnostics_publisher.publish(DiagnosticStatus(
             level=level, name="inference_node", message=message,
             values=[KeyValue(key=key, value=value) for key, value in values.items()]))
+
+
+def _prediction_figures(outcome, keyframe) -> dict:
+    """A prediction's stage latencies, both targets and the primary arm's probability."""
+    timings = outcome.timings
+    return {
+        "cloud_ms": timings.cloud_ms, "render_ms": timings.render_ms, "forward_ms": timings.forward_ms,
+        "decode_ms": timings.decode_ms, "total_ms": timings.total_ms,
+        "primary_probability": keyframe.primary_probability,
+        "left_target_m": str([round(float(v), 4) for v in keyframe.left.position]),
+        "right_target_m": str([round(float(v), 4) for v in keyframe.right.position]),
+    }
 
 
 def main(args: Sequence[str] | None = None) -> None:

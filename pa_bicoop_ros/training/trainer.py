@@ -340,10 +340,13 @@ class _Trainer:
 
 
 def training_provenance(samples, data_source: str) -> dict:
-    """What a checkpoint was trained on: the dataset, and each task's episode seeds (validation
-    episodes included: an evaluation must not reuse any seed the network has seen)."""
+    """What a checkpoint was trained on: the dataset, each task's episode seeds (validation
+    episodes included: an evaluation must not reuse any seed the network has seen), and the
+    instructions."""
     seeds: dict[str, set[int]] = {}
     for sample in samples:
         if sample.seed is not None:
             seeds.setdefault(sample.task, set()).add(int(sample.seed))
-    return {"data": data_source, "episode_seeds": {task: sorted(values) for task, values in sorted(seeds.items())}}
+    instructions = sorted({sample.instruction for sample in samples})  # inference_node warns outside them
+    return {"data": data_source, "episode_seeds": {task: sorted(values) for task, values in sorted(seeds.items())},
+            "instructions": instructions}

@@ -1,26 +1,35 @@
 """The inference core on real messages: a good observation gives a keyframe; every bad input gives a
 clear reason and no keyframe (so no motion)."""
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 
+from pa_bicoop_ros.cell.config import WorkspaceBounds
+
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics
-from pa_bicoop_ros.inference.engine import InferenceEngine
+from pa_bicoop_ros.inference.engine import InferenceEngine, replay_clock_hint, target_problem
+from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.inference.heatmap_overlay import heatmap_overlay
 from pa_bicoop_ros.messages.camera_info import camera_info_from_intrinsics
 from pa_bicoop_ros.messages.image import numpy_to_image
 from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state
-from pa_bicoop_ros.model.config import load_model_config
 from pa_bicoop_ros.perception.synthetic_depth import plane_depth_image
 from pa_bicoop_ros.policy import Policy
 
 SCALE = 0.25  # 320x180 frames keep the test fast; the camera info says so
 
 
+REPLAY = Path(__file__).resolve().parents[1] / "data" / "replay"
+
+
 @pytest.fixture(scope="module")
 def policy(cell):
-    return Policy.untrained(load_model_config("tiny"), cell)
+    # The checkpoint fitted to the replay fixtures: its targets lie in the workspace, so they pass the check.
+    return Policy.from_checkpoint(REPLAY / "fitted.pt", cell)
 
 
 def camera_messages(cell, stamp_s=1.0, depth_m=None, depth_encoding="32FC1", color_size=None):
@@ -38,11 +47,11 @@ def camera_messages(cell, stamp_s=1.0, depth_m=None, depth_encoding="32FC1", col
             camera_info_from_intrinsics(small, stamp=stamp))
 
 
-def ready_engine(cell, policy, **camera):
-    engine = InferenceEngine(policy, cell)
-    assert engine.on_instruction("hand over the cube") == ""
+def ready_engine(cell, policy, engine=None, **camera):
+    engine = engine or InferenceEngine(policy, cell)
+    engine.on_instruction("hand over the cube")
     color, depth, info = camera_messages(cell, **camera)
-    engine.on_color("front", color)
+    engine.on_color("front", color, 10.0)
     engine.on_depth("front", depth)
     engine.on_camera_info("front", info)
     names = [ArmJointNames(cell.arms[side].joint_names) for side in ("left", "right")]
@@ -173,3 +182,60 @@ def test_no_frame_since_the_trigger_and_unstamped_joint_states_are_reported(cell
     assert outcome.keyframe is None and "must carry their header stamps" in outcome.problem
     engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell), stamp=Time(sec=3)), 10.1)
     assert "no joint state within 50 ms of the frame" in engine.infer(10.1, None).problem
+
+
+def keyframe_at(left, right):
+    targets = [ArmTarget(np.array(p, float), np.array([0.0, 0.0, 0.0, 1.0]), False, False) for p in (left, right)]
+    return BimanualKeyframe(*targets, "left", 0.9, 0, "cell")
+
+
+def test_targets_below_the_table_or_outside_the_workspace_are_named(cell):
+    assert target_problem(keyframe_at([0.1, 0.1, 0.1], [0.1, -0.1, 0.1]), cell.workspace) is None
+    reason, message = target_problem(keyframe_at([0.1, 0.1, 0.1], [0.1, -0.1, -0.089]), cell.workspace)
+    assert reason == "keyframe_below_table" and "right target at [0.1, -0.1, -0.089] m" in message
+    reason, message = target_problem(keyframe_at([0.1, 0.9, 0.1], [0.1, -0.1, 0.1]), cell.workspace)
+    assert reason == "keyframe_outside_workspace" and "left target" in message
+
+
+def test_a_prediction_outside_the_safety_workspace_is_not_published(cell, policy):
+    # A cell whose safety box ends before x = 0.3 m: the fitted policy's targets (x < 0.1 m) fall outside it.
+    narrow = dataclasses.replace(cell, workspace=WorkspaceBounds(np.array([0.3, -0.36, 0.0]), cell.workspace.maximum))
+    engine = ready_engine(cell, policy, InferenceEngine(policy, narrow))
+    outcome = engine.infer(10.1, None)
+    assert outcome.keyframe is None and outcome.rejected is not None
+    assert "outside the workspace" in outcome.problem and outcome.timings is not None
+    assert engine.dropped["keyframe_outside_workspace"] == 1
+    assert ready_engine(cell, policy).infer(10.1, None).keyframe is not None  # the cell's own box: published
+
+
+@pytest.mark.parametrize("refuse", [False, True])
+def test_an_instruction_outside_the_trained_ones_is_warned_about_and_refused_on_request(cell, policy, refuse):
+    engine = ready_engine(cell, policy, InferenceEngine(policy, cell, trained_instructions=["Hand over the cube"],
+                                                         refuse_unknown_instruction=refuse))
+    assert engine.on_instruction("hand  over the CUBE") == ""  # case and spacing do not matter
+    warning = engine.on_instruction("xyzzy plugh florp")
+    assert "'xyzzy plugh florp' is not one of the 1 the checkpoint was trained on" in warning
+    assert ("no keyframe" in warning) == refuse
+    ready_engine(cell, policy, engine)  # new frames
+    engine.on_instruction("xyzzy plugh florp")
+    color, depth, _ = camera_messages(cell)
+    engine.on_color("front", color, 10.0)
+    engine.on_depth("front", depth)
+    outcome = engine.infer(10.1, None)
+    assert (outcome.keyframe is None) == refuse
+    if refuse:
+        assert "unknown_instruction: refuse" in outcome.problem
+
+
+def test_a_stopped_camera_is_reported_stale_with_its_age(cell, policy):
+    engine = ready_engine(cell, policy)  # its colour image arrived at 10.0 s
+    engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell), stamp=Time(sec=1)), 12.5)
+    problem = engine.infer(12.5, None).problem
+    assert problem.startswith("camera front: stale, the newest colour image arrived 2.5 s ago"), problem
+
+
+def test_the_waiting_hint_says_which_clock_setting_is_missing():
+    assert "--clock" in replay_clock_hint(use_sim_time=True, clock_received=False, frames_behind_trigger_s=None)
+    assert "use_sim_time:=true" in replay_clock_hint(False, True, 3600.0)
+    assert "trigger:=rate" in replay_clock_hint(True, True, 3600.0)
+    assert replay_clock_hint(False, True, 0.2) == "" and replay_clock_hint(False, True, None) == ""

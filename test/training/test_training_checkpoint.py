@@ -78,6 +78,25 @@ def test_damaged_or_foreign_files_are_refused(saved, tmp_path):
         load_checkpoint(foreign)
     with pytest.raises(CheckpointError, match="no such file"):
         load_checkpoint(tmp_path / "missing.pt")
+    random_bytes = tmp_path / "random.pt"
+    random_bytes.write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(CheckpointError, match="corrupt or truncated") as refused:
+        load_checkpoint(random_bytes)
+    assert "weights_only" not in str(refused.value)  # torch's advice would run the file's code
+
+
+def test_the_instructions_trained_on_travel_and_old_checkpoints_still_load(saved, tmp_path, cell):
+    from pa_bicoop_ros.resources import default_checkpoint_file
+
+    path, network, scene = saved
+    listed = tmp_path / "listed.pt"
+    save_checkpoint(listed, network, scene, provenance={"instructions": ["lift the tray", "push the box"]})
+    assert load_checkpoint(listed).trained_instructions == ("lift the tray", "push the box")
+    assert load_checkpoint(path).trained_instructions is None
+    assert load_checkpoint(default_checkpoint_file(), expected_cell=cell).trained_instructions is None  # shipped
+    bad = rewrite(listed, tmp_path / "bad.pt", lambda content: content["provenance"].update(instructions="lift"))
+    with pytest.raises(CheckpointError, match="provenance.instructions must be a list of strings"):
+        load_checkpoint(bad)
 
 
 @pytest.mark.parametrize(
