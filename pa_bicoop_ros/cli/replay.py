@@ -58,9 +58,6 @@ def run_replay(args: argparse.Namespace) -> int:
     rclpy.init()
     node = PlayerNode(player, publish_clock=args.clock)
     try:
-        for topic in node.withheld:
-            print(f"pa-bicoop replay: not playing the bag's {topic}: a live node publishes {topic} "
-                  f"(--topic {topic} plays it anyway, --remap {topic}:=NAME under another name)", file=sys.stderr)
         for topic in node.wait_for_subscribers(args.wait_for_subscribers):
             print(f"pa-bicoop replay: warning: no subscriber on {topic} after {args.wait_for_subscribers:g} s: "
                   "nothing will receive it (check the name, or --remap it)", file=sys.stderr)

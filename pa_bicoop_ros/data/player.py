@@ -91,12 +91,6 @@ class BagPlayer:
         self.requested_topics = {options.remap.get(topic, topic) for topic in options.topics}  # named by the user
         self._selected = set(selected)
 
-    def withhold(self, topic: str) -> None:
-        """Do not play the published topic `topic` (e.g. one a live node already publishes)."""
-        self._selected = {recorded for recorded in self._selected if self.options.remap.get(recorded, recorded) != topic}
-        self.topics.pop(topic, None)
-        self.latched_topics.discard(topic)
-
     def play(
         self,
         publish: Callable[[str, bytes, int], None],

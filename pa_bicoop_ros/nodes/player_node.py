@@ -1,8 +1,9 @@
 """The rclpy side of bag replay: publishers for a bag's topics, fed raw bytes by data.player.BagPlayer.
 
-Before it publishes, the node looks at the graph: the bag's /joint_states is held back when a live
-node (a driver, the simulator) already publishes /joint_states, so a replay never mixes recorded
-joints into a running chain unless the user names the topic (`--topic /joint_states`) or remaps it.
+The node watches the graph while it waits for subscribers and while it plays: the bag's
+/joint_states stops being played as soon as another node (a driver, the simulator) publishes
+/joint_states, so a replay does not mix recorded joints into a running chain unless the user
+names the topic (`--topic /joint_states`) or remaps it.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ _REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, his
 _LATCHED_REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _SETTLE_S = 0.5  # after every topic has a subscriber, before the first message
-_GRAPH_DISCOVERY_S = 1.0  # for the live publishers of /joint_states to show up in the graph
+_GRAPH_CHECK_S = 0.2  # how often the graph is looked at for a live /joint_states publisher
 
 
 class PlayerNode(Node):
@@ -36,12 +37,9 @@ class PlayerNode(Node):
     def __init__(self, player: BagPlayer, publish_clock: bool = False) -> None:
         super().__init__("bag_player")
         self.player = player
-        self.withheld: list[str] = []
-        if JOINT_STATES_TOPIC in player.topics and JOINT_STATES_TOPIC not in player.requested_topics:
-            time.sleep(_GRAPH_DISCOVERY_S)  # the graph fills in in the background
-            if self.count_publishers(JOINT_STATES_TOPIC) > 0:
-                player.withhold(JOINT_STATES_TOPIC)
-                self.withheld.append(JOINT_STATES_TOPIC)
+        # Played only while no other node publishes it (the graph fills in in the background).
+        self._guarded = JOINT_STATES_TOPIC in player.topics and JOINT_STATES_TOPIC not in player.requested_topics
+        self._graph_checked = 0.0
         self._topic_publishers = {
             topic: self.create_publisher(message_class(type_name), topic,
                                          _LATCHED_REPLAY_QOS if topic in player.latched_topics else _REPLAY_QOS)
@@ -54,6 +52,7 @@ class PlayerNode(Node):
         the topics still without one."""
         deadline = time.monotonic() + timeout_s
         while True:
+            self._withhold_live_joint_states()
             unheard = [topic for topic, publisher in self._topic_publishers.items()
                        if publisher.get_subscription_count() == 0]
             if not unheard:
@@ -67,4 +66,21 @@ class PlayerNode(Node):
         if self._clock is not None:
             seconds, nanoseconds = divmod(timestamp_ns, _NS)
             self._clock.publish(Clock(clock=Time(sec=seconds, nanosec=nanoseconds)))
-        self._topic_publishers[topic].publish(data)
+        if topic == JOINT_STATES_TOPIC:
+            self._withhold_live_joint_states()
+        publisher = self._topic_publishers.get(topic)
+        if publisher is not None:
+            publisher.publish(data)
+
+    def _withhold_live_joint_states(self) -> None:
+        """Stop playing /joint_states once another node publishes it (checked every _GRAPH_CHECK_S)."""
+        now = time.monotonic()
+        if not self._guarded or now - self._graph_checked < _GRAPH_CHECK_S:
+            return
+        self._graph_checked = now
+        if self.count_publishers(JOINT_STATES_TOPIC) > 1:  # ours and a live one
+            self._guarded = False
+            self.destroy_publisher(self._topic_publishers.pop(JOINT_STATES_TOPIC))
+            self.get_logger().warning(
+                f"not playing the bag's {JOINT_STATES_TOPIC}: a live node publishes {JOINT_STATES_TOPIC} "
+                f"(--topic {JOINT_STATES_TOPIC} plays it anyway, --remap {JOINT_STATES_TOPIC}:=NAME under another name)")
