@@ -1,47 +1,85 @@
-"""`pa-bicoop bench record`: does the recorder keep up with two cameras and the joint states?
+"""`pa-bicoop bench record [--config NAME]`: does the recorder keep up with the cameras and the joints?
 
-Through real DDS on this host: this process publishes two 640x480 rgb8 image streams at 30 Hz and
+Through real DDS on this host: this process publishes the scenario's image streams at 30 Hz and
 joint states at 100 Hz (reliable, as a camera driver configured for recording would), a recorder
 runs as its own process (`pa-bicoop record`), and afterwards the bag is counted:
-published, recorded, lost = published - recorded.
+published, recorded, lost = published - recorded; with the bytes on disk per second, the
+compression ratio (message bytes / file bytes) and the recorder's largest queue.
+
+Scenarios: `stereo` (default): two 640x480 rgb8 cameras, uncompressed. `rgbd`: one RealSense-class
+camera, 1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s), lz4 chunks. `rgbd16`: the same with
+16UC1 millimetre depth, as a RealSense driver publishes it. The colour image is a smooth gradient
+with sensor-like noise and the depth a tilted plane with noise, so compression sees camera-like
+data (not the best case of a constant image, nor the worst of pure noise).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.resources import fastdds_profile_file
 
-IMAGE_TOPICS = ("/bench/camera0/image_raw", "/bench/camera1/image_raw")
 JOINT_TOPIC = "/bench/joint_states"
 IMAGE_RATE_HZ = 30.0
 JOINT_RATE_HZ = 100.0
-IMAGE_SHAPE = (480, 640, 3)
 _PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+_QUEUE = re.compile(r"queue ([0-9.]+) MB")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    images: dict[str, tuple[int, int, str]]  # topic -> (height, width, encoding)
+    compression: str  # the recorder's --compression
+
+
+SCENARIOS = {
+    "stereo": Scenario({"/bench/camera0/image_raw": (480, 640, "rgb8"),
+                        "/bench/camera1/image_raw": (480, 640, "rgb8")}, "none"),
+    "rgbd": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
+                      "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}, "lz4"),
+    "rgbd16": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
+                        "/bench/camera/depth/image_raw": (720, 1280, "16UC1")}, "lz4"),
+}
 
 
 def record_benchmark(args: argparse.Namespace) -> dict:
     duration_s = args.duration if args.duration is not None else 60.0
+    name = getattr(args, "config", None) or "stereo"
+    if name not in SCENARIOS:
+        raise InputError(f"bench record: --config must be one of {', '.join(SCENARIOS)}, got {name!r}")
     previous = os.environ.get(_PROFILE_VARIABLE)
     os.environ[_PROFILE_VARIABLE] = previous or str(fastdds_profile_file())  # this process and the recorder's
     try:
         with tempfile.TemporaryDirectory(prefix="pa_bicoop_bench_record_") as folder:
-            return _measure(Path(folder), duration_s)
+            return {"scenario": name, **_measure(Path(folder), duration_s, SCENARIOS[name])}
     finally:
         if previous is None:
             del os.environ[_PROFILE_VARIABLE]
 
 
-def _measure(folder: Path, duration_s: float) -> dict:
+def _camera_like(height: int, width: int, encoding: str, rng: np.random.Generator) -> np.ndarray:
+    """A smooth image with sensor noise: colour a gradient, depth a tilted plane (m or mm)."""
+    rows, columns = np.mgrid[0:height, 0:width]
+    if encoding == "rgb8":
+        base = np.stack([columns * 200 / width, rows * 200 / height, (rows + columns) * 100 / (height + width)], -1)
+        return np.clip(base + rng.normal(0, 2, base.shape), 0, 255).astype(np.uint8)
+    metres = 0.6 + 0.4 * rows / height + rng.normal(0, 0.002, (height, width))
+    return metres.astype(np.float32) if encoding == "32FC1" else (metres * 1000).astype(np.uint16)
+
+
+def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosbags.rosbag2 import Reader
@@ -50,10 +88,12 @@ def _measure(folder: Path, duration_s: float) -> dict:
     from pa_bicoop_ros.messages.image import numpy_to_image
     from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state
 
-    topics = [f"{t}:sensor_msgs/msg/Image" for t in IMAGE_TOPICS] + [f"{JOINT_TOPIC}:sensor_msgs/msg/JointState"]
+    image_topics = tuple(scenario.images)
+    topics = [f"{t}:sensor_msgs/msg/Image" for t in image_topics] + [f"{JOINT_TOPIC}:sensor_msgs/msg/JointState"]
     recorder = subprocess.Popen(
         [sys.executable, "-m", "pa_bicoop_ros.cli.main", "record", "--out", str(folder), "--autostart",
-         "--status-period", "5", *[arg for topic in topics for arg in ("--topic", topic)]],
+         "--status-period", "1", "--compression", scenario.compression, "--no-recover",
+         *[arg for topic in topics for arg in ("--topic", topic)]],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     rclpy.init()
@@ -63,9 +103,10 @@ def _measure(folder: Path, duration_s: float) -> dict:
     def one_second_of(rate_hz: float) -> QoSProfile:
         return QoSProfile(depth=int(rate_hz), history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 
-    image_publishers = [node.create_publisher(Image, topic, one_second_of(IMAGE_RATE_HZ)) for topic in IMAGE_TOPICS]
+    image_publishers = [node.create_publisher(Image, topic, one_second_of(IMAGE_RATE_HZ)) for topic in image_topics]
     joint_publisher = node.create_publisher(JointState, JOINT_TOPIC, one_second_of(JOINT_RATE_HZ))
-    published = {topic: 0 for topic in (*IMAGE_TOPICS, JOINT_TOPIC)}
+    published = {topic: 0 for topic in (*image_topics, JOINT_TOPIC)}
+    published_bytes = 0
     try:
         deadline = time.monotonic() + 30.0
         publishers = [*image_publishers, joint_publisher]
@@ -74,15 +115,18 @@ def _measure(folder: Path, duration_s: float) -> dict:
                 raise RuntimeError(f"the recorder did not subscribe: {recorder.stderr.read() if recorder.poll() is not None else 'timeout'}")
             time.sleep(0.05)
         rng = np.random.default_rng(0)
-        images = [numpy_to_image(rng.integers(0, 256, IMAGE_SHAPE, dtype=np.uint8), "rgb8") for _ in IMAGE_TOPICS]
+        images = [numpy_to_image(_camera_like(height, width, encoding, rng), encoding)
+                  for height, width, encoding in scenario.images.values()]
+        image_bytes = sum(len(image.data) for image in images)
         names = (ArmJointNames.with_prefix("left_"), ArmJointNames.with_prefix("right_"))
         start = time.monotonic()
         next_image, next_joint = start, start
         while (now := time.monotonic()) < start + duration_s:
             if now >= next_image:
-                for topic, publisher, image in zip(IMAGE_TOPICS, image_publishers, images):
+                for topic, publisher, image in zip(image_topics, image_publishers, images):
                     publisher.publish(image)
                     published[topic] += 1
+                published_bytes += image_bytes
                 next_image += 1.0 / IMAGE_RATE_HZ
             if now >= next_joint:
                 q = np.full(6, np.sin(now))
@@ -95,8 +139,9 @@ def _measure(folder: Path, duration_s: float) -> dict:
         node.destroy_node()
         rclpy.shutdown()
         recorder.send_signal(signal.SIGINT)
-        recorder.wait(timeout=60)
-    with Reader(folder / "episode_0000") as reader:
+        _, log = recorder.communicate(timeout=120)
+    bag = folder / "episode_0000"
+    with Reader(bag) as reader:
         recorded = {topic: 0 for topic in published}
         for connection in reader.connections:
             recorded[connection.topic] += connection.msgcount
@@ -108,5 +153,9 @@ def _measure(folder: Path, duration_s: float) -> dict:
     }
     for topic in published:
         figures[f"lost{topic.replace('/', '_')}"] = published[topic] - recorded[topic]
-    figures["image_mb_per_s"] = round(len(IMAGE_TOPICS) * IMAGE_RATE_HZ * np.prod(IMAGE_SHAPE) / 1e6, 1)
+    file_bytes = sum(path.stat().st_size for path in bag.glob("*.mcap"))
+    figures["image_mb_per_s"] = round(published_bytes / duration_s / 1e6, 1)
+    figures["disk_mb_per_s"] = round(file_bytes / duration_s / 1e6, 1)
+    figures["compression_ratio"] = round(published_bytes / file_bytes, 2) if file_bytes else 0.0
+    figures["peak_queue_mb"] = max((float(size) for size in _QUEUE.findall(log)), default=0.0)
     return figures

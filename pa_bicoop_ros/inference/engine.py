@@ -135,11 +135,13 @@ class InferenceEngine:
             return self._refuse(problem)
         synced = {}
         for name, synchroniser in self.synchronisers.items():
-            stale = self._stale(name, now_s)
-            if stale:
-                return self._refuse(stale)
             synced[name] = synchroniser.frame(after_ns)
             if synced[name] is None:
+                # A queued frame is used however late it is handled (a replay gives the same
+                # keyframes on a loaded machine); only with none left does silence mean a stopped camera.
+                stale = self._stale(name, now_s)
+                if stale:
+                    return self._refuse(stale)
                 newest = synchroniser.newest_stamp_ns()
                 seen = "no image yet" if newest is None else f"the newest colour image is stamped {newest} ns"
                 since = "" if after_ns is None else f" stamped at or after the trigger ({after_ns} ns)"

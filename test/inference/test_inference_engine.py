@@ -230,6 +230,7 @@ def test_an_instruction_outside_the_trained_ones_is_warned_about_and_refused_on_
 def test_a_stopped_camera_is_reported_stale_with_its_age(cell, policy):
     engine = ready_engine(cell, policy)  # its colour image arrived at 10.0 s
     engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell), stamp=Time(sec=1)), 12.5)
+    assert engine.infer(12.5, None).keyframe is not None  # a queued frame is used however late
     problem = engine.infer(12.5, None).problem
     assert problem.startswith("camera front: stale, the newest colour image arrived 2.5 s ago"), problem
 
