@@ -7,8 +7,10 @@ published, recorded, lost = published - recorded; with the bytes on disk per sec
 compression ratio (message bytes / file bytes) and the recorder's largest queue.
 
 Scenarios: `stereo` (default): two 640x480 rgb8 cameras, uncompressed. `rgbd`: one RealSense-class
-camera, 1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s), lz4 chunks. `rgbd16`: the same with
-16UC1 millimetre depth, as a RealSense driver publishes it. The colour image is a smooth gradient
+camera, 1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s), zstd chunks. `rgbd16`: the same with
+16UC1 millimetre depth, as a RealSense driver publishes it. `rgbd_10hz`: rgbd with both image
+topics limited to 10 Hz (`--max-rate`), what the keyframe policy needs; what the limit leaves out
+is counted apart from what is lost. The colour image is a smooth gradient
 with sensor-like noise and the depth a tilted plane with noise, so compression sees camera-like
 data (not the best case of a constant image, nor the worst of pure noise).
 """
@@ -36,21 +38,26 @@ IMAGE_RATE_HZ = 30.0
 JOINT_RATE_HZ = 100.0
 _PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 _QUEUE = re.compile(r"queue ([0-9.]+) MB")
+_TOTALS = re.compile(r"(\S+) (\d+) received (\d+) recorded (\d+) dropped (\d+) rate-limited")
 
 
 @dataclass(frozen=True)
 class Scenario:
     images: dict[str, tuple[int, int, str]]  # topic -> (height, width, encoding)
     compression: str  # the recorder's --compression
+    max_rates: tuple[str, ...] = ()  # the recorder's --max-rate entries
 
 
 SCENARIOS = {
     "stereo": Scenario({"/bench/camera0/image_raw": (480, 640, "rgb8"),
                         "/bench/camera1/image_raw": (480, 640, "rgb8")}, "none"),
     "rgbd": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
-                      "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}, "lz4"),
+                      "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}, "zstd"),
     "rgbd16": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
-                        "/bench/camera/depth/image_raw": (720, 1280, "16UC1")}, "lz4"),
+                        "/bench/camera/depth/image_raw": (720, 1280, "16UC1")}, "zstd"),
+    "rgbd_10hz": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
+                           "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}, "zstd",
+                          ("/bench/camera/color/image_raw:10", "/bench/camera/depth/image_raw:10")),
 }
 
 
@@ -93,6 +100,7 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
     recorder = subprocess.Popen(
         [sys.executable, "-m", "pa_bicoop_ros.cli.main", "record", "--out", str(folder), "--autostart",
          "--status-period", "1", "--compression", scenario.compression, "--no-recover",
+         *[arg for entry in scenario.max_rates for arg in ("--max-rate", entry)],
          *[arg for topic in topics for arg in ("--topic", topic)]],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
@@ -106,7 +114,6 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
     image_publishers = [node.create_publisher(Image, topic, one_second_of(IMAGE_RATE_HZ)) for topic in image_topics]
     joint_publisher = node.create_publisher(JointState, JOINT_TOPIC, one_second_of(JOINT_RATE_HZ))
     published = {topic: 0 for topic in (*image_topics, JOINT_TOPIC)}
-    published_bytes = 0
     try:
         deadline = time.monotonic() + 30.0
         publishers = [*image_publishers, joint_publisher]
@@ -117,7 +124,7 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
         rng = np.random.default_rng(0)
         images = [numpy_to_image(_camera_like(height, width, encoding, rng), encoding)
                   for height, width, encoding in scenario.images.values()]
-        image_bytes = sum(len(image.data) for image in images)
+        image_sizes = {topic: len(image.data) for topic, image in zip(image_topics, images)}
         names = (ArmJointNames.with_prefix("left_"), ArmJointNames.with_prefix("right_"))
         start = time.monotonic()
         next_image, next_joint = start, start
@@ -126,7 +133,6 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
                 for topic, publisher, image in zip(image_topics, image_publishers, images):
                     publisher.publish(image)
                     published[topic] += 1
-                published_bytes += image_bytes
                 next_image += 1.0 / IMAGE_RATE_HZ
             if now >= next_joint:
                 q = np.full(6, np.sin(now))
@@ -145,17 +151,22 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
         recorded = {topic: 0 for topic in published}
         for connection in reader.connections:
             recorded[connection.topic] += connection.msgcount
+    totals = {topic: (int(dropped), int(limited)) for topic, _, _, dropped, limited in _TOTALS.findall(log)}
+    rate_limited = {topic: totals.get(topic, (0, 0))[1] for topic in published}
     figures = {
         "duration_s": duration_s,
         "published": sum(published.values()),
         "recorded": sum(recorded.values()),
-        "lost": sum(published.values()) - sum(recorded.values()),
+        "rate_limited": sum(rate_limited.values()),  # left out by choice (--max-rate), not lost
+        "lost": sum(published.values()) - sum(recorded.values()) - sum(rate_limited.values()),
+        "dropped_by_recorder": sum(dropped for dropped, _ in totals.values()),  # its queue was full
     }
     for topic in published:
-        figures[f"lost{topic.replace('/', '_')}"] = published[topic] - recorded[topic]
+        figures[f"lost{topic.replace('/', '_')}"] = published[topic] - recorded[topic] - rate_limited[topic]
     file_bytes = sum(path.stat().st_size for path in bag.glob("*.mcap"))
-    figures["image_mb_per_s"] = round(published_bytes / duration_s / 1e6, 1)
+    recorded_bytes = sum(recorded[topic] * size for topic, size in image_sizes.items())  # the joints are noise
+    figures["image_mb_per_s"] = round(sum(published[t] * size for t, size in image_sizes.items()) / duration_s / 1e6, 1)
     figures["disk_mb_per_s"] = round(file_bytes / duration_s / 1e6, 1)
-    figures["compression_ratio"] = round(published_bytes / file_bytes, 2) if file_bytes else 0.0
+    figures["compression_ratio"] = round(recorded_bytes / file_bytes, 2) if file_bytes else 0.0
     figures["peak_queue_mb"] = max((float(size) for size in _QUEUE.findall(log)), default=0.0)
     return figures

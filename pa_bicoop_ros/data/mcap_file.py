@@ -112,12 +112,13 @@ def message_record_head(channel_id: int, log_time: int, data_length: int) -> byt
     return _MESSAGE_HEAD.pack(Op.MESSAGE, 2 + 4 + 8 + 8 + data_length, channel_id, 0, log_time, log_time)
 
 
-def chunk_record(records: bytes, start_time: int, end_time: int, compression: str) -> tuple[bytes, int]:
-    """A chunk record holding `records` and the size of its compressed payload."""
+def chunk_record(records: bytes | bytearray, start_time: int, end_time: int, compression: str) -> tuple[bytes, bytes]:
+    """A chunk record holding `records`, as (its head, its payload): written one after the other,
+    the payload need not be copied into one buffer with the head."""
     compressed = COMPRESSORS[compression](records)
     body = (struct.pack("<QQQI", start_time, end_time, len(records), zlib.crc32(records)) + _string(compression)
             + struct.pack("<Q", len(compressed)))
-    return _RECORD_HEAD.pack(Op.CHUNK, len(body) + len(compressed)) + body + compressed, len(compressed)
+    return _RECORD_HEAD.pack(Op.CHUNK, len(body) + len(compressed)) + body, compressed
 
 
 def message_index_record(channel_id: int, entries: list[tuple[int, int]]) -> bytes:
@@ -130,20 +131,21 @@ def metadata_record(name: str, entries: dict[str, str]) -> bytes:
     return record(Op.METADATA, _string(name) + _string_map(entries))
 
 
-def chunk_with_indexes(records: bytes, start_time: int, end_time: int, compression: str,
-                       entries: dict[int, list[tuple[int, int]]], offset: int) -> tuple[bytes, ChunkIndex]:
-    """A chunk record followed by its message indexes, to be written at `offset`, and its index."""
-    chunk, compressed_size = chunk_record(records, start_time, end_time, compression)
-    position = offset + len(chunk)
-    parts, index_offsets = [chunk], {}
+def chunk_with_indexes(records: bytes | bytearray, start_time: int, end_time: int, compression: str,
+                       entries: dict[int, list[tuple[int, int]]], offset: int) -> tuple[list, ChunkIndex]:
+    """A chunk record followed by its message indexes, as buffers to write in order at `offset`, and its index."""
+    head, payload = chunk_record(records, start_time, end_time, compression)
+    chunk_length = len(head) + len(payload)
+    position = offset + chunk_length
+    parts, index_offsets = [head, payload], {}
     for channel_id, channel_entries in entries.items():
         index_offsets[channel_id] = position
         parts.append(message_index_record(channel_id, channel_entries))
         position += len(parts[-1])
-    index = ChunkIndex(start_time, end_time, offset, len(chunk), index_offsets, position - offset - len(chunk),
-                       compression, compressed_size, len(records),
+    index = ChunkIndex(start_time, end_time, offset, chunk_length, index_offsets, position - offset - chunk_length,
+                       compression, len(payload), len(records),
                        {channel_id: len(channel_entries) for channel_id, channel_entries in entries.items()})
-    return b"".join(parts), index
+    return parts, index
 
 
 def summary_and_footer(offset: int, schemas: list[Schema], channels: list[Channel], chunks: list[ChunkIndex],

@@ -5,7 +5,7 @@ at close, so a killed recorder leaves a file no reader opens, and a slow topic's
 in memory for as long as the chunk takes to fill. This one closes a chunk when it holds
 `chunk_bytes` or when its first message is `flush_interval_s` old (`flush_if_due`, called by the
 recorder's writer thread also while no message arrives), writes the chunk and its message indexes
-in one write, unbuffered, and fsyncs on every timed flush. After a SIGKILL everything older than
+in one system call, unbuffered, from a worker thread, and fsyncs on every timed flush. After a SIGKILL everything older than
 the flush interval is in the file; after a power cut, everything fsynced. `pa-bicoop bag recover`
 (data/bag_recovery.py) then rebuilds the summary and metadata from what is there.
 
@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import os
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from importlib.metadata import version
 from pathlib import Path
 from typing import cast
@@ -30,13 +31,21 @@ from pa_bicoop_ros.data.mcap_file import Channel, ChunkIndex, Schema
 
 FLUSH_INTERVAL_S = 0.25  # a message is in the file at most this (plus one writer-loop tick) after it is written
 CHUNK_BYTES = 8 << 20
+_IN_FLIGHT = 2  # chunks handed to the worker and not yet written
 COMPRESSIONS = tuple(mcap_file.COMPRESSORS)  # "" (none), lz4, zstd: per chunk, in the writer thread
 QOS_KEY = "offered_qos_profiles"
 TYPE_HASH_KEY = "topic_type_hash"
 
 
 class DurableMcapStorage:
-    """rosbags' StorageWriter protocol (path, add_msgtype, add_connection, write, close, abort) + flush_if_due."""
+    """rosbags' StorageWriter protocol (path, add_msgtype, add_connection, write, close, abort) + flush_if_due.
+
+    The calling thread only copies messages into the open chunk; a worker thread checksums,
+    compresses, writes and fsyncs the chunks in order (all of which release the GIL), so the
+    disk and the compressor work while the next chunk fills. At most `_IN_FLIGHT` chunks wait for
+    the worker: a disk that cannot keep up slows the caller (whose queue then counts the drops)
+    instead of growing memory.
+    """
 
     def __init__(self, path: Path, compression_mode=None, *, compression: str = "",
                  flush_interval_s: float = FLUSH_INTERVAL_S, chunk_bytes: int = CHUNK_BYTES) -> None:
@@ -47,20 +56,23 @@ class DurableMcapStorage:
         self.flush_interval_s = flush_interval_s
         self.chunk_bytes = chunk_bytes
         self._file = self.path.open("xb", buffering=0)
-        self._offset = 0
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks")
+        self._in_flight: deque[Future] = deque()
+        self._offset = 0  # the worker's: where the next record goes
         self.schemas: list[Schema] = []
         self.channels: list[Channel] = []
-        self.chunks: list[ChunkIndex] = []
+        self.chunks: list[ChunkIndex] = []  # the worker's, complete after close
         self.bytes_in = 0  # uncompressed record bytes, for the compression ratio
-        self._append(mcap_file.MAGIC + mcap_file.header_record(f"pa_bicoop_ros+rosbags-{version('rosbags')}"))
-        self._new_chunk()
         self._unsynced = False
+        self._new_chunk()
+        self._submit(self._append, [mcap_file.MAGIC + mcap_file.header_record(
+            f"pa_bicoop_ros+rosbags-{version('rosbags')}")])
 
     def add_msgtype(self, connection: Connection) -> None:
         encoding = "ros2msg" if connection.msgdef.format == MessageDefinitionFormat.MSG else "ros2idl"
         schema = Schema(len(self.schemas) + 1, connection.msgtype, encoding, connection.msgdef.data.encode())
         self.schemas.append(schema)
-        self._append(mcap_file.schema_record(schema))
+        self._submit(self._append, [mcap_file.schema_record(schema)])
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         schema_id = next(schema.id for schema in self.schemas if schema.name == connection.msgtype)
@@ -68,8 +80,8 @@ class DurableMcapStorage:
         channel = Channel(connection.id, schema_id, connection.topic, ext.serialization_format,
                           {QOS_KEY: offered_qos_profiles, TYPE_HASH_KEY: connection.digest})
         self.channels.append(channel)
-        self._append(mcap_file.channel_record(channel))
-        self._sync()  # a topic's channel is durable before its first message
+        self._submit(self._append, [mcap_file.channel_record(channel)])
+        self._submit(self._sync)  # a topic's channel is durable before its first message
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         if not self._chunk:
@@ -87,24 +99,24 @@ class DurableMcapStorage:
         if self._chunk and time.monotonic() - self._chunk_opened >= self.flush_interval_s:
             self._close_chunk()
         if self._unsynced:
-            self._sync()
+            self._submit(self._sync)
+        self._collect(wait=False)  # a failed write surfaces here, not only at close
 
     def close(self, version: int, metadata: str) -> None:
         """Write the last chunk, rosbag2's metadata record, the summary and the footer."""
         del version  # rosbags' protocol; the metadata text says it
         if self._chunk:
             self._close_chunk()
-        metadata_offset = self._offset
-        self._append(mcap_file.metadata_record("rosbag2", {"serialized_metadata": metadata}))
-        metadata_index = (metadata_offset, self._offset - metadata_offset, "rosbag2")
-        self._append(mcap_file.summary_and_footer(self._offset, self.schemas, self.channels, self.chunks,
-                                                  [metadata_index]))
-        self._sync()
+        self._submit(self._finish, metadata)
+        self._shutdown()
         self._file.close()
 
     def abort(self) -> None:
         """Close without a summary: what was written stays recoverable."""
-        self._file.close()
+        try:
+            self._shutdown()
+        finally:
+            self._file.close()
 
     def _new_chunk(self) -> None:
         self._chunk = bytearray()
@@ -114,23 +126,55 @@ class DurableMcapStorage:
 
     def _close_chunk(self) -> None:
         self.bytes_in += len(self._chunk)
-        data, index = mcap_file.chunk_with_indexes(bytes(self._chunk), self._start_time, self._end_time,
-                                                   self.compression, self._entries, self._offset)
-        self._append(data)
-        self.chunks.append(index)
+        self._submit(self._write_chunk, self._chunk, self._start_time, self._end_time, self._entries)
         self._new_chunk()
 
-    def _append(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:  # an unbuffered write may be partial
-            written = self._file.write(view)
-            view = view[written:]
-        self._offset += len(data)
-        self._unsynced = True
+    def _submit(self, job, *args) -> None:
+        self._collect(wait=len(self._in_flight) >= _IN_FLIGHT)
+        self._in_flight.append(self._worker.submit(job, *args))
+        self._unsynced = job is not self._sync
+
+    def _collect(self, wait: bool) -> None:
+        """Drop finished jobs, raising a failed one's error; with `wait`, first wait for the oldest."""
+        if wait and self._in_flight:
+            self._in_flight.popleft().result()
+        while self._in_flight and self._in_flight[0].done():
+            self._in_flight.popleft().result()
+
+    def _shutdown(self) -> None:
+        self._worker.shutdown(wait=True)
+        self._collect(wait=False)
+
+    # --- the worker's jobs, in submission order ---------------------------------------------------
+
+    def _write_chunk(self, records: bytearray, start_time: int, end_time: int, entries: dict) -> None:
+        buffers, index = mcap_file.chunk_with_indexes(records, start_time, end_time, self.compression, entries,
+                                                      self._offset)
+        self._append(buffers)
+        self.chunks.append(index)
+
+    def _finish(self, metadata: str) -> None:
+        metadata_offset = self._offset
+        self._append([mcap_file.metadata_record("rosbag2", {"serialized_metadata": metadata})])
+        metadata_index = (metadata_offset, self._offset - metadata_offset, "rosbag2")
+        self._append([mcap_file.summary_and_footer(self._offset, self.schemas, self.channels, self.chunks,
+                                                   [metadata_index])])
+        self._sync()
+
+    def _append(self, buffers: list) -> None:
+        """Write the buffers in order, in as few system calls as the kernel allows."""
+        views = [memoryview(buffer).cast("B") for buffer in buffers]
+        self._offset += sum(len(view) for view in views)
+        while views:
+            written = os.writev(self._file.fileno(), views)
+            while views and written >= len(views[0]):
+                written -= len(views[0])
+                views.pop(0)
+            if views:
+                views[0] = views[0][written:]
 
     def _sync(self) -> None:
         os.fsync(self._file.fileno())
-        self._unsynced = False
 
 
 class DurableWriter(Writer):

@@ -138,7 +138,7 @@ class RecorderNode(Node):
         episode = self.recorder.close()
         if episode is not None:
             # After SIGINT the context is already shut down: the logger could not reach /rosout.
-            print(f"recorder: closed {episode}", file=sys.stderr)
+            print(f"recorder: closed {episode}: {format_totals(self.recorder.status())}", file=sys.stderr)
 
 
 def parse_max_rates(entries: Sequence[str]) -> dict[str, float]:
@@ -181,6 +181,12 @@ def format_status(status: RecorderStatus, previous: RecorderStatus, elapsed_s: f
         limited = f" {counts.rate_limited} rate-limited" if counts.rate_limited else ""
         parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop{limited}")
     return f"{head} | " + " | ".join(parts) + f" | queue {status.queued_bytes / 1e6:.1f} MB"
+
+
+def format_totals(status: RecorderStatus) -> str:
+    """Each topic's counts over the episode: what came, what is in the bag, what was left out and why."""
+    return " | ".join(f"{topic} {counts.received} received {counts.recorded} recorded {counts.dropped} dropped "
+                      f"{counts.rate_limited} rate-limited" for topic, counts in status.topics.items())
 
 
 def _answer(response, action):
