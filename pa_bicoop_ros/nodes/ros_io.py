@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from typing import Callable, Sequence, TypeVar
 
 import rclpy
@@ -64,6 +65,9 @@ def run_node(
         if rclpy.ok():
             raise
     finally:
+        # A second Ctrl-C (a user's habit) must neither interrupt `on_exit` halfway (a bag being
+        # closed) nor print a KeyboardInterrupt traceback: teardown ignores it; SIGKILL still ends it.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             if on_exit is not None:
                 on_exit(node)

@@ -101,3 +101,50 @@ def test_latched_topics_are_marked_in_the_bag_and_replayed_latched(tmp_path, sto
     assert BagPlayer(episode).latched_topics == {"/instruction"}
     remapped = BagPlayer(episode, PlaybackOptions(remap={"/instruction": "/replay/instruction"}))
     assert remapped.latched_topics == {"/replay/instruction"}
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd"])
+def test_compressed_chunks_read_back_unchanged(tmp_path, compression):
+    recorder = EpisodeRecorder(tmp_path, TOPICS, compression=compression)
+    episode = recorder.start()
+    messages = sample_messages(30)
+    for index, (topic, data) in enumerate(messages):
+        recorder.on_message(topic, data, 1_000_000 * (index + 1))
+    recorder.stop()
+    assert read_bag(episode) == [(topic, 1_000_000 * (i + 1), data) for i, (topic, data) in enumerate(messages)]
+    with pytest.raises(ValueError, match="mcap storage only"):
+        EpisodeRecorder(tmp_path, TOPICS, storage="sqlite3", compression="lz4")
+
+
+def test_a_maximum_rate_keeps_one_message_a_period_and_counts_the_rest(tmp_path):
+    from pa_bicoop_ros.nodes.recorder_node import parse_max_rates
+
+    rates = parse_max_rates(["/joint_states:10"])
+    recorder = EpisodeRecorder(tmp_path, TOPICS, max_rates=rates)
+    episode = recorder.start()
+    data = serialize_message(JointState())
+    # 30 Hz with 2 ms of jitter for one second: every third message is kept.
+    kept = [recorder.on_message("/joint_states", data, index * 33_333_333 + (index % 2) * 2_000_000)
+            for index in range(30)]
+    assert sum(kept) == 10 and kept[::3] == [True] * 10
+    assert recorder.on_message("/instruction", serialize_message(String(data="x")), 5)  # not limited
+    counts = recorder.status().topics["/joint_states"]
+    assert (counts.recorded, counts.rate_limited, counts.dropped) == (10, 20, 0)
+    recorder.stop()
+    assert len([topic for topic, _, _ in read_bag(episode) if topic == "/joint_states"]) == 10
+    with pytest.raises(ValueError, match="expected TOPIC:HZ"):
+        parse_max_rates(["/joint_states"])
+    with pytest.raises(ValueError, match="not recorded"):
+        EpisodeRecorder(tmp_path, TOPICS, max_rates={"/camera": 10.0})
+
+
+def test_the_episode_metadata_is_on_disk_from_the_start_and_in_the_bag(tmp_path):
+    import yaml
+
+    recorder = EpisodeRecorder(tmp_path, TOPICS)
+    episode = recorder.start(EpisodeMetadata(task="push_box", instruction="push the box", seed=4))
+    assert EpisodeMetadata.read(metadata_path(episode)).task == "push_box"  # a crash keeps it
+    recorder.stop(success=False)
+    custom = yaml.safe_load((episode / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert custom == {"task": "push_box", "instruction": "push the box", "seed": "4", "success": "false",
+                      "notes": "", "recovered": "false"}
