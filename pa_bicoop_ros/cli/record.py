@@ -43,9 +43,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    offer_recovery(Path(args.out), args.recover)
     # rclpy is imported only when a ROS command runs: the other subcommands start faster without it.
-    from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings
+    from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings, parse_max_rates
+
+    try:
+        parse_max_rates(args.max_rates)
+    except ValueError as error:
+        raise SystemExit(f"pa-bicoop record: --max-rate: {error}") from None
+    offer_recovery(Path(args.out), args.recover)
     from pa_bicoop_ros.nodes.ros_io import run_node
 
     settings = RecorderSettings(

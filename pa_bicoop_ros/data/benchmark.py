@@ -6,13 +6,14 @@ runs as its own process (`pa-bicoop record`), and afterwards the bag is counted:
 published, recorded, lost = published - recorded; with the bytes on disk per second, the
 compression ratio (message bytes / file bytes) and the recorder's largest queue.
 
-Scenarios: `stereo` (default): two 640x480 rgb8 cameras, uncompressed. `rgbd`: one RealSense-class
-camera, 1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s), zstd chunks. `rgbd16`: the same with
-16UC1 millimetre depth, as a RealSense driver publishes it. `rgbd_10hz`: rgbd with both image
-topics limited to 10 Hz (`--max-rate`), what the keyframe policy needs; what the limit leaves out
-is counted apart from what is lost. The colour image is a smooth gradient
-with sensor-like noise and the depth a tilted plane with noise, so compression sees camera-like
-data (not the best case of a constant image, nor the worst of pure noise).
+Scenarios: `stereo` (default): two 640x480 rgb8 cameras. `rgbd`: one RealSense-class camera,
+1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s). `rgbd16`: the same with 16UC1 millimetre
+depth, as a RealSense driver publishes it (about 140 MB/s). `rgbd_zstd`, `rgbd16_zstd`: with zstd
+chunks. `rgbd_10hz`: rgbd with both image topics limited to 10 Hz (`--max-rate`), what the
+keyframe policy needs; what the limit leaves out is counted apart from what is lost. The colour
+image is a smooth gradient with sensor-like noise and the depth a tilted plane with noise, so
+compression sees camera-like data (not the best case of a constant image, nor the worst of pure
+noise).
 """
 
 from __future__ import annotations
@@ -48,16 +49,16 @@ class Scenario:
     max_rates: tuple[str, ...] = ()  # the recorder's --max-rate entries
 
 
+_RGBD = {"/bench/camera/color/image_raw": (720, 1280, "rgb8"), "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}
+_RGBD16 = {"/bench/camera/color/image_raw": (720, 1280, "rgb8"), "/bench/camera/depth/image_raw": (720, 1280, "16UC1")}
 SCENARIOS = {
     "stereo": Scenario({"/bench/camera0/image_raw": (480, 640, "rgb8"),
                         "/bench/camera1/image_raw": (480, 640, "rgb8")}, "none"),
-    "rgbd": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
-                      "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}, "zstd"),
-    "rgbd16": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
-                        "/bench/camera/depth/image_raw": (720, 1280, "16UC1")}, "zstd"),
-    "rgbd_10hz": Scenario({"/bench/camera/color/image_raw": (720, 1280, "rgb8"),
-                           "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}, "zstd",
-                          ("/bench/camera/color/image_raw:10", "/bench/camera/depth/image_raw:10")),
+    "rgbd": Scenario(_RGBD, "none"),
+    "rgbd_zstd": Scenario(_RGBD, "zstd"),
+    "rgbd16": Scenario(_RGBD16, "none"),
+    "rgbd16_zstd": Scenario(_RGBD16, "zstd"),
+    "rgbd_10hz": Scenario(_RGBD, "none", tuple(f"{topic}:10" for topic in _RGBD)),
 }
 
 

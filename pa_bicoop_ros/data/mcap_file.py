@@ -131,10 +131,12 @@ def metadata_record(name: str, entries: dict[str, str]) -> bytes:
     return record(Op.METADATA, _string(name) + _string_map(entries))
 
 
-def chunk_with_indexes(records: bytes | bytearray, start_time: int, end_time: int, compression: str,
-                       entries: dict[int, list[tuple[int, int]]], offset: int) -> tuple[list, ChunkIndex]:
-    """A chunk record followed by its message indexes, as buffers to write in order at `offset`, and its index."""
-    head, payload = chunk_record(records, start_time, end_time, compression)
+def chunk_with_indexes(chunk: tuple[bytes, bytes], uncompressed_size: int, start_time: int, end_time: int,
+                       compression: str, entries: dict[int, list[tuple[int, int]]],
+                       offset: int) -> tuple[list, ChunkIndex]:
+    """A chunk record (chunk_record's head and payload) followed by its message indexes, as buffers to
+    write in order at `offset`, and its index."""
+    head, payload = chunk
     chunk_length = len(head) + len(payload)
     position = offset + chunk_length
     parts, index_offsets = [head, payload], {}
@@ -143,7 +145,7 @@ def chunk_with_indexes(records: bytes | bytearray, start_time: int, end_time: in
         parts.append(message_index_record(channel_id, channel_entries))
         position += len(parts[-1])
     index = ChunkIndex(start_time, end_time, offset, chunk_length, index_offsets, position - offset - chunk_length,
-                       compression, len(payload), len(records),
+                       compression, len(payload), uncompressed_size,
                        {channel_id: len(channel_entries) for channel_id, channel_entries in entries.items()})
     return parts, index
 

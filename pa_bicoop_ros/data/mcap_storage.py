@@ -31,7 +31,8 @@ from pa_bicoop_ros.data.mcap_file import Channel, ChunkIndex, Schema
 
 FLUSH_INTERVAL_S = 0.25  # a message is in the file at most this (plus one writer-loop tick) after it is written
 CHUNK_BYTES = 8 << 20
-_IN_FLIGHT = 2  # chunks handed to the worker and not yet written
+_IN_FLIGHT = 4  # chunks handed over and not yet written
+_COMPRESSION_THREADS = 2  # a chunk's compression is one thread's work; two keep up with twice the rate
 COMPRESSIONS = tuple(mcap_file.COMPRESSORS)  # "" (none), lz4, zstd: per chunk, in the writer thread
 QOS_KEY = "offered_qos_profiles"
 TYPE_HASH_KEY = "topic_type_hash"
@@ -40,11 +41,11 @@ TYPE_HASH_KEY = "topic_type_hash"
 class DurableMcapStorage:
     """rosbags' StorageWriter protocol (path, add_msgtype, add_connection, write, close, abort) + flush_if_due.
 
-    The calling thread only copies messages into the open chunk; a worker thread checksums,
-    compresses, writes and fsyncs the chunks in order (all of which release the GIL), so the
-    disk and the compressor work while the next chunk fills. At most `_IN_FLIGHT` chunks wait for
-    the worker: a disk that cannot keep up slows the caller (whose queue then counts the drops)
-    instead of growing memory.
+    The calling thread only copies messages into the open chunk; `_COMPRESSION_THREADS` threads
+    checksum and compress closed chunks side by side, and one worker writes and fsyncs them in
+    order (all of which release the GIL), so the disk and the compressors work while the next
+    chunk fills. At most `_IN_FLIGHT` chunks wait: a disk or a compressor that cannot keep up
+    slows the caller (whose queue then counts the drops) instead of growing memory.
     """
 
     def __init__(self, path: Path, compression_mode=None, *, compression: str = "",
@@ -56,7 +57,8 @@ class DurableMcapStorage:
         self.flush_interval_s = flush_interval_s
         self.chunk_bytes = chunk_bytes
         self._file = self.path.open("xb", buffering=0)
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks")
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-writer")
+        self._compressors = ThreadPoolExecutor(max_workers=_COMPRESSION_THREADS, thread_name_prefix="mcap-compress")
         self._in_flight: deque[Future] = deque()
         self._offset = 0  # the worker's: where the next record goes
         self.schemas: list[Schema] = []
@@ -126,7 +128,9 @@ class DurableMcapStorage:
 
     def _close_chunk(self) -> None:
         self.bytes_in += len(self._chunk)
-        self._submit(self._write_chunk, self._chunk, self._start_time, self._end_time, self._entries)
+        compressed = self._compressors.submit(mcap_file.chunk_record, self._chunk, self._start_time, self._end_time,
+                                              self.compression)
+        self._submit(self._write_chunk, compressed, len(self._chunk), self._start_time, self._end_time, self._entries)
         self._new_chunk()
 
     def _submit(self, job, *args) -> None:
@@ -143,13 +147,15 @@ class DurableMcapStorage:
 
     def _shutdown(self) -> None:
         self._worker.shutdown(wait=True)
+        self._compressors.shutdown(wait=True)
         self._collect(wait=False)
 
     # --- the worker's jobs, in submission order ---------------------------------------------------
 
-    def _write_chunk(self, records: bytearray, start_time: int, end_time: int, entries: dict) -> None:
-        buffers, index = mcap_file.chunk_with_indexes(records, start_time, end_time, self.compression, entries,
-                                                      self._offset)
+    def _write_chunk(self, compressed: Future, uncompressed_size: int, start_time: int, end_time: int,
+                     entries: dict) -> None:
+        buffers, index = mcap_file.chunk_with_indexes(compressed.result(), uncompressed_size, start_time, end_time,
+                                                      self.compression, entries, self._offset)
         self._append(buffers)
         self.chunks.append(index)
 
