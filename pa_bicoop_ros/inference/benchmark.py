@@ -1,7 +1,9 @@
 """`pa-bicoop bench node`: message in -> keyframe out, through real DDS, for inference_node.
 
 inference_node runs as its own process (a freshly initialised network of the chosen config saved
-as a checkpoint: latency does not depend on the weights) with trigger "rate" at 50 Hz, the way a
+as a checkpoint: latency does not depend on the weights; the first seed whose prediction for the
+benchmark's frame the node may publish, since one with a target outside the workspace is held
+back) with trigger "rate" at 50 Hz, the way a
 deployment without closed-loop stepping runs it. This process publishes one 1280x720 RGB-D frame
 of the default camera at a time (colour, 32FC1 depth, camera info) with the joint states and the
 instruction, and waits for the keyframe stamped with that frame. Latency = keyframe received -
@@ -11,6 +13,7 @@ frame published, so it includes DDS both ways, image decoding, the polling perio
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -25,6 +28,19 @@ from pa_bicoop_ros.resources import fastdds_profile_file
 
 _FRAMES = 30
 _RATE_HZ = 50.0
+_INSTRUCTION = "lift the tray with both arms"
+
+
+def _publishable_network(config, cell, observation):
+    """The network of the first seed whose keyframe for `observation` passes the node's target check."""
+    from pa_bicoop_ros.inference.engine import target_problem
+    from pa_bicoop_ros.policy import Policy, prediction_to_keyframe
+
+    for seed in range(20):
+        policy = Policy.untrained(config, cell, seed=seed)
+        if target_problem(prediction_to_keyframe(policy.predict(observation), 0, "cell"), cell.workspace) is None:
+            return policy.network
+    raise RuntimeError(f"no seed of 20 gives the {config.name} network a keyframe inside the workspace")
 
 
 def node_benchmark(args: argparse.Namespace) -> dict:
@@ -41,7 +57,7 @@ def node_benchmark(args: argparse.Namespace) -> dict:
     from pa_bicoop_ros.messages.joint_state import arms_to_joint_state, cell_joint_names
     from pa_bicoop_ros.model.checkpoint import SceneSpec, save_checkpoint
     from pa_bicoop_ros.model.config import load_model_config
-    from pa_bicoop_ros.policy import Policy, synthetic_observation
+    from pa_bicoop_ros.policy import synthetic_observation
 
     cell = load_cell()
     config = load_model_config(args.config or "cpu")
@@ -52,7 +68,8 @@ def node_benchmark(args: argparse.Namespace) -> dict:
     os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = environment["FASTRTPS_DEFAULT_PROFILES_FILE"]
     with tempfile.TemporaryDirectory(prefix="pa_bicoop_bench_node_") as folder:
         checkpoint = Path(folder) / f"{config.name}.pt"
-        save_checkpoint(checkpoint, Policy.untrained(config, cell).network, SceneSpec.from_cell(cell))
+        observation = dataclasses.replace(synthetic_observation(cell), instruction=_INSTRUCTION)
+        save_checkpoint(checkpoint, _publishable_network(config, cell, observation), SceneSpec.from_cell(cell))
         node_process = subprocess.Popen(
             [sys.executable, "-m", "pa_bicoop_ros.nodes.inference_node", "--ros-args", "-p", f"checkpoint:={checkpoint}",
              "-p", "trigger:=rate", "-p", f"rate_hz:={_RATE_HZ}", "-p", f"device:={args.device or 'cpu'}"],
@@ -66,7 +83,7 @@ def node_benchmark(args: argparse.Namespace) -> dict:
             "info": node.create_publisher(CameraInfo, camera.topics.camera_info, qos_profile_sensor_data),
             "joints": node.create_publisher(JointState, "/joint_states", qos_profile_sensor_data),
         }
-        node.create_publisher(String, "/instruction", latched).publish(String(data="lift the tray with both arms"))
+        node.create_publisher(String, "/instruction", latched).publish(String(data=_INSTRUCTION))
         received: dict[int, float] = {}
         condition = threading.Condition()
 

@@ -183,6 +183,7 @@ def _prediction_figures(outcome, keyframe) -> dict:
         "cloud_ms": timings.cloud_ms, "render_ms": timings.render_ms, "forward_ms": timings.forward_ms,
         "decode_ms": timings.decode_ms, "total_ms": timings.total_ms,
         "primary_probability": keyframe.primary_probability,
+        "stamp_ns": str(keyframe.stamp_ns),  # the observation's
         "left_target_m": str([round(float(v), 4) for v in keyframe.left.position]),
         "right_target_m": str([round(float(v), 4) for v in keyframe.right.position]),
     }

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -44,13 +45,10 @@ def test_cell_show_refuses_a_malformed_file_without_a_traceback(tmp_path, conten
 
 
 def test_demo_runs_a_closed_loop_episode_and_reports_it(tmp_path, cell):
-    from pa_bicoop_ros.model.checkpoint import SceneSpec, save_checkpoint
-    from pa_bicoop_ros.model.config import load_model_config
-    from pa_bicoop_ros.policy import Policy
-
-    # An untrained policy: the nodes must still run the episode end to end and report its failure.
-    checkpoint = tmp_path / "untrained.pt"
-    save_checkpoint(checkpoint, Policy.untrained(load_model_config("tiny"), cell).network, SceneSpec.from_cell(cell))
+    # The small checkpoint fitted to the replay fixtures (an untrained network's targets leave the
+    # workspace, and inference_node rightly publishes none of them): the nodes must run the
+    # episode end to end and report it, success or failure.
+    checkpoint = Path(__file__).resolve().parents[1] / "data" / "replay" / "fitted.pt"
     result = run_cli("demo", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "demo"))
     assert result.returncode == 0, result.stderr
     assert "home tool points left [0.0, 0.16, 0.4152]" in result.stdout
