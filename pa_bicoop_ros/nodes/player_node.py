@@ -29,6 +29,9 @@ _LATCHED_REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIA
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _SETTLE_S = 0.5  # after every topic has a subscriber, before the first message
 _GRAPH_CHECK_S = 0.2  # how often the graph is looked at for a live /joint_states publisher
+# Before the first /joint_states is played: time for the live publishers to show up in the graph
+# (discovery of the nodes already running takes a moment, longer on a loaded machine).
+_GRAPH_DISCOVERY_S = 2.0
 
 
 class PlayerNode(Node):
@@ -50,15 +53,20 @@ class PlayerNode(Node):
     def wait_for_subscribers(self, timeout_s: float) -> list[str]:
         """Wait until every topic has a subscriber (discovery takes a moment), at most timeout_s;
         the topics still without one."""
-        deadline = time.monotonic() + timeout_s
+        started = time.monotonic()
+        # While the bag's /joint_states may still clash with a live publisher, nothing plays before
+        # the graph has had time to show it.
+        earliest = started + (_GRAPH_DISCOVERY_S if self._guarded else 0.0)
+        deadline = max(started + timeout_s, earliest)
         while True:
             self._withhold_live_joint_states()
             unheard = [topic for topic, publisher in self._topic_publishers.items()
                        if publisher.get_subscription_count() == 0]
-            if not unheard:
+            now = time.monotonic()
+            if not unheard and now >= earliest:
                 time.sleep(_SETTLE_S)  # discovery finishes on the subscribers' side too
                 return []
-            if time.monotonic() >= deadline:
+            if now >= deadline:
                 return unheard
             time.sleep(0.05)
 

@@ -95,7 +95,8 @@ def test_a_foreign_bag_replays_into_inference_node_on_the_bags_time(tmp_path, ro
 def test_replay_holds_back_joint_states_of_a_running_chain_and_names_unheard_topics(tmp_path, ros_node, start_cli):
     bag = foreign_bag(REPLAY / "lift_tray" / "episode_0000", tmp_path / "foreign")
     ros_node.create_publisher(JointState, "/joint_states", RELIABLE)  # a live driver
-    player = start_cli("replay", str(bag), "--rate", "20", "--wait-for-subscribers", "0.5")
+    # 4 s of playback after the 2 s the player gives discovery: the graph is checked all along.
+    player = start_cli("replay", str(bag), "--rate", "2", "--wait-for-subscribers", "0.5")
     _, errors = player.communicate(timeout=60)
     assert player.returncode == 0, errors
     assert "not playing the bag's /joint_states: a live node publishes /joint_states" in errors, errors
