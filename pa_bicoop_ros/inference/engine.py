@@ -11,8 +11,8 @@ refusal never produces a keyframe, so bad input never produces motion.
 
 Every prediction is checked before it leaves: a target outside the cell's safety workspace or
 below the table's margin (control/safety.py's rule for the tools) is not published, counted by
-reason. An instruction the checkpoint was not trained on is reported, and with
-`refuse_unknown_instruction` acted on by no keyframe at all.
+reason. An instruction the checkpoint was not trained on is reported; with
+`refuse_unknown_instruction`, no keyframe follows it.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ the first frames taken at or after the status's stamp_ns; "rate": at rate_hz, fr
 frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a camera silent for longer is reported
 stale), unknown_instruction ("warn": an instruction the checkpoint was not trained on is reported;
 "refuse": and no keyframe follows it), topic names. With use_sim_time:=true and
-`pa-bicoop replay BAG --clock` the node runs on the bag's time (README, "Replaying a bag").
+`pa-bicoop replay BAG --clock` the node runs on the bag's time (README, "Recording and replaying bags").
 Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
 (std_msgs/String, latched), /joint_states, trajectory_node's status.
 Publishes: the keyframe (messages/keyframe.py layout; it carries the primary arm and its
