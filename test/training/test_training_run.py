@@ -72,6 +72,8 @@ def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quic
     assert image.shape == (540, 960, 3) and (image != 255).any()
     last = load_checkpoint(run / "checkpoints" / "last.pt", expected_cell=cell)
     assert last.training["iteration"] == 6
+    # inference_node checks instructions against these
+    assert last.trained_instructions == tuple(sorted({sample.instruction for sample in samples}))
     assert load_checkpoint(run / "checkpoints" / "best.pt").training is None
     run_file = json.loads((run / "run.json").read_text())
     assert run_file["samples"] == {"train": 6, "validation": 2}
