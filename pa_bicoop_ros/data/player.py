@@ -21,6 +21,7 @@ from typing import Callable, Iterator
 from rosbags.interfaces import QosDurability
 from rosbags.rosbag2 import Reader
 
+from pa_bicoop_ros.data.bag_recovery import is_unfinished
 from pa_bicoop_ros.errors import InputError
 
 _NS = 1e9
@@ -63,7 +64,9 @@ def open_bag(path: str | Path) -> Iterator[Reader]:
         reader = Reader(Path(path))
         reader.open()
     except Exception as error:  # rosbags raises several types for missing/corrupt metadata or storage
-        raise BagError(f"cannot read bag {path}: {error}") from None
+        hint = (f"; it was never closed (its recorder died?): `pa-bicoop bag recover {path}` makes it readable"
+                if is_unfinished(Path(path)) else "")
+        raise BagError(f"cannot read bag {path}: {error}{hint}") from None
     try:
         yield reader
     finally:

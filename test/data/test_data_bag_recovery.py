@@ -106,6 +106,10 @@ def test_bag_recover_command_and_the_recorders_offer(tmp_path, capsys):
     for name in ("episode_0000", "episode_0001"):
         (tmp_path / "demos" / name).mkdir(parents=True)
         (tmp_path / "demos" / name / f"{name}.mcap").write_bytes(data[: len(data) // 2])
+    from pa_bicoop_ros.data.player import BagError, BagPlayer
+
+    with pytest.raises(BagError, match="pa-bicoop bag recover"):  # replay and dataset build say what to do
+        BagPlayer(tmp_path / "demos" / "episode_0000")
     offer_recovery(tmp_path / "demos", recover=False)
     assert "pa-bicoop bag recover" in capsys.readouterr().err
     assert main(["bag", "recover", str(tmp_path / "demos" / "episode_0000")]) == 0
