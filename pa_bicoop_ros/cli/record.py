@@ -44,7 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run_record(args: argparse.Namespace) -> int:
     # rclpy is imported only when a ROS command runs: the other subcommands start faster without it.
-    from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings, parse_max_rates
+    from pa_bicoop_ros.nodes.recorder_node import RecorderNode, RecorderSettings, parse_max_rates, start_recorder
 
     try:
         parse_max_rates(args.max_rates)
@@ -65,5 +65,5 @@ def run_record(args: argparse.Namespace) -> int:
         autostart=args.autostart,
         status_period_s=args.status_period,
     )
-    run_node(lambda: RecorderNode(settings), on_exit=RecorderNode.close)
+    run_node(lambda: start_recorder(settings), on_exit=RecorderNode.close)
     return 0

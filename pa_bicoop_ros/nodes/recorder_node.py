@@ -6,10 +6,15 @@ chunks), max_rates (entries `name:HZ`: at most HZ messages a second of that topi
 as rate-limited), task, instruction, seed, autostart, status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
 ~/discard (Trigger). A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
 is recorded reliably and a best-effort one is still received.
+
+On SIGINT or SIGTERM the node goes on receiving for `_DRAIN_S` before it closes the episode: the
+messages DDS already carries (published before the signal) still reach the bag, where rclpy's own
+handler would drop them with the context (the last ~170 ms of a 100 Hz stream).
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -27,6 +32,7 @@ from pa_bicoop_ros.nodes.ros_io import run_node
 
 _TYPE_DISCOVERY_TIMEOUT_S = 10.0
 _SUBSCRIBE_POLL_S = 0.1
+_DRAIN_S = 0.5  # receiving after a stop signal, before the episode is closed
 
 
 @dataclass
@@ -53,7 +59,8 @@ class RecorderNode(Node):
                                         compression=settings.compression, max_rates=parse_max_rates(settings.max_rates))
         self._unsubscribed = dict(topic_types)
         self._subscribe_to_published_topics()
-        self.create_timer(_SUBSCRIBE_POLL_S, self._subscribe_to_published_topics)
+        self.create_timer(_SUBSCRIBE_POLL_S, self._poll)
+        self._stop_signal_at: float | None = None
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(SetBool, "~/stop", self._on_stop)
         self.create_service(Trigger, "~/discard", self._on_discard)
@@ -87,6 +94,24 @@ class RecorderNode(Node):
                 raise ValueError(f"topic {topic} has publishers of several types: {sorted(kinds)}")
             time.sleep(0.1)
         raise ValueError(f"no publisher on {topic} within {_TYPE_DISCOVERY_TIMEOUT_S:g} s: give its type as {topic}:pkg/msg/Type")
+
+    def drain_on_stop_signals(self) -> None:
+        """Handle SIGINT and SIGTERM by draining, then closing (main thread only; replaces rclpy's
+        handlers, which end the spin at once)."""
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_stop_signal)
+
+    def _on_stop_signal(self, signum: int, _frame) -> None:
+        """Note the signal only (it may interrupt anything); _poll ends the spin after the drain."""
+        if self._stop_signal_at is None:
+            self._stop_signal_at = time.monotonic()
+            print(f"recorder: {signal.Signals(signum).name}: receiving {_DRAIN_S:g} s more, then closing",
+                  file=sys.stderr)
+
+    def _poll(self) -> None:
+        if self._stop_signal_at is not None and time.monotonic() - self._stop_signal_at >= _DRAIN_S:
+            raise KeyboardInterrupt  # run_node's orderly exit: close() runs, then teardown
+        self._subscribe_to_published_topics()
 
     def _subscribe_to_published_topics(self) -> None:
         """Subscribe to each topic once it has a publisher, matching that publisher's reliability."""
@@ -199,8 +224,15 @@ def _answer(response, action):
     return response
 
 
+def start_recorder(settings: RecorderSettings = RecorderSettings()) -> RecorderNode:
+    """The node as a recorder process runs it: a stop signal drains before the episode closes."""
+    node = RecorderNode(settings)
+    node.drain_on_stop_signals()
+    return node
+
+
 def main(args: Sequence[str] | None = None) -> None:
-    run_node(RecorderNode, args, on_exit=RecorderNode.close)
+    run_node(start_recorder, args, on_exit=RecorderNode.close)
 
 
 if __name__ == "__main__":

@@ -57,3 +57,46 @@ def test_a_recorder_that_falls_behind_keeps_every_reliable_message(tmp_path, rcl
         recorder.destroy_node()
         publisher_node.destroy_node()
     assert (counts.received, counts.recorded, counts.dropped) == (BURST, BURST, 0)
+
+
+def test_a_stop_signal_keeps_every_message_published_before_it(tmp_path, rclpy_context, start_cli):
+    """SIGINT to `pa-bicoop record`: what a 100 Hz stream published before the signal is all in
+    the bag (rclpy's own handler ended the spin at once and lost the last ~170 ms)."""
+    import signal
+
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosbags.highlevel import AnyReader
+    from sensor_msgs.msg import JointState
+
+    rclpy = rclpy_context
+    node = rclpy.create_node("recorder_signal_test")
+    publisher = node.create_publisher(JointState, TOPIC, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    recorder = start_cli("record", "--out", str(tmp_path), "--autostart", "--no-recover",
+                         "--topic", f"{TOPIC}:sensor_msgs/msg/JointState")
+    try:
+        deadline = time.monotonic() + 30.0
+        while publisher.get_subscription_count() == 0:
+            assert time.monotonic() < deadline and recorder.poll() is None, "the recorder did not subscribe"
+            time.sleep(0.05)
+        index, signalled_at = 0, None
+        start = time.monotonic()
+        while time.monotonic() < start + 2.5:
+            if signalled_at is None and time.monotonic() > start + 1.5:
+                for _ in range(BURST):  # a burst just before the signal: still on its way when it comes
+                    publisher.publish(JointState(name=["a"], position=[float(index)]))
+                    index += 1
+                recorder.send_signal(signal.SIGINT)
+                signalled_at = index  # every message before this one was published before the signal
+            publisher.publish(JointState(name=["a"], position=[float(index)]))
+            index += 1
+            time.sleep(0.01)
+        _, errors = recorder.communicate(timeout=30)
+    finally:
+        node.destroy_node()
+    assert recorder.returncode == 0 and "Traceback" not in errors, errors
+    with AnyReader([tmp_path / "episode_0000"]) as reader:
+        recorded = {int(reader.deserialize(raw, connection.msgtype).position[0])
+                    for connection, _, raw in reader.messages()}
+    first = min(recorded)  # the recorder subscribes a moment after the publisher appears
+    missing = set(range(first, signalled_at)) - recorded
+    assert not missing, f"{len(missing)} messages published before SIGINT are not in the bag: {sorted(missing)[:10]}"
