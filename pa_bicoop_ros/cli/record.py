@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from pa_bicoop_ros.cli.bag import offer_recovery
+from pa_bicoop_ros.errors import InputError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -48,7 +49,7 @@ def run_record(args: argparse.Namespace) -> int:
 
     try:
         parse_max_rates(args.max_rates)
-    except ValueError as error:
+    except InputError as error:
         raise SystemExit(f"pa-bicoop record: --max-rate: {error}") from None
     offer_recovery(Path(args.out), args.recover)
     from pa_bicoop_ros.nodes.ros_io import run_node

@@ -29,6 +29,9 @@ from pa_bicoop_ros.resources import fastdds_profile_file
 _FRAMES = 30
 _RATE_HZ = 50.0
 _INSTRUCTION = "lift the tray with both arms"
+# Its own name: another node's /joint_states on the domain would pair with the frames, change the
+# prediction and could take it out of the workspace (then held back, not published).
+_JOINT_STATES_TOPIC = "/bench_node/joint_states"
 
 
 def _publishable_network(config, cell, observation):
@@ -72,7 +75,8 @@ def node_benchmark(args: argparse.Namespace) -> dict:
         save_checkpoint(checkpoint, _publishable_network(config, cell, observation), SceneSpec.from_cell(cell))
         node_process = subprocess.Popen(
             [sys.executable, "-m", "pa_bicoop_ros.nodes.inference_node", "--ros-args", "-p", f"checkpoint:={checkpoint}",
-             "-p", "trigger:=rate", "-p", f"rate_hz:={_RATE_HZ}", "-p", f"device:={args.device or 'cpu'}"],
+             "-p", "trigger:=rate", "-p", f"rate_hz:={_RATE_HZ}", "-p", f"device:={args.device or 'cpu'}",
+             "-p", f"joint_states_topic:={_JOINT_STATES_TOPIC}"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment)
         rclpy.init()
         node = rclpy.create_node("node_benchmark")
@@ -81,7 +85,7 @@ def node_benchmark(args: argparse.Namespace) -> dict:
             "color": node.create_publisher(Image, camera.topics.color, qos_profile_sensor_data),
             "depth": node.create_publisher(Image, camera.topics.depth, qos_profile_sensor_data),
             "info": node.create_publisher(CameraInfo, camera.topics.camera_info, qos_profile_sensor_data),
-            "joints": node.create_publisher(JointState, "/joint_states", qos_profile_sensor_data),
+            "joints": node.create_publisher(JointState, _JOINT_STATES_TOPIC, qos_profile_sensor_data),
         }
         node.create_publisher(String, "/instruction", latched).publish(String(data=_INSTRUCTION))
         received: dict[int, float] = {}

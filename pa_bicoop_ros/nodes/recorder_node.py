@@ -3,8 +3,10 @@
 Parameters: output_dir, topics (entries `name` or `name:pkg/msg/Type`; a bare name takes its type
 from the publishers in the graph), storage (mcap | sqlite3), compression ("" | lz4 | zstd, MCAP
 chunks), max_rates (entries `name:HZ`: at most HZ messages a second of that topic, the rest counted
-as rate-limited), task, instruction, seed, autostart, status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
-~/discard (Trigger). A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
+as rate-limited), task, instruction, seed, autostart, status_period_s. Services (std_srvs):
+~/start (Trigger), ~/stop (SetBool: data = episode success), ~/discard (Trigger). Its status
+(idle or recording, each topic's counts) goes to /diagnostics (diagnostic_msgs/DiagnosticArray) on
+change and at 1 Hz. A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
 is recorded reliably and a best-effort one is still received.
 
 On SIGINT or SIGTERM the node goes on receiving for `_DRAIN_S` before it closes the episode: the
@@ -20,14 +22,17 @@ import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
 from pa_bicoop_ros.data.episodes import EpisodeMetadata
-from pa_bicoop_ros.data.recorder import EpisodeRecorder, RecorderError, RecorderStatus
+from pa_bicoop_ros.data.mcap_storage import COMPRESSIONS
+from pa_bicoop_ros.data.recorder import STORAGE_PLUGINS, EpisodeRecorder, RecorderError, RecorderStatus
 from pa_bicoop_ros.messages.types import message_class
+from pa_bicoop_ros.nodes.diagnostics import Diagnostics
+from pa_bicoop_ros.nodes.parameters import ParameterError, declare
 from pa_bicoop_ros.nodes.ros_io import run_node
 
 _TYPE_DISCOVERY_TIMEOUT_S = 10.0
@@ -49,10 +54,26 @@ class RecorderSettings:
     status_period_s: float = 2.0
 
 
+# Each setting's parameter: its description and its constraints.
+_PARAMETERS = {
+    "output_dir": ("folder of the episodes' bags", {}),
+    "topics": ("the topics to record: name, or name:pkg/msg/Type", {}),
+    "storage": ("bag storage plugin", {"choices": tuple(STORAGE_PLUGINS)}),
+    "compression": ("MCAP chunk compression, in the writer's threads; empty: none", {"choices": COMPRESSIONS}),
+    "max_rates": ("at most HZ messages a second of a topic: name:HZ entries; the rest is counted", {}),
+    "task": ("task name, in each episode's metadata", {}),
+    "instruction": ("instruction, in each episode's metadata", {}),
+    "seed": ("episode seed, in its metadata; -1: none", {"minimum": -1}),
+    "autostart": ("start an episode at once", {}),
+    "status_period_s": ("seconds between status lines in the log", {"minimum": 0.1, "maximum": 3600.0}),
+}
+
+
 class RecorderNode(Node):
     def __init__(self, defaults: RecorderSettings = RecorderSettings()) -> None:
         super().__init__("recorder")
-        settings = RecorderSettings(**{name: self._declare(name, value) for name, value in vars(defaults).items()})
+        settings = RecorderSettings(**{name: declare(self, name, value, _PARAMETERS[name][0], **_PARAMETERS[name][1])
+                                       for name, value in vars(defaults).items()})
         self.settings = settings
         topic_types = self._resolve_topic_types(settings.topics)
         self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage,
@@ -66,18 +87,14 @@ class RecorderNode(Node):
         self.create_service(Trigger, "~/discard", self._on_discard)
         self._last_status = (time.monotonic(), self.recorder.status())
         self.create_timer(settings.status_period_s, self._log_status)
+        self.diagnostics = Diagnostics(self, hardware_id=str(settings.output_dir), refresh=self._diagnose)
+        self._diagnose()
         if settings.autostart:
             self._start()
 
-    def _declare(self, name: str, default):
-        """Declare a parameter; an empty list is declared as a string array (rclpy cannot infer it)."""
-        if isinstance(default, list) and not default:
-            return self.declare_parameter(name, Parameter.Type.STRING_ARRAY).value or []
-        return self.declare_parameter(name, default).value
-
     def _resolve_topic_types(self, entries: Sequence[str]) -> dict[str, str]:
         if not entries:
-            raise ValueError("parameter topics is empty: name the topics to record")
+            raise ParameterError("parameter topics is empty: name the topics to record")
         types = {}
         for entry in entries:
             topic, _, type_name = entry.partition(":")
@@ -145,13 +162,30 @@ class RecorderNode(Node):
         return str(episode)
 
     def _on_start(self, _request, response):
-        return _answer(response, self._start)
+        return self._diagnosed(_answer(response, self._start))
 
     def _on_stop(self, request, response):
-        return _answer(response, lambda: str(self.recorder.stop(success=request.data)))
+        return self._diagnosed(_answer(response, lambda: str(self.recorder.stop(success=request.data))))
 
     def _on_discard(self, _request, response):
-        return _answer(response, lambda: f"discarded {self.recorder.discard()}")
+        return self._diagnosed(_answer(response, lambda: f"discarded {self.recorder.discard()}"))
+
+    def _diagnosed(self, response):
+        self._diagnose()
+        return response
+
+    def _diagnose(self) -> None:
+        """Idle or recording (warned when messages were dropped), each topic's counts, for /diagnostics."""
+        status = self.recorder.status()
+        dropped = sum(counts.dropped for counts in status.topics.values())
+        message = f"recording {status.episode.name}" if status.recording else "idle"
+        values = {"queued_mb": status.queued_bytes / 1e6, "dropped": dropped}
+        for topic, counts in status.topics.items():
+            values[f"{topic} recorded"], values[f"{topic} dropped"] = counts.recorded, counts.dropped
+            if counts.rate_limited:
+                values[f"{topic} rate-limited"] = counts.rate_limited  # by choice: not a warning
+        level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
+        self.diagnostics.report(level, message, values)
 
     def _log_status(self) -> None:
         now, status = time.monotonic(), self.recorder.status()
@@ -167,7 +201,7 @@ class RecorderNode(Node):
 
 
 def parse_max_rates(entries: Sequence[str]) -> dict[str, float]:
-    """`name:HZ` entries -> {name: HZ}; a malformed one is a ValueError naming it."""
+    """`name:HZ` entries -> {name: HZ}; a malformed one is a ParameterError naming it."""
     rates = {}
     for entry in entries:
         topic, _, rate = entry.rpartition(":")
@@ -176,7 +210,7 @@ def parse_max_rates(entries: Sequence[str]) -> dict[str, float]:
         except ValueError:
             topic = ""
         if not topic:
-            raise ValueError(f"max_rates entry {entry!r}: expected TOPIC:HZ, e.g. /camera/color/image_raw:10")
+            raise ParameterError(f"max_rates entry {entry!r}: expected TOPIC:HZ, e.g. /camera/color/image_raw:10")
     return rates
 
 

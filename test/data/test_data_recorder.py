@@ -117,6 +117,7 @@ def test_compressed_chunks_read_back_unchanged(tmp_path, compression):
 
 
 def test_a_maximum_rate_keeps_one_message_a_period_and_counts_the_rest(tmp_path):
+    from pa_bicoop_ros.nodes.parameters import ParameterError
     from pa_bicoop_ros.nodes.recorder_node import parse_max_rates
 
     rates = parse_max_rates(["/joint_states:10"])
@@ -132,7 +133,7 @@ def test_a_maximum_rate_keeps_one_message_a_period_and_counts_the_rest(tmp_path)
     assert (counts.recorded, counts.rate_limited, counts.dropped) == (10, 20, 0)
     recorder.stop()
     assert len([topic for topic, _, _ in read_bag(episode) if topic == "/joint_states"]) == 10
-    with pytest.raises(ValueError, match="expected TOPIC:HZ"):
+    with pytest.raises(ParameterError, match="expected TOPIC:HZ"):
         parse_max_rates(["/joint_states"])
     with pytest.raises(ValueError, match="not recorded"):
         EpisodeRecorder(tmp_path, TOPICS, max_rates={"/camera": 10.0})
