@@ -1,15 +1,22 @@
 """recorder_node: records chosen topics, raw, into one rosbag2 per episode (pa_bicoop_ros.data.recorder).
 
 Parameters: output_dir, topics (entries `name` or `name:pkg/msg/Type`; a bare name takes its type
-from the publishers in the graph), storage (mcap | sqlite3), task, instruction, seed, autostart,
-status_period_s. Services (std_srvs): ~/start (Trigger), ~/stop (SetBool: data = episode success),
-~/discard (Trigger). Its status (idle or recording, each topic's counts) goes to /diagnostics
-(diagnostic_msgs/DiagnosticArray) on change and at 1 Hz. A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
+from the publishers in the graph), storage (mcap | sqlite3), compression ("" | lz4 | zstd, MCAP
+chunks), max_rates (entries `name:HZ`: at most HZ messages a second of that topic, the rest counted
+as rate-limited), task, instruction, seed, autostart, status_period_s. Services (std_srvs):
+~/start (Trigger), ~/stop (SetBool: data = episode success), ~/discard (Trigger). Its status
+(idle or recording, each topic's counts) goes to /diagnostics (diagnostic_msgs/DiagnosticArray) on
+change and at 1 Hz. A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
 is recorded reliably and a best-effort one is still received.
+
+On SIGINT or SIGTERM the node goes on receiving for `_DRAIN_S` before it closes the episode: the
+messages DDS already carries (published before the signal) still reach the bag, where rclpy's own
+handler would drop them with the context (the last ~170 ms of a 100 Hz stream).
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -21,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_srvs.srv import SetBool, Trigger
 
 from pa_bicoop_ros.data.episodes import EpisodeMetadata
+from pa_bicoop_ros.data.mcap_storage import COMPRESSIONS
 from pa_bicoop_ros.data.recorder import STORAGE_PLUGINS, EpisodeRecorder, RecorderError, RecorderStatus
 from pa_bicoop_ros.messages.types import message_class
 from pa_bicoop_ros.nodes.diagnostics import Diagnostics
@@ -29,6 +37,7 @@ from pa_bicoop_ros.nodes.ros_io import run_node
 
 _TYPE_DISCOVERY_TIMEOUT_S = 10.0
 _SUBSCRIBE_POLL_S = 0.1
+_DRAIN_S = 0.5  # receiving after a stop signal, before the episode is closed
 
 
 @dataclass
@@ -36,6 +45,8 @@ class RecorderSettings:
     output_dir: str = "recordings"
     topics: list[str] = field(default_factory=list)
     storage: str = "mcap"
+    compression: str = ""
+    max_rates: list[str] = field(default_factory=list)
     task: str = ""
     instruction: str = ""
     seed: int = -1  # -1: none
@@ -48,6 +59,8 @@ _PARAMETERS = {
     "output_dir": ("folder of the episodes' bags", {}),
     "topics": ("the topics to record: name, or name:pkg/msg/Type", {}),
     "storage": ("bag storage plugin", {"choices": tuple(STORAGE_PLUGINS)}),
+    "compression": ("MCAP chunk compression, in the writer's threads; empty: none", {"choices": COMPRESSIONS}),
+    "max_rates": ("at most HZ messages a second of a topic: name:HZ entries; the rest is counted", {}),
     "task": ("task name, in each episode's metadata", {}),
     "instruction": ("instruction, in each episode's metadata", {}),
     "seed": ("episode seed, in its metadata; -1: none", {"minimum": -1}),
@@ -63,10 +76,12 @@ class RecorderNode(Node):
                                        for name, value in vars(defaults).items()})
         self.settings = settings
         topic_types = self._resolve_topic_types(settings.topics)
-        self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage)
+        self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage,
+                                        compression=settings.compression, max_rates=parse_max_rates(settings.max_rates))
         self._unsubscribed = dict(topic_types)
         self._subscribe_to_published_topics()
-        self.create_timer(_SUBSCRIBE_POLL_S, self._subscribe_to_published_topics)
+        self.create_timer(_SUBSCRIBE_POLL_S, self._poll)
+        self._stop_signal_at: float | None = None
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(SetBool, "~/stop", self._on_stop)
         self.create_service(Trigger, "~/discard", self._on_discard)
@@ -97,6 +112,24 @@ class RecorderNode(Node):
             time.sleep(0.1)
         raise ValueError(f"no publisher on {topic} within {_TYPE_DISCOVERY_TIMEOUT_S:g} s: give its type as {topic}:pkg/msg/Type")
 
+    def drain_on_stop_signals(self) -> None:
+        """Handle SIGINT and SIGTERM by draining, then closing (main thread only; replaces rclpy's
+        handlers, which end the spin at once)."""
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_stop_signal)
+
+    def _on_stop_signal(self, signum: int, _frame) -> None:
+        """Note the signal only (it may interrupt anything); _poll ends the spin after the drain."""
+        if self._stop_signal_at is None:
+            self._stop_signal_at = time.monotonic()
+            print(f"recorder: {signal.Signals(signum).name}: receiving {_DRAIN_S:g} s more, then closing",
+                  file=sys.stderr)
+
+    def _poll(self) -> None:
+        if self._stop_signal_at is not None and time.monotonic() - self._stop_signal_at >= _DRAIN_S:
+            raise KeyboardInterrupt  # run_node's orderly exit: close() runs, then teardown
+        self._subscribe_to_published_topics()
+
     def _subscribe_to_published_topics(self) -> None:
         """Subscribe to each topic once it has a publisher, matching that publisher's reliability."""
         for topic, type_name in list(self._unsubscribed.items()):
@@ -112,6 +145,8 @@ class RecorderNode(Node):
             )
             if any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in publishers):
                 self.recorder.latched_topics.add(topic)
+            if any(info.qos_profile.reliability != ReliabilityPolicy.RELIABLE for info in publishers):
+                self.recorder.best_effort_topics.add(topic)
             del self._unsubscribed[topic]
 
 
@@ -147,6 +182,8 @@ class RecorderNode(Node):
         values = {"queued_mb": status.queued_bytes / 1e6, "dropped": dropped}
         for topic, counts in status.topics.items():
             values[f"{topic} recorded"], values[f"{topic} dropped"] = counts.recorded, counts.dropped
+            if counts.rate_limited:
+                values[f"{topic} rate-limited"] = counts.rate_limited  # by choice: not a warning
         level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
         self.diagnostics.report(level, message, values)
 
@@ -160,7 +197,21 @@ class RecorderNode(Node):
         episode = self.recorder.close()
         if episode is not None:
             # After SIGINT the context is already shut down: the logger could not reach /rosout.
-            print(f"recorder: closed {episode}", file=sys.stderr)
+            print(f"recorder: closed {episode}: {format_totals(self.recorder.status())}", file=sys.stderr)
+
+
+def parse_max_rates(entries: Sequence[str]) -> dict[str, float]:
+    """`name:HZ` entries -> {name: HZ}; a malformed one is a ParameterError naming it."""
+    rates = {}
+    for entry in entries:
+        topic, _, rate = entry.rpartition(":")
+        try:
+            rates[topic] = float(rate)
+        except ValueError:
+            topic = ""
+        if not topic:
+            raise ParameterError(f"max_rates entry {entry!r}: expected TOPIC:HZ, e.g. /camera/color/image_raw:10")
+    return rates
 
 
 def _matching_qos(publishers) -> QoSProfile:
@@ -186,8 +237,15 @@ def format_status(status: RecorderStatus, previous: RecorderStatus, elapsed_s: f
     for topic, counts in status.topics.items():
         before = previous.topics.get(topic)
         rate = (counts.received - (before.received if before else 0)) / elapsed_s if elapsed_s > 0 else 0.0
-        parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop")
+        limited = f" {counts.rate_limited} rate-limited" if counts.rate_limited else ""
+        parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop{limited}")
     return f"{head} | " + " | ".join(parts) + f" | queue {status.queued_bytes / 1e6:.1f} MB"
+
+
+def format_totals(status: RecorderStatus) -> str:
+    """Each topic's counts over the episode: what came, what is in the bag, what was left out and why."""
+    return " | ".join(f"{topic} {counts.received} received {counts.recorded} recorded {counts.dropped} dropped "
+                      f"{counts.rate_limited} rate-limited" for topic, counts in status.topics.items())
 
 
 def _answer(response, action):
@@ -200,8 +258,15 @@ def _answer(response, action):
     return response
 
 
+def start_recorder(settings: RecorderSettings = RecorderSettings()) -> RecorderNode:
+    """The node as a recorder process runs it: a stop signal drains before the episode closes."""
+    node = RecorderNode(settings)
+    node.drain_on_stop_signals()
+    return node
+
+
 def main(args: Sequence[str] | None = None) -> None:
-    run_node(RecorderNode, args, on_exit=RecorderNode.close)
+    run_node(start_recorder, args, on_exit=RecorderNode.close)
 
 
 if __name__ == "__main__":
