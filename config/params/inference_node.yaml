@@ -9,6 +9,8 @@ inference_node:
     trigger: arrived                  # arrived: a keyframe after each arrival; rate: at rate_hz
     rate_hz: 2.0
     joint_state_timeout_s: 0.5
+    camera_timeout_s: 1.0             # a camera silent for longer is reported stale
+    unknown_instruction: warn         # an instruction the checkpoint was not trained on: warn, or refuse
     keyframe_topic: /pa_bicoop/keyframe
     overlay_topic: /pa_bicoop/heatmaps
     diagnostics_topic: /pa_bicoop/inference_status

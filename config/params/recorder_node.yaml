@@ -9,6 +9,8 @@ recorder:
       - /joint_states
       - /instruction
     storage: mcap                     # mcap or sqlite3
+    compression: ""                   # MCAP chunk compression: "" (none), lz4 or zstd
+    max_rates: [""]                   # "TOPIC:HZ" entries, e.g. "/camera/color/image_raw:10"; [""]: none
     task: ""                          # the episode metadata
     instruction: ""
     seed: -1                          # -1: none

@@ -201,9 +201,10 @@ class RecorderNode(Node):
 
 
 def parse_max_rates(entries: Sequence[str]) -> dict[str, float]:
-    """`name:HZ` entries -> {name: HZ}; a malformed one is a ParameterError naming it."""
+    """`name:HZ` entries -> {name: HZ}; a malformed one is a ParameterError naming it. Empty entries
+    are skipped: a params file says "none" as [""] (ROS has no typed empty list)."""
     rates = {}
-    for entry in entries:
+    for entry in filter(None, entries):
         topic, _, rate = entry.rpartition(":")
         try:
             rates[topic] = float(rate)

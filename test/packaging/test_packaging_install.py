@@ -66,7 +66,9 @@ def install(tmp_path_factory) -> Install:
         (source / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(CHECKOUT / name, source / name)
     outside.mkdir()
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-deps",
+    # --ignore-installed: a --prefix install would otherwise uninstall the package from the running
+    # environment (the editable install the other tests run from).
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-deps", "--ignore-installed",
                     "--no-build-isolation", "--no-compile", "--prefix", str(prefix), str(source)],
                    cwd=outside, check=True, capture_output=True, timeout=120)
     return Install(source, prefix, outside)
@@ -238,3 +240,12 @@ def test_colcon_build_installs_a_package_that_runs(install, ros_node):
     finally:
         node.terminate()
         node.wait(timeout=10)
+
+
+def test_the_install_leaves_the_running_environment_alone(install):
+    """pip's --prefix install must not uninstall the package from the environment the tests run in
+    (it did: every later test that started a script outside the checkout lost the package)."""
+    probe = subprocess.run([sys.executable, "-c", "import pa_bicoop_ros; print(pa_bicoop_ros.__file__)"],
+                           cwd=install.outside, capture_output=True, text=True, timeout=60)
+    assert probe.returncode == 0, probe.stderr
+    assert Path(probe.stdout.strip()).resolve().is_relative_to(CHECKOUT.resolve())
