@@ -5,6 +5,13 @@ import os
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # One domain per test run (CI sets its own); 1..101 keeps FastDDS's ports in the usual range.
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 101 + 1))
+# Every participant of the run, this process's and the nodes', on the package's FastDDS profile
+# (shared memory + loopback UDP). FastDDS reads it once per process, at the first participant: a
+# benchmark that set it later got the default transports here, and lost camera frames depending
+# on which test had run first.
+from pa_bicoop_ros.resources import fastdds_profile_file  # noqa: E402  (no rclpy import behind it)
+
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(fastdds_profile_file()))
 
 
 import subprocess
