@@ -62,6 +62,8 @@ def run_replay(args: argparse.Namespace) -> int:
             print(f"pa-bicoop replay: warning: no subscriber on {topic} after {args.wait_for_subscribers:g} s: "
                   "nothing will receive it (check the name, or --remap it)", file=sys.stderr)
         played = player.play(node.publish, on_progress=_print_progress, should_stop=lambda: not rclpy.ok())
+        if not node.wait_until_delivered():
+            print("pa-bicoop replay: warning: not every subscriber acknowledged the last messages", file=sys.stderr)
         print(f"\nreplayed {played} messages from {args.bag}", file=sys.stderr)
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)

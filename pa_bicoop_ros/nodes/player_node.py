@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -28,6 +29,8 @@ _REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, his
 _LATCHED_REPLAY_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _SETTLE_S = 0.5  # after every topic has a subscriber, before the first message
+_DELIVERY_TIMEOUT_S = 2.0  # after the last message, for the subscribers to have it
+_LINGER_S = 0.5
 _GRAPH_CHECK_S = 0.2  # how often the graph is looked at for a live /joint_states publisher
 # Before the first /joint_states is played: time for the live publishers to show up in the graph
 # (discovery of the nodes already running takes a moment, longer on a loaded machine).
@@ -79,6 +82,15 @@ class PlayerNode(Node):
         publisher = self._topic_publishers.get(topic)
         if publisher is not None:
             publisher.publish(data)
+
+    def wait_until_delivered(self, timeout_s: float = _DELIVERY_TIMEOUT_S) -> bool:
+        """Until every reliable subscriber has acknowledged what was played (or timeout_s), and at
+        least _LINGER_S for best-effort ones, which acknowledge nothing: a player that exits at once
+        takes the bag's last messages with it (a replayed episode's last joint state was lost so)."""
+        deadline = time.monotonic() + timeout_s
+        time.sleep(_LINGER_S)
+        return all(publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
+                   for publisher in self._topic_publishers.values())
 
     def _withhold_live_joint_states(self) -> None:
         """Stop playing /joint_states once another node publishes it (checked every _GRAPH_CHECK_S)."""
