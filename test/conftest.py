@@ -87,17 +87,27 @@ def start_cli():
     group.stop_all()
 
 
+_LOG_TAIL = 60
+
+
 @pytest.fixture
 def start_node(tmp_path):
     """Start a node module (`python -m pa_bicoop_ros.nodes.NAME --ros-args -p key:=value ...`); its
     output goes to tmp_path/NAME.log (a pipe nobody reads could fill up and stall the node)."""
     group = ProcessGroup()
+    logs = []
 
     def start(name: str, **parameters) -> subprocess.Popen:
         arguments = [arg for key, value in parameters.items() for arg in ("-p", f"{key}:={value}")]
         command = [sys.executable, "-m", f"pa_bicoop_ros.nodes.{name}", "--ros-args", *arguments]
-        log = open(tmp_path / f"{name}.log", "w")
-        return group.start(command, stdout=log, stderr=subprocess.STDOUT)
+        logs.append(tmp_path / f"{name}.log")
+        return group.start(command, stdout=open(logs[-1], "w"), stderr=subprocess.STDOUT)
 
     yield start
     group.stop_all()
+    # pytest shows a test's captured teardown output only when it failed: then the nodes' logs
+    # (and their exit codes) say why, in CI too.
+    for log, process in zip(logs, group.processes):
+        lines = log.read_text(errors="replace").splitlines()
+        print(f"--- {log.name} (exit code {process.returncode}), last {min(len(lines), _LOG_TAIL)} lines ---")
+        print("\n".join(lines[-_LOG_TAIL:]))

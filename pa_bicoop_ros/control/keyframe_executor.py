@@ -23,8 +23,9 @@ way) sees a discontinuity.
 Status (ros2_control's JointTrajectoryController semantics): idle (no keyframe yet), moving,
 arrived (the measured joints are within the goal tolerance of the goal, at most goal_time_s after
 the motion's planned end; a gripper closing, which may stop on an object, is exempt), aborted
-(the goal was not reached in time, or the arms fell further behind their commands than the path
-tolerance: the joint and the error), refused (a keyframe that cannot be planned safely, a
+(the goal was not reached in time, the arms fell further behind their commands than the path
+tolerance, or the safety layer held the motion's commands for longer than the goal time because
+joint states were stale or missing: the joint and the error, or the hold), refused (a keyframe that cannot be planned safely, a
 command the safety layer refused, or a fault the driver reported; the reason), stopped (e-stop
 engaged, until released; then idle). After arrived or aborted the final setpoint keeps being
 commanded; after refused and stopped nothing is, and the next motion starts only after G, from
@@ -161,6 +162,7 @@ class KeyframeExecutor:
         self._last_command: JointCommand | None = None  # the newest accepted command
         self._from_measured = True  # the next motion from rest starts where the arms are measured
         self._quiet_until_s = -np.inf  # after a refusal no command goes out until then
+        self._held_since_s: float | None = None  # since when the safety layer holds the motion's commands
         self._measured: np.ndarray | None = None
         self._measured_stamp = -np.inf
         self._generation = 0
@@ -269,6 +271,11 @@ class KeyframeExecutor:
             verdict = self.safety.check(command, now_s)
             if verdict.accepted:
                 self._last_command = JointCommand(verdict.target, command.stamp_s, command.velocities)
+                self._held_since_s = None
+                if self._motion is not None and self._motion.start_s is None:
+                    # A motion starts with its first command that went out, not with one held back.
+                    self._motion.start_s = now_s
+                    self._from_measured = False
             if verdict.kind is VerdictKind.STOPPED:
                 self._stop_motion()
                 self._from_measured = True
@@ -277,6 +284,8 @@ class KeyframeExecutor:
                 self._refuse(f"{verdict.reason.value}: {verdict.message}", self.status.keyframe_stamp_ns)
             elif verdict.accepted and self._motion is not None:
                 self._judge_progress(now_s)
+            elif command is not None and self._motion is not None:
+                self._judge_hold(verdict, now_s)
             return CycleOutput(verdict, self.status)
 
     def engage_estop(self, reason: str = "e-stop") -> None:
@@ -341,12 +350,9 @@ class KeyframeExecutor:
 
     def _command(self, now_s: float) -> JointCommand | None:
         if self._motion is not None:
-            if self._motion.start_s is None:
-                if now_s <= self._quiet_until_s:
-                    return None  # after a refusal: silent for G, so both layers see a motion from rest
-                self._motion.start_s = now_s
-                self._from_measured = False
-            state = self._motion.state(now_s)
+            if self._motion.start_s is None and now_s <= self._quiet_until_s:
+                return None  # after a refusal: silent for G, so both layers see a motion from rest
+            state = self._motion.state(now_s)  # a motion not yet started: its first sample
             return JointCommand(state.position, now_s, state.velocity)
         if self._setpoint is not None:
             return JointCommand(self._setpoint, now_s, np.zeros_like(self._setpoint))
@@ -380,6 +386,18 @@ class KeyframeExecutor:
                 self._set(ExecutorState.ABORTED, self._joint_error(
                     error, "behind its command", tolerances.path_rad, " mid-motion"), self.status.keyframe_stamp_ns)
 
+    def _judge_hold(self, verdict: SafetyVerdict, now_s: float) -> None:
+        """The safety layer held a motion's command (joint states stale or missing): the motion
+        goes on once they are back (planned again from the last command after a gap G); held
+        for longer than the goal time, it is aborted with the hold's reason."""
+        if self._held_since_s is None:
+            self._held_since_s = now_s
+        held_s = now_s - self._held_since_s
+        if held_s > self.tolerances.goal_time_s:
+            self._stop_motion()
+            self._set(ExecutorState.ABORTED, f"held for {held_s:.2f} s (more than the goal time "
+                      f"{self.tolerances.goal_time_s:g} s): {verdict.message}", self.status.keyframe_stamp_ns)
+
     def _joint_error(self, error: np.ndarray, what: str, tolerance: float, when: str) -> str:
         i = int(np.argmax(error))
         return f"{self.safety.limits.names[i]} is {error[i]:.4f} rad {what} (tolerance {tolerance:g} rad){when}"
@@ -393,6 +411,7 @@ class KeyframeExecutor:
         """No motion and no setpoint: nothing is commanded. The stream that broke off resumes only
         after the gap G, from rest, as both safety layers then expect."""
         self._motion, self._next, self._setpoint = None, None, None
+        self._held_since_s = None
         self._generation += 1
         if self._last_command is not None:
             self._quiet_until_s = self._last_command.stamp_s + self.gap_s

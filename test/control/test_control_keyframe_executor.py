@@ -276,6 +276,30 @@ def test_a_watchdog_hold_mid_motion_resumes_from_where_the_arms_stopped(cell, ki
     np.testing.assert_allclose(final[:5], REACH_LEFT[:5], atol=1e-6)
 
 
+def test_joint_states_that_stop_for_good_abort_the_motion_and_say_why(cell, kinematics, executor):
+    """The driver dies mid-motion: its joint states stop. The watchdog holds; the motion is not
+    "moving" for ever, nor planned again every cycle: it is aborted after the goal time, the
+    reason naming the stale joint state."""
+    executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
+    executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
+    stalled_at = run(executor, cell.home, 0.0, 0.6)[-1][0]
+    plans = []
+    plan = executor.planner.plan
+    executor.planner.plan = lambda *args: plans.append(args) or plan(*args)
+    t, states = stalled_at + PERIOD, []
+    while t < stalled_at + 3.0:
+        output = executor.step(t)
+        assert output.verdict.target is not None  # accepted until the watchdog fires, then held
+        states.append(output.status.state)
+        t += PERIOD
+    assert len(plans) <= 1  # once, from the last command after the gap G; then held, not re-planned
+    assert ExecutorState.ABORTED in states and states[-1] is ExecutorState.ABORTED
+    aborted_at = stalled_at + PERIOD * (1 + states.index(ExecutorState.ABORTED))
+    # The watchdog fires 0.25 s after the last joint state; then the goal time (1 s) of holding.
+    assert aborted_at - stalled_at == pytest.approx(0.25 + executor.tolerances.goal_time_s, abs=3 * PERIOD)
+    assert "held for" in executor.status.reason and "joint state" in executor.status.reason
+
+
 def test_arrived_only_when_the_measured_joints_reach_the_goal(cell, kinematics, executor):
     """The commands run to their end but one arm never follows (a servo that does not move): not
     arrived, but aborted goal_time_s after the planned end, naming the joint and its error."""
