@@ -7,7 +7,7 @@ import sys
 from typing import Callable, Sequence, TypeVar
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.qos import (
@@ -54,14 +54,12 @@ def run_node(
     make_node: Callable[[], NodeT],
     args: Sequence[str] | None = None,
     on_exit: Callable[[NodeT], None] | None = None,
-    threads: int = 1,
 ) -> None:
     """Init rclpy, spin one node until Ctrl-C, SIGTERM or shutdown, then tear down cleanly.
 
-    `on_exit` runs before the node is destroyed, also after a signal (e.g. to close a bag);
-    `threads` > 1 spins a multi-threaded executor (for a node whose callback groups run in
-    parallel). A bad parameter or cell file ends the process with one line naming it, not a
-    traceback.
+    `on_exit` runs before the node is destroyed, also after a signal (e.g. to close a bag). One
+    single-threaded executor: a node that needs work off its callbacks runs a thread of its own.
+    A bad parameter or cell file ends the process with one line naming it, not a traceback.
     """
     rclpy.init(args=args)
     node = None
@@ -70,7 +68,7 @@ def run_node(
         node = make_node()
         for name in undeclared_overrides(node):
             node.get_logger().warn(f"parameter {name} is given but this node has no such parameter: ignored")
-        executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -4,8 +4,9 @@ Subscribes: the keyframe (trajectory_msgs/JointTrajectory in the keyframe layout
 messages/keyframe.py), /joint_states (freshness from their header stamps), the e-stop
 (std_msgs/Bool: true engages, false releases), the driver's status (a "refused" ends the motion
 as refused with the driver's reason; the next one starts where the arms are measured).
-Keyframes are planned on their own thread while the control timer goes on streaming the motion
-in progress; the new plan takes over at a future cycle.
+Keyframes are planned in order on a planning thread of this node's own (not an executor thread)
+while the control timer goes on streaming the motion in progress; the new plan takes over at a
+future cycle. A plan that fails for a reason nobody foresaw refuses its keyframe, naming the error.
 Publishes: joint commands for the driver at the control rate (sensor_msgs/JointState: position +
 velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
 trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
@@ -18,13 +19,15 @@ every 2 s per reason.
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
+import traceback
 from functools import partial
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -89,11 +92,13 @@ class TrajectoryNode(Node):
         self.names = cell_joint_names(cell)
         self.dropped = {"keyframe": 0, "joint_states": 0}
 
-        # Planning (IK, Ruckig, the check of every sample) on its own thread: the control cycles
-        # never wait for it.
+        # Planning (IK, Ruckig, the check of every sample) on a thread of its own: the control
+        # cycles never wait for it. A plain thread, not a multi-threaded executor, whose timers
+        # can stop firing on a loaded machine (rclcpp#3240, rclpy#1223).
+        self.planning = _PlanningThread(self._plan_keyframe)
         self.create_subscription(JointTrajectory, parameter("keyframe_topic", "/pa_bicoop/keyframe",
                                                             "keyframes of both arms (subscribed)"),
-                                 self._on_keyframe, COMMAND_QOS, callback_group=MutuallyExclusiveCallbackGroup())
+                                 self._on_keyframe, COMMAND_QOS)
         self.create_subscription(DiagnosticStatus, parameter("driver_status_topic", "/pa_bicoop/driver_status",
                                                              "the driver's status: a refusal ends the motion"),
                                  self._on_driver_status, COMMAND_QOS)
@@ -124,6 +129,7 @@ class TrajectoryNode(Node):
         # arrives (a keyframe planned at time 0 would jump to its end on the next cycle), and
         # without a joint state a keyframe could only be refused.
         self._published_status: ExecutorStatus | None = None
+        self._status_lock = threading.Lock()  # the planning thread and the control cycles publish it
         self.diagnostics = Diagnostics(self, hardware_id=cell.name, refresh=self._diagnose)
         self.drop_log = ReasonThrottle(self.get_logger())
         self._diagnose()
@@ -158,7 +164,15 @@ class TrajectoryNode(Node):
             self.drop_log.error("keyframe before the clock",
                                 "keyframe dropped: the clock is not running yet (use_sim_time without /clock)")
             return
-        status, trajectory = self._plan(keyframe)
+        self.planning.submit(keyframe)
+
+    def _plan_keyframe(self, keyframe) -> None:
+        """On the planning thread: plan, take the plan on, publish what came of it."""
+        try:
+            status, trajectory = self._plan(keyframe)
+        except Exception as error:  # noqa: BLE001  (a bug must not end the node with the arms in motion)
+            self.get_logger().error(f"planning the keyframe failed: {error!r}\n{traceback.format_exc()}")
+            status, trajectory = self.motion.refuse(f"planning failed: {error!r}", keyframe.stamp_ns), None
         if status.state is ExecutorState.REFUSED:
             self.get_logger().warn(f"keyframe refused: {status.reason}")
         elif trajectory is not None and self.controller_publishers:
@@ -216,18 +230,19 @@ class TrajectoryNode(Node):
             self._publish_status(output.status)
 
     def _publish_status(self, status: ExecutorStatus) -> None:
-        if status == self._published_status:
-            return
-        self._published_status = status
-        self.status_publisher.publish(DiagnosticStatus(
-            level=_STATUS_LEVEL[status.state],
-            name="trajectory_node",
-            message=status.state.value,
-            values=[KeyValue(key="reason", value=status.reason),
-                    KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns)),
-                    KeyValue(key="stamp_ns", value=str(self.get_clock().now().nanoseconds))],
-        ))
-        self._diagnose()
+        with self._status_lock:
+            if status == self._published_status:
+                return
+            self._published_status = status
+            self.status_publisher.publish(DiagnosticStatus(
+                level=_STATUS_LEVEL[status.state],
+                name="trajectory_node",
+                message=status.state.value,
+                values=[KeyValue(key="reason", value=status.reason),
+                        KeyValue(key="keyframe_stamp_ns", value=str(status.keyframe_stamp_ns)),
+                        KeyValue(key="stamp_ns", value=str(self.get_clock().now().nanoseconds))],
+            ))
+            self._diagnose()
 
     def _diagnose(self) -> None:
         """The motion's state and the drop counts, for /diagnostics."""
@@ -240,8 +255,40 @@ class TrajectoryNode(Node):
                 "reason": status.reason, "keyframe_stamp_ns": status.keyframe_stamp_ns, **dropped})
 
 
+    def destroy_node(self) -> None:
+        self.planning.stop()
+        super().destroy_node()
+
+
+class _PlanningThread:
+    """Runs `plan(keyframe)` for each submitted keyframe, in order, on one daemon thread."""
+
+    def __init__(self, plan: Callable[[object], None]) -> None:
+        self._plan = plan
+        self._keyframes: queue.SimpleQueue = queue.SimpleQueue()
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="planning", daemon=True)
+        self._thread.start()
+
+    def submit(self, keyframe) -> None:
+        self._keyframes.put(keyframe)
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """After the keyframe being planned (if any); keyframes still queued are not planned."""
+        self._stopping.set()
+        self._keyframes.put(None)
+        self._thread.join(timeout_s)
+
+    def _run(self) -> None:
+        while True:
+            keyframe = self._keyframes.get()
+            if keyframe is None or self._stopping.is_set():
+                return
+            self._plan(keyframe)
+
+
 def main(args: Sequence[str] | None = None) -> None:
-    run_node(TrajectoryNode, args, threads=2)
+    run_node(TrajectoryNode, args)
 
 
 if __name__ == "__main__":
