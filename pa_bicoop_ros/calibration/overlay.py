@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_SIDES, CameraConfig, CellConfig
-from pa_bicoop_ros.control.safety import CellCapsules, SafetyParameters
+from pa_bicoop_ros.control.safety import CellCapsules
 from pa_bicoop_ros.geometry.camera import project
 from pa_bicoop_ros.geometry.se3 import apply, invert
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
@@ -28,7 +28,7 @@ class CellOverlay:
     def __init__(self, cell: CellConfig, camera: CameraConfig, kinematics: CellKinematics | None = None) -> None:
         self.cell = cell
         self.camera = camera
-        self.capsules = CellCapsules(kinematics or CellKinematics(cell), SafetyParameters().gripper_radius_m)
+        self.capsules = CellCapsules(kinematics or CellKinematics(cell), cell.safety.gripper_radius_m)
         self._T_camera_cell = invert(camera.pose_in_cell)
         width = camera.intrinsics.width
         self.link_thickness = max(2, round(width / 200))

@@ -69,20 +69,20 @@ _MAY_BE_ZERO = ("limit_tolerance_rad", "dynamics_margin", "min_arm_distance_m", 
 
 @dataclass(frozen=True)
 class SafetyParameters:
-    control_period_s: float = 0.02  # one check per cycle; the first step after a hold is judged over it
-    # Per ARM_JOINTS entry, the same for both arms.
-    max_step_rad: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05, 0.05, 0.1)
-    limit_tolerance_rad: float = 0.02  # beyond a joint limit by less: clamped; by more: refused
-    # Velocity, acceleration and jerk may exceed the cell's limits by this fraction.
-    dynamics_margin: float = 0.1
-    min_arm_distance_m: float = 0.02  # between any capsule of one arm and any of the other
-    tool_floor_margin_m: float = 0.005  # the tools (gripping points) stay this high above the table
-    # The fingers have no collision geometry in the URDF: a capsule of this radius covers them.
-    gripper_radius_m: float = 0.025
-    joint_state_timeout_s: float = 0.25
+    """The limits one safety layer applies: the cell file's `safety:` section (`from_cell`, the one
+    source of their values, config/cell.yaml says what each means) and the node's control period."""
+
+    max_step_rad: tuple[float, ...]  # per control period, per ARM_JOINTS entry, the same for both arms
+    limit_tolerance_rad: float
+    dynamics_margin: float
+    min_arm_distance_m: float
+    tool_floor_margin_m: float
+    gripper_radius_m: float
+    joint_state_timeout_s: float
     # The command watchdog, and the gap G beyond which a command is judged as a motion from rest
     # (one value for trajectory_node and the driver, so both see the same stream the same way).
-    command_timeout_s: float = 0.2
+    command_timeout_s: float
+    control_period_s: float = 0.02  # one check per cycle; the first step after a hold is judged over it
 
     def __post_init__(self) -> None:
         for field in fields(self):
@@ -103,8 +103,7 @@ class SafetyParameters:
 
     @classmethod
     def from_cell(cls, cell: CellConfig, **overrides) -> "SafetyParameters":
-        """The cell file's `safety:` section (the one source of every layer's limits), plus e.g. a node's
-        control_period_s; a parameter the section does not hold keeps its default."""
+        """The cell file's `safety:` section, with e.g. a node's control_period_s or a test's changes."""
         section = {field.name: getattr(cell.safety, field.name) for field in fields(cls) if hasattr(cell.safety, field.name)}
         return cls(**{**section, **overrides})
 

@@ -41,7 +41,7 @@ def _publishable_network(config, cell, observation):
 
     for seed in range(20):
         policy = Policy.untrained(config, cell, seed=seed)
-        if target_problem(prediction_to_keyframe(policy.predict(observation), 0, "cell"), cell.workspace) is None:
+        if target_problem(prediction_to_keyframe(policy.predict(observation), 0, "cell"), cell.safety) is None:
             return policy.network
     raise RuntimeError(f"no seed of 20 gives the {config.name} network a keyframe inside the workspace")
 

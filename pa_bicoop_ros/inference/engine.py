@@ -24,8 +24,8 @@ from typing import Iterable
 import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from pa_bicoop_ros.cell.config import CellConfig, WorkspaceBounds
-from pa_bicoop_ros.control.safety import TABLE_HEIGHT_M, SafetyParameters
+from pa_bicoop_ros.cell.config import CellConfig, SafetyConfig
+from pa_bicoop_ros.control.safety import TABLE_HEIGHT_M
 from pa_bicoop_ros.inference.frame_sync import RGBDSynchroniser
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
@@ -44,8 +44,6 @@ CELL_FRAME_ID = "cell"
 _JOINT_HISTORY = 256  # joint states kept for pairing with frames (2.5 s of a 100 Hz driver)
 _JOINT_PAIRING_TOLERANCE_NS = 50_000_000  # as the dataset builder's default joint tolerance
 CAMERA_TIMEOUT_S = 1.0  # a camera whose newest colour image is older is stale
-# The tools' lowest height, as the executor's safety layer checks it (control/safety.py).
-_TOOL_FLOOR_M = TABLE_HEIGHT_M + SafetyParameters().tool_floor_margin_m
 
 
 def normalised_instruction(text: str) -> str:
@@ -174,7 +172,7 @@ class InferenceEngine:
 
     def _unsafe_target(self, keyframe: BimanualKeyframe) -> str:
         """Why a predicted keyframe must not be published (counted by reason), "" if it may."""
-        problem = target_problem(keyframe, self.cell.workspace)
+        problem = target_problem(keyframe, self.cell.safety)
         return self._drop(*problem) if problem else ""
 
     def _stale(self, camera: str, now_s: float) -> str:
@@ -225,13 +223,15 @@ class InferenceEngine:
         return InferenceOutcome(None, None, problem, frames_behind_trigger_s=frames_behind_trigger_s)
 
 
-def target_problem(keyframe: BimanualKeyframe, workspace: WorkspaceBounds) -> tuple[str, str] | None:
-    """(reason, message) when a target lies below the table margin or outside the safety workspace."""
+def target_problem(keyframe: BimanualKeyframe, safety: SafetyConfig) -> tuple[str, str] | None:
+    """(reason, message) when a target lies below the table margin or outside the safety workspace,
+    as the cell file's safety section sets them for both safety layers."""
+    floor_m, workspace = TABLE_HEIGHT_M + safety.tool_floor_margin_m, safety.workspace
     for side in ("left", "right"):
         position = getattr(keyframe, side).position
         where = f"{side} target at {np.round(position, 4).tolist()} m"
-        if position[2] < _TOOL_FLOOR_M:
-            return "keyframe_below_table", f"{where} is below the table margin (z >= {_TOOL_FLOOR_M:g} m)"
+        if position[2] < floor_m:
+            return "keyframe_below_table", f"{where} is below the table margin (z >= {floor_m:g} m)"
         if not workspace.contains(position):
             return "keyframe_outside_workspace", (f"{where} is outside the workspace {workspace.minimum.tolist()} .. "
                                                   f"{workspace.maximum.tolist()} m")

@@ -17,7 +17,7 @@ from pa_bicoop_ros.control.safety import (
 )
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner, MotionState
 
-DT = SafetyParameters().control_period_s
+DT = 0.02  # the control period the safety layers are built with here
 HALF_PI = 1.5707  # the cell's upper limit of arm joints 1-4
 
 
@@ -149,7 +149,7 @@ def test_real_discontinuities_are_refused_whatever_the_interval(layer, cell):
     assert verdict.reason is SafetyReason.VELOCITY_LIMIT and "left_arm_joint1 would move at +1.3000" in verdict.message
     # After a gap longer than G the next command is judged as a motion from rest: resuming at speed
     # where the plan's clock has got to is a jump, and so is resuming at speed from the last command.
-    gap = SafetyParameters().command_timeout_s + 0.05
+    gap = cell.safety.command_timeout_s + 0.05
     assert judged(trajectory.state_at(t + gap).position, t + gap).reason is SafetyReason.STEP_LIMIT
     at_speed = last.copy()
     at_speed[0] += 1.0 * DT
@@ -226,7 +226,7 @@ def test_check_configuration_applies_the_stateless_rules_only(layer, cell):
 
 
 def test_minimum_arm_distance_is_a_parameter(cell, kinematics):
-    layer = SafetyLayer(cell, kinematics, SafetyParameters(min_arm_distance_m=0.3))
+    layer = SafetyLayer(cell, kinematics, SafetyParameters.from_cell(cell, min_arm_distance_m=0.3))
     verdict = at(layer, ARMS_APART)
     assert verdict.reason is SafetyReason.ARM_DISTANCE and "(minimum 0.3 m)" in verdict.message
 
@@ -338,9 +338,9 @@ def test_every_refusal_and_hold_carries_a_reason(layer):
         (dict(max_step_rad=(0.1,) * 5), "max_step_rad needs 6 values"),
     ],
 )
-def test_bad_parameters_are_refused(parameters, message):
+def test_bad_parameters_are_refused(cell, parameters, message):
     with pytest.raises(ValueError, match=message):
-        SafetyParameters(**parameters)
+        SafetyParameters.from_cell(cell, **parameters)
 
 
 def test_capsules_come_from_the_urdf_collision_cylinders(kinematics):

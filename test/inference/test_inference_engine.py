@@ -190,16 +190,20 @@ def keyframe_at(left, right):
 
 
 def test_targets_below_the_table_or_outside_the_workspace_are_named(cell):
-    assert target_problem(keyframe_at([0.1, 0.1, 0.1], [0.1, -0.1, 0.1]), cell.workspace) is None
-    reason, message = target_problem(keyframe_at([0.1, 0.1, 0.1], [0.1, -0.1, -0.089]), cell.workspace)
+    assert target_problem(keyframe_at([0.1, 0.1, 0.1], [0.1, -0.1, 0.1]), cell.safety) is None
+    reason, message = target_problem(keyframe_at([0.1, 0.1, 0.1], [0.1, -0.1, -0.089]), cell.safety)
     assert reason == "keyframe_below_table" and "right target at [0.1, -0.1, -0.089] m" in message
-    reason, message = target_problem(keyframe_at([0.1, 0.9, 0.1], [0.1, -0.1, 0.1]), cell.workspace)
+    reason, message = target_problem(keyframe_at([0.1, 0.9, 0.1], [0.1, -0.1, 0.1]), cell.safety)
     assert reason == "keyframe_outside_workspace" and "left target" in message
+    # Above the table but under the cell file's margin: the executor would refuse it too.
+    reason, _ = target_problem(keyframe_at([0.1, 0.1, cell.safety.tool_floor_margin_m / 2], [0.1, -0.1, 0.1]), cell.safety)
+    assert reason == "keyframe_below_table"
 
 
 def test_a_prediction_outside_the_safety_workspace_is_not_published(cell, policy):
     # A cell whose safety box ends before x = 0.3 m: the fitted policy's targets (x < 0.1 m) fall outside it.
-    narrow = dataclasses.replace(cell, workspace=WorkspaceBounds(np.array([0.3, -0.36, 0.0]), cell.workspace.maximum))
+    narrow_box = WorkspaceBounds(np.array([0.3, -0.36, 0.0]), cell.safety.workspace.maximum)
+    narrow = dataclasses.replace(cell, safety=dataclasses.replace(cell.safety, workspace=narrow_box))
     engine = ready_engine(cell, policy, InferenceEngine(policy, narrow))
     outcome = engine.infer(10.1, None)
     assert outcome.keyframe is None and outcome.rejected is not None
