@@ -422,6 +422,7 @@ def test_batched_placement_equals_pinocchio_forward_kinematics(layer, kinematics
 def test_checking_all_samples_at_once_finds_the_first_unsafe_one(layer, cell):
     planner = CellTrajectoryPlanner(cell)
     rng = np.random.default_rng(5)
+    unsafe = 0
     for _ in range(6):
         left = rng.uniform(cell.lower_limits, cell.upper_limits)
         target = np.concatenate([left, left * np.array([-1, 1, 1, 1, 1, 1])])
@@ -432,3 +433,5 @@ def test_checking_all_samples_at_once_finds_the_first_unsafe_one(layer, cell):
         assert (found is None) == (first is None)
         if first is not None:
             assert found[0] == first and found[1] == one_by_one[first]
+            unsafe += 1
+    assert 0 < unsafe < 6  # both outcomes compared, not only one

@@ -23,8 +23,10 @@ WIDTH, HEIGHT = 48, 32
 
 
 def smooth_step(t, duration, amplitude):
-    """0 -> amplitude with zero velocity at both ends (a half cosine)."""
-    return amplitude * 0.5 * (1.0 - np.cos(np.pi * np.clip(t / duration, 0.0, 1.0)))
+    """0 -> amplitude with zero velocity and acceleration at both ends (minimum jerk): a half cosine
+    starts with a jump in acceleration, which the driver's safety layer refuses as a jerk."""
+    s = np.clip(t / duration, 0.0, 1.0)
+    return amplitude * (10 * s**3 - 15 * s**4 + 6 * s**5)
 
 
 class Latest:
@@ -122,6 +124,7 @@ def test_sim_node_publishes_cameras_and_follows_commands(cell, ros_node, start_n
     final = latest.joints()
     assert abs(final[6] - (home[6] - 0.3)) < 0.02, (final, node.poll(), log())
     assert abs(final[0] - (home[0] + amplitude)) < 0.02
+    assert "refused" not in log()  # both streams were smooth enough for the driver's safety layer
     assert node.poll() is None
 
 
