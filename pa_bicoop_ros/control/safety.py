@@ -283,7 +283,6 @@ class CellCapsules:
     def __init__(self, kinematics: CellKinematics, gripper_radius_m: float) -> None:
         self.kinematics = kinematics
         self.model = kinematics.model
-        self._data = self.model.createData()  # its own, so other users of the model never interfere
         per_arm = {side: arm_capsules(kinematics, side, gripper_radius_m) for side in ARM_SIDES}
         self.capsules: tuple[LinkCapsule, ...] = sum(per_arm.values(), ())
         self.names = tuple(c.name for c in self.capsules)

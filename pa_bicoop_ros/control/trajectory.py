@@ -135,17 +135,14 @@ class CellTrajectory:
 
 
 class CellTrajectoryPlanner:
-    """Plans `CellTrajectory`s within the cell's limits; one instance is reused for every plan."""
+    """Plans `CellTrajectory`s within the cell's limits; one instance is reused for every plan.
+
+    Thread-safe: the executor plans keyframes on a planning thread while its control cycle may
+    re-plan a motion after a gap, so each solve has its own Ruckig input (a shared one, filled by
+    both threads at once, gave plans that started from the other thread's state)."""
 
     def __init__(self, cell: CellConfig) -> None:
         self.limits = CellJointLimits.from_cell(cell)
-        self._ruckig = Ruckig(CELL_DOFS)
-        self._input = InputParameter(CELL_DOFS)
-        self._input.max_velocity = self.limits.velocity.tolist()
-        self._input.max_acceleration = self.limits.acceleration.tolist()
-        self._input.max_jerk = self.limits.jerk.tolist()
-        self._input.target_velocity = [0.0] * CELL_DOFS
-        self._input.target_acceleration = [0.0] * CELL_DOFS
 
     def plan(self, start: MotionState, target: np.ndarray) -> CellTrajectory:
         """From `start` to rest at `target` (12,), through the gripper phases the keyframe needs.
@@ -172,7 +169,12 @@ class CellTrajectoryPlanner:
         return CellTrajectory(segments)
 
     def _solve(self, state: MotionState, goal: PhaseGoal) -> Trajectory:
-        inp = self._input
+        inp = InputParameter(CELL_DOFS)
+        inp.max_velocity = self.limits.velocity.tolist()
+        inp.max_acceleration = self.limits.acceleration.tolist()
+        inp.max_jerk = self.limits.jerk.tolist()
+        inp.target_velocity = [0.0] * CELL_DOFS
+        inp.target_acceleration = [0.0] * CELL_DOFS
         inp.current_position = state.position.tolist()
         inp.current_velocity = state.velocity.tolist()
         inp.current_acceleration = state.acceleration.tolist()
@@ -187,7 +189,7 @@ class CellTrajectoryPlanner:
         ]
         trajectory = Trajectory(CELL_DOFS)
         try:
-            result = self._ruckig.calculate(inp, trajectory)
+            result = Ruckig(CELL_DOFS).calculate(inp, trajectory)
         except RuckigError as error:
             raise TrajectoryError(f"{goal.name} phase: Ruckig refused the input: {error}") from None
         if result != Result.Working:

@@ -1,6 +1,9 @@
 """One 12-DoF Ruckig trajectory for both arms: limits, synchronised arrival, re-planning, the
 gripper sequencing rule, and the per-arm JointTrajectory conversion."""
 
+import sys
+import threading
+
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
@@ -148,6 +151,33 @@ def test_a_release_mid_motion_brakes_the_arms_first(planner):
     _, release_end = phase_window(trajectory, RELEASE)
     np.testing.assert_allclose(trajectory.state_at(release_end).velocity, 0.0, atol=1e-9)  # at rest to let go
     assert_within_limits(planner, trajectory.sample(PERIOD))
+
+
+def test_plans_on_two_threads_at_once_each_start_from_their_own_state(planner, cell):
+    """The executor plans keyframes on its planning thread while a control cycle may re-plan after
+    a gap: two plans at once must not mix their inputs (a shared Ruckig input did, and the motion
+    then jumped to the other plan's start). Thread switches forced every microsecond."""
+    wrong = []
+
+    def plan_many(seed):
+        rng = np.random.default_rng(seed)
+        for _ in range(600):
+            start = np.tile(rng.uniform(cell.lower_limits, cell.upper_limits) * 0.5, 2)
+            trajectory = planner.plan(MotionState.at_rest(start), np.tile(cell.home, 2))
+            if np.max(np.abs(trajectory.state_at(0.0).position - start)) > 1e-9:
+                wrong.append(seed)
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=plan_many, args=(seed,)) for seed in (1, 2)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not wrong, f"{len(wrong)} of 1200 plans started from another plan's state"
 
 
 def test_targets_outside_the_limits_are_refused_naming_the_joint(planner):
