@@ -3,8 +3,9 @@
 Parameters: cell, checkpoint (default: the shipped models/pa_bicoop_cpu.pt), device (cpu, cuda),
 threads (torch intra-op threads; 0 keeps torch's default), trigger ("arrived": one keyframe each
 time trajectory_node reports idle, arrived, aborted or refused, closed-loop keyframe stepping, from
-the first frames taken at or after the status's stamp_ns; "rate": at rate_hz, from the newest
-frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a camera silent for longer is reported
+the first frames taken at or after the status's stamp_ns, every trigger answered in order even
+when predictions take longer than the triggers' spacing, as in a replayed bag on a loaded machine;
+"rate": at rate_hz, from the newest frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a camera silent for longer is reported
 stale), unknown_instruction ("warn": an instruction the checkpoint was not trained on is reported;
 "refuse": and no keyframe follows it), topic names. With use_sim_time:=true and
 `pa-bicoop replay BAG --clock` the node runs on the bag's time (README, "Recording and replaying bags").
@@ -22,6 +23,7 @@ the node then stays up and publishes no keyframe.
 
 from __future__ import annotations
 
+from collections import deque
 from functools import partial
 from typing import Sequence
 
@@ -92,8 +94,9 @@ class InferenceNode(Node):
             refuse_unknown_instruction=unknown_instruction == "refuse",
             camera_timeout_s=parameter("camera_timeout_s", CAMERA_TIMEOUT_S,
                                        "a camera silent for longer is reported stale", minimum=0.01, maximum=60.0))
-        self._pending = self.trigger == "rate"
-        self._after_ns: int | None = None  # the trigger's moment, the observation is taken at or after it (rate: None)
+        # Trigger arrived: the moments still waiting for their keyframe, oldest first; each
+        # observation is taken at or after its moment.
+        self._triggers: deque[int] = deque()
         for name, camera in cell.cameras.items():
             self.create_subscription(Image, camera.topics.color,
                                      lambda msg, name=name: self.engine.on_color(name, msg, self.now_s()), SENSOR_QOS)
@@ -139,17 +142,14 @@ class InferenceNode(Node):
             # The arms finished the last keyframe: predict the next one from what is seen from then on.
             values = {value.key: value.value for value in msg.values}
             try:
-                self._after_ns = int(values["stamp_ns"])
+                self._triggers.append(int(values["stamp_ns"]))
             except (KeyError, ValueError):
-                self._after_ns = self.get_clock().now().nanoseconds  # a status without its moment
-            self._pending = True
+                self._triggers.append(self.get_clock().now().nanoseconds)  # a status without its moment
 
     def _on_timer(self) -> None:
-        if self.trigger == "rate":
-            self._pending = True
-        if not self._pending:
+        if self.trigger == "arrived" and not self._triggers:
             return
-        outcome = self.engine.infer(self.now_s(), self._after_ns)
+        outcome = self.engine.infer(self.now_s(), self._triggers[0] if self._triggers else None)
         if outcome.rejected is not None:
             # A prediction with an unsafe target: not published; the next frame gets a new one.
             self._diagnose(DiagnosticStatus.WARN, f"keyframe not published: {outcome.problem}",
@@ -162,7 +162,8 @@ class InferenceNode(Node):
             if problem != self._last_diagnostic:
                 self._diagnose(DiagnosticStatus.WARN, problem)
             return
-        self._pending = False
+        if self._triggers:
+            self._triggers.popleft()
         self.keyframe_publisher.publish(keyframe_to_message(outcome.keyframe))
         self.overlay_publisher.publish(numpy_to_image(heatmap_overlay(outcome.prediction.heatmaps), "rgb8",
                                                       stamp=self.get_clock().now().to_msg(), frame_id="heatmaps"))

@@ -140,8 +140,17 @@ def replay(start_cli, recording: Recording) -> None:
     assert player.returncode == 0, errors
 
 
-def wait_for_keyframes(outputs: Outputs, count: int, timeout_s: float = 10.0) -> None:
-    outputs.wait(lambda o: len(o.keyframes) >= count, timeout_s, f"{count} keyframes")
+def wait_for_keyframes(outputs: Outputs, count: int, idle_s: float = 20.0) -> None:
+    """Until `count` keyframes have come, each within idle_s of the one before: inference_node
+    answers the bag's triggers in order, and on a loaded machine it may still be working through
+    them when the replay ends."""
+    while True:
+        with outputs.lock:
+            seen = len(outputs.keyframes)
+        if seen >= count:
+            break
+        outputs.wait(lambda o: len(o.keyframes) > seen, idle_s,
+                     f"keyframe {seen + 1} of {count} (each within {idle_s:g} s of the one before)")
     time.sleep(1.0)  # nothing more may come
 
 
