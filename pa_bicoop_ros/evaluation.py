@@ -31,7 +31,7 @@ from pa_bicoop_ros.sim.learned_policy import LearnedPolicy
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
 from pa_bicoop_ros.sim.snapshots import write_strip
-from pa_bicoop_ros.sim.tasks import make_task
+from pa_bicoop_ros.sim.task_registry import make_task
 
 
 class SeedOverlapError(InputError):

@@ -7,15 +7,23 @@
 # Run from the project root after `make test` has built .venv:  tools/run_suite.sh WORK_DIR [JOBS]
 # JOBS trainings (and evaluations) run at once, each with 2/JOBS torch threads (default 2 on a
 # 2-core machine: one thread each). Every ROS process stays on this host, in a domain of its own.
+# The tasks are every task `pa-bicoop sim tasks` lists; `tools/run_suite.sh --plan` prints the
+# tasks and variants and stops. PA_BICOOP names the CLI to run (default: .venv's).
 set -euo pipefail
-work=${1:?usage: tools/run_suite.sh WORK_DIR [JOBS]}
+work=${1:?usage: tools/run_suite.sh WORK_DIR [JOBS] | tools/run_suite.sh --plan}
 jobs=${2:-2}
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 threads=$(( $(nproc) / jobs > 0 ? $(nproc) / jobs : 1 ))
 export OMP_NUM_THREADS=$threads
-cli=$PWD/.venv/bin/pa-bicoop
-tasks=(lift_tray push_box handover_item put_item_in_bin)
+cli=${PA_BICOOP:-$PWD/.venv/bin/pa-bicoop}
+mapfile -t tasks < <("$cli" sim tasks)
+[ "${#tasks[@]}" -gt 0 ] || { echo "run_suite: \`$cli sim tasks\` listed no task" >&2; exit 1; }
 variants=(full fixed_role base_frame primary_primary)
+if [ "$work" = --plan ]; then
+    echo "tasks: ${tasks[*]}"
+    echo "variants: ${variants[*]}"
+    exit 0
+fi
 declare -A ablation=(
     [full]=""
     [fixed_role]="--ablation role=fixed_right"

@@ -22,7 +22,7 @@ from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cli.evaluate import seed_list
 from pa_bicoop_ros.evaluation import PolicySpec, evaluate
 from pa_bicoop_ros.sim.baselines import Noise
-from pa_bicoop_ros.sim.tasks import TASKS, make_task
+from pa_bicoop_ros.sim.task_registry import TASKS, make_task
 
 FULL_NOISE = ((0.5, 2.0), (1.0, 3.0), (2.0, 5.0), (3.0, 8.0))
 CAMERA_SIZE = (64, 36)  # nothing here renders but a failure strip, and none is written

@@ -17,11 +17,11 @@ import pa_bicoop_ros.sim  # noqa: F401  (the MUJOCO_GL default, before mujoco is
 from pa_bicoop_ros.calibration.board import BoardSpec
 from pa_bicoop_ros.calibration.depth_plane import TablePlaneCheck, check_table_plane, median_depth
 from pa_bicoop_ros.calibration.extrinsics import BoardDetector, CameraCalibration, calibrate_camera, rotation_angle_deg
+from pa_bicoop_ros.calibration.simulated_board import add_calibration_board
 from pa_bicoop_ros.cell.config import CameraConfig, CellConfig
 from pa_bicoop_ros.geometry.rotations import quaternion_to_matrix
 from pa_bicoop_ros.geometry.se3 import compose, make_transform
 from pa_bicoop_ros.perception.point_cloud import CameraFrame
-from pa_bicoop_ros.sim.calibration_board import add_calibration_board
 from pa_bicoop_ros.sim.mjcf import build_cell_spec
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CellSimulation

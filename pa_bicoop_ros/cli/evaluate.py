@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from pa_bicoop_ros.cli.cell import add_cell_argument
+from pa_bicoop_ros.sim.task_registry import TASKS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -32,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--noise-cm", type=float, default=0.0, help="--policy expert: median position error per arm (cm)")
     parser.add_argument("--noise-deg", type=float, default=0.0, help="--policy expert: median rotation error per arm (deg)")
     parser.add_argument("--no-projection", action="store_true", help="refuse near-miss targets instead of projecting them")
-    parser.add_argument("--tasks", nargs="+", help="task names (default: every task)")
+    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), metavar="TASK", help="task names (default: every task: %(choices)s)")
     parser.add_argument("--episodes", type=int, default=25, help="episodes per task (default 25)")
     parser.add_argument("--seed-base", type=int, default=100_000, help="seed of each task's first episode")
     parser.add_argument("--camera-width", type=int, default=640)
@@ -59,14 +60,9 @@ def run_eval(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.cell import load_cell
     from pa_bicoop_ros.evaluation import PolicySpec, check_disjoint_seeds, evaluate, evaluation_report
     from pa_bicoop_ros.sim.baselines import Noise
-    from pa_bicoop_ros.sim.tasks import TASKS
 
     cell = load_cell(args.cell)
     tasks = args.tasks or list(TASKS)
-    unknown = [task for task in tasks if task not in TASKS]
-    if unknown:
-        print(f"pa-bicoop eval: unknown task(s) {unknown}; the tasks are {', '.join(TASKS)}", file=sys.stderr)
-        return 2
     seeds = list(range(args.seed_base, args.seed_base + args.episodes))
     if args.policy == "checkpoint":
         if not args.checkpoint:

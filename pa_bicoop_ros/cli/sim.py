@@ -20,6 +20,7 @@ from pathlib import Path
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cli.cell import add_cell_argument
+from pa_bicoop_ros.sim.task_registry import TASKS, make_task
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -30,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     expert = actions.add_parser("expert", help="run the scripted expert and report its success rate")
     add_cell_argument(expert)
-    expert.add_argument("--task", required=True, help="task name (see `sim tasks`), or 'all'")
+    expert.add_argument("--task", required=True, choices=(*TASKS, "all"), help="task name, or 'all'")
     expert.add_argument("--episodes", type=_positive_int, default=10, help="episodes per task (default 10)")
     expert.add_argument("--seed", type=int, default=0, help="seed of the first episode; the others follow it")
     expert.add_argument("--json", action="store_true", help="print one JSON object per task instead of text")
@@ -50,7 +51,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     record = actions.add_parser("record", help="record expert episodes through the ROS stack, one rosbag2 each")
     add_cell_argument(record)
-    record.add_argument("--task", required=True, help="task name (see `sim tasks`)")
+    record.add_argument("--task", required=True, choices=tuple(TASKS), help="task name")
     record.add_argument("--episodes", type=_positive_int, default=1)
     record.add_argument("--seed", type=int, default=0, help="seed of the first episode; the others follow it")
     record.add_argument("--out", type=Path, required=True, help="folder of the episodes (numbering resumes)")
@@ -62,8 +63,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_tasks(args: argparse.Namespace) -> int:
-    from pa_bicoop_ros.sim.tasks import TASKS
-
     print("\n".join(TASKS))
     return 0
 
@@ -74,7 +73,6 @@ def run_expert(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.episode import run_episode
     from pa_bicoop_ros.sim.experts import make_expert
     from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
-    from pa_bicoop_ros.sim.tasks import TASKS, make_task
 
     cell = load_cell(args.cell)
     kinematics = CellKinematics(cell)
@@ -109,7 +107,6 @@ def run_expert(args: argparse.Namespace) -> int:
 
 def run_snapshots(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.snapshots import write_snapshots
-    from pa_bicoop_ros.sim.tasks import TASKS
 
     cell = load_cell(args.cell)
     for name in TASKS:
@@ -121,7 +118,6 @@ def run_snapshots(args: argparse.Namespace) -> int:
 
 def run_grid(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.snapshots import write_seed_grid
-    from pa_bicoop_ros.sim.tasks import TASKS
 
     cell = load_cell(args.cell)
     for name in TASKS:
@@ -130,11 +126,8 @@ def run_grid(args: argparse.Namespace) -> int:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    from pa_bicoop_ros.sim.recording import RecordSettings, record_expert_episodes
-    from pa_bicoop_ros.sim.session import SessionFailed
-    from pa_bicoop_ros.sim.tasks import make_task
-
-    make_task(args.task)  # an unknown task fails here, before any process starts
+    from pa_bicoop_ros.orchestration.expert_recording import RecordSettings, record_expert_episodes
+    from pa_bicoop_ros.orchestration.node_processes import SessionFailed
     settings = RecordSettings(
         task=args.task, episodes=args.episodes, seed=args.seed, out=args.out, camera_width=args.camera_width,
         camera_height=args.camera_height, camera_rate_hz=args.camera_rate, rate_factor=args.rate_factor,

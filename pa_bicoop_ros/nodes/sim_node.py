@@ -54,7 +54,7 @@ from pa_bicoop_ros.sim.live_episode import LiveEpisode, TrajectoryReport
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.sim_arm import SimArm, SimServos
 from pa_bicoop_ros.sim.simulation import CONTROL_PERIOD_S, CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import TASKS, make_task
+from pa_bicoop_ros.sim.task_registry import TASKS, make_task
 
 _NS = 1_000_000_000
 

@@ -24,7 +24,7 @@ from pa_bicoop_ros.sim.experts import make_expert
 from pa_bicoop_ros.sim.mjcf import TIMESTEP_S
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CONTROL_PERIOD_S, CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import make_task
+from pa_bicoop_ros.sim.task_registry import make_task
 
 _PHYSICS_CONTROL_STEPS = 250  # x 10 physics steps, 5 s simulated
 _FRAMES = 30

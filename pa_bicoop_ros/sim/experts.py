@@ -1,5 +1,7 @@
 """Scripted experts: keyframe sequences that solve each task, with the ground-truth primary arm.
 
+This is what every expert shares; each task's own expert lives beside it in sim/tasks/ (`Task.expert`).
+
 An expert reads the simulator's ground truth (object poses, as RLBench's waypoints do) when it
 is asked for its next keyframe, so later keyframes follow what physics actually did (where the
 handed-over bar really is). Each keyframe gives both arms' tool poses in the cell frame, the
@@ -45,10 +47,8 @@ from pa_bicoop_ros.keyframe import ArmTarget, BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.kinematics.ik import ArmIK
 from pa_bicoop_ros.sim.episode import PolicyGaveUp
-from pa_bicoop_ros.sim.mjcf import FingerGeometry
 from pa_bicoop_ros.sim.simulation import CellSimulation
-from pa_bicoop_ros.sim.tasks import handover_item, lift_tray, push_box, put_item_in_bin
-from pa_bicoop_ros.sim.tasks.base import Task, other_side
+from pa_bicoop_ros.sim.tasks.base import Task
 
 # Forward tilts of the approach axis from straight down, smallest first; a negative tilt leans the
 # approach back towards the base, which is how the arm reaches low targets close to itself.
@@ -166,141 +166,6 @@ def both_arms(poses: dict[str, list[np.ndarray]], index: int, closed: bool, igno
     return {side: ArmGoal(poses[side][index], closed, ignore_collisions) for side in ARM_SIDES}
 
 
-class LiftTrayExpert(ScriptedExpert):
-    def plan(self) -> Iterator[BimanualKeyframe]:
-        tray = self.sim.body_pose(lift_tray.TRAY)
-        across_handle = tray[:3, 0]
-        poses = {}
-        for side in ARM_SIDES:
-            handle = self.sim.site_position(lift_tray.HANDLE_SITES[side])
-            # The approach from above needs its own tilt only: the carried waypoints share one.
-            above = self.reachable_pose(side, lifted(handle, 0.05), across_handle)
-            carried = [handle, lifted(handle, lift_tray.LIFT_HEIGHT / 2), lifted(handle, lift_tray.LIFT_HEIGHT)]
-            poses[side] = [above, *self.reachable_poses(side, carried, across_handle)]
-        yield self.keyframe("left", **both_arms(poses, 0, closed=False))
-        yield self.keyframe("left", **both_arms(poses, 1, closed=False, ignore_collisions=True))
-        yield self.keyframe("left", **both_arms(poses, 1, closed=True, ignore_collisions=True))
-        yield self.keyframe("left", **both_arms(poses, 2, closed=True, ignore_collisions=True))
-        yield self.keyframe("left", **both_arms(poses, 3, closed=True, ignore_collisions=True))
-
-
-class PushBoxExpert(ScriptedExpert):
-    TOOL_HEIGHT = 0.022
-    # From the box's back face to the tool point: half a finger's width (the fingers close along
-    # the box, so they meet it side by side) and a gap.
-    CLEARANCE = 0.02
-
-    def plan(self) -> Iterator[BimanualKeyframe]:
-        box = self.sim.body_pose(push_box.BOX)
-        target = self.task.target_position(self.sim)
-        push_axis, length_axis = box[:3, 0], box[:3, 1]
-        # The fingers start a gap behind the box: push that much further.
-        gap = self.CLEARANCE - FingerGeometry().half_size[0]
-        distance = float((target - box[:3, 3])[:2] @ push_axis[:2]) + gap
-        steps = (1.0 / 3.0, 2.0 / 3.0, 1.0)
-        poses = {}
-        for side, sign in (("left", 1.0), ("right", -1.0)):
-            contact = box[:3, 3] + sign * push_box.PUSH_Y * length_axis - (push_box.BOX_HALF[0] + self.CLEARANCE) * push_axis
-            contact[2] = self.TOOL_HEIGHT
-            waypoints = [lifted(contact, 0.03), contact] + [contact + fraction * distance * push_axis for fraction in steps]
-            waypoints.append(lifted(waypoints[-1], 0.05))
-            poses[side] = [self.reachable_pose(side, waypoint, length_axis) for waypoint in waypoints]
-        # The grippers close on the way down and push closed, side by side along the box.
-        yield self.keyframe("left", **both_arms(poses, 0, closed=True))
-        for index in range(1, 2 + len(steps)):
-            yield self.keyframe("left", **both_arms(poses, index, closed=True, ignore_collisions=True))
-        yield self.keyframe("left", **both_arms(poses, len(poses["left"]) - 1, closed=True))
-
-
-class HandoverItemExpert(ScriptedExpert):
-    # Where the giver presents its end of the bar: in front of the cell's centre, on its own side.
-    HANDOVER_POINT = np.array([0.13, 0.06, 0.04])  # for the left arm; y mirrored for the right
-    PLACE_CLEARANCE = 0.004  # the bar is let go this far above the table
-
-    def plan(self) -> Iterator[BimanualKeyframe]:
-        sim = self.sim
-        giver = self.task.giver(sim)
-        taker = other_side(giver)
-        bar = sim.body_pose(handover_item.BAR)
-        giver_end = sim.site_position(handover_item.END_SITES[giver])
-        across_bar = bar[:3, 1]
-        above, at = (self.reachable_pose(giver, p, across_bar) for p in (lifted(giver_end, 0.04), giver_end))
-        yield self.keyframe(giver, **{giver: ArmGoal(above, False)})
-        yield self.keyframe(giver, **{giver: ArmGoal(at, False, True)})
-        yield self.keyframe(giver, **{giver: ArmGoal(at, True, True)})
-        point = self.HANDOVER_POINT * np.array([1.0, 1.0 if giver == "left" else -1.0, 1.0])
-        presented = self.reachable_pose(giver, point, carrying_from=at)
-        yield self.keyframe(giver, **{giver: ArmGoal(presented, True)})
-
-        # Take the bar where it really is now, fingers across it.
-        bar = sim.body_pose(handover_item.BAR)
-        taker_end = sim.site_position(handover_item.END_SITES[taker])
-        before, grasp = (self.reachable_pose(taker, p, bar[:3, 1]) for p in (lifted(taker_end, 0.04), taker_end))
-        yield self.keyframe(taker, **{taker: ArmGoal(before, False)})
-        yield self.keyframe(taker, **{taker: ArmGoal(grasp, False, True)})
-        yield self.keyframe(taker, **{taker: ArmGoal(grasp, True, True)})
-        yield self.keyframe(giver, **{giver: ArmGoal(presented, False, True)})
-        retreat = self.raised(giver, presented, 0.04)
-        yield self.keyframe(giver, **{giver: ArmGoal(retreat, False)})
-
-        # Place: the bar's centre over the target, at its resting height.
-        bar = sim.body_pose(handover_item.BAR)
-        tool_to_centre = bar[:3, 3] - sim.tool_pose(taker)[:3, 3]
-        target = self.task.target_position(sim)
-        centre = np.array([target[0], target[1], handover_item.BAR_HALF[2] + self.PLACE_CLEARANCE])
-        place_tool_position = centre - tool_to_centre
-        above_place, place = (
-            self.reachable_pose(taker, p, carrying_from=grasp) for p in (lifted(place_tool_position, 0.04), place_tool_position)
-        )
-        yield self.keyframe(taker, **{taker: ArmGoal(above_place, True)})
-        yield self.keyframe(taker, **{taker: ArmGoal(place, True, True)})
-        yield self.keyframe(taker, **{taker: ArmGoal(place, False, True)})
-        yield self.keyframe(taker, **{taker: ArmGoal(self.raised(taker, place, 0.04), False)})
-
-
-class PutItemInBinExpert(ScriptedExpert):
-    DROP_HEIGHT = 0.075  # above the rim
-    DROP_OFFSET = 0.035  # from the bin's centre towards the picker, away from the holder's gripper on the wall
-
-    def plan(self) -> Iterator[BimanualKeyframe]:
-        sim = self.sim
-        picker = self.task.picker(sim)
-        holder = other_side(picker)
-        wall = sim.site_position(put_item_in_bin.BIN_HANDLE_SITES[holder])
-        bin_pose = sim.body_pose(put_item_in_bin.BIN)
-        above_wall, at_wall = (self.reachable_pose(holder, p, bin_pose[:3, 1]) for p in (lifted(wall, 0.04), wall))
-        wall_lifted = self.reachable_pose(holder, lifted(wall, put_item_in_bin.BIN_LIFT), carrying_from=at_wall)
-        item = sim.site_position(put_item_in_bin.ITEM_SITE)
-        item_pose = sim.body_pose(put_item_in_bin.ITEM)
-        above_item, at_item = (self.reachable_pose(picker, p, item_pose[:3, 0]) for p in (lifted(item, 0.04), item))
-        item_lifted = self.reachable_pose(picker, lifted(item, 0.08), carrying_from=at_item)
-
-        yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
-        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
-        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True)})
-        yield self.keyframe(holder, **{holder: ArmGoal(wall_lifted, True, True), picker: ArmGoal(above_item, False)})
-        yield self.keyframe(picker, **{picker: ArmGoal(at_item, False, True)})
-        yield self.keyframe(picker, **{picker: ArmGoal(at_item, True, True)})
-        yield self.keyframe(picker, **{picker: ArmGoal(item_lifted, True)})
-
-        bin_pose = sim.body_pose(put_item_in_bin.BIN)
-        towards_picker = bin_pose[:3, 1] * (1.0 if picker == "left" else -1.0)
-        drop = bin_pose[:3, 3] + self.DROP_OFFSET * towards_picker + np.array([0.0, 0.0, put_item_in_bin.BIN_HALF[2] + self.DROP_HEIGHT])
-        over_bin = self.reachable_pose(picker, drop)
-        yield self.keyframe(picker, **{picker: ArmGoal(over_bin, True)})
-        yield self.keyframe(picker, **{picker: ArmGoal(over_bin, False)})
-        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True), picker: ArmGoal(self.raised(picker, over_bin, 0.03), False)})
-        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
-        yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
-
-
-EXPERTS: dict[str, type[ScriptedExpert]] = {
-    lift_tray.LiftTray.name: LiftTrayExpert,
-    push_box.PushBox.name: PushBoxExpert,
-    handover_item.HandoverItem.name: HandoverItemExpert,
-    put_item_in_bin.PutItemInBin.name: PutItemInBinExpert,
-}
-
-
 def make_expert(task: Task, sim: CellSimulation, kinematics: CellKinematics) -> ScriptedExpert:
-    return EXPERTS[task.name](task, sim, kinematics)
+    """The task's own expert (`Task.expert`), for the episode set up in `sim`."""
+    return task.expert(task, sim, kinematics)

@@ -21,7 +21,7 @@ from pa_bicoop_ros.sim.episode import EpisodeResult, run_episode, start_episode
 from pa_bicoop_ros.sim.experts import make_expert
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import make_task
+from pa_bicoop_ros.sim.task_registry import make_task
 
 SNAPSHOT_SIZE = (320, 180)
 

@@ -11,7 +11,7 @@ from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.episode import MAX_REFUSALS_IN_A_ROW, run_episode
 from pa_bicoop_ros.sim.experts import make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import make_task
+from pa_bicoop_ros.sim.task_registry import make_task
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.sim.episode import MAX_REFUSALS_IN_A_ROW
 from pa_bicoop_ros.sim.live_episode import LiveEpisode, TrajectoryReport
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import make_task
+from pa_bicoop_ros.sim.task_registry import make_task
 
 
 def policy_episode(cell):

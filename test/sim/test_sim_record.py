@@ -5,7 +5,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, list_episodes, metadata_path
-from pa_bicoop_ros.sim.recording import recorded_topics
+from pa_bicoop_ros.orchestration.expert_recording import recorded_topics
 
 
 def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):

@@ -16,19 +16,8 @@ from pa_bicoop_ros.sim import episode
 from pa_bicoop_ros.sim.episode import DoNothing, run_episode, start_episode
 from pa_bicoop_ros.sim.experts import READY_JOINTS, make_expert
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
-from pa_bicoop_ros.sim.tasks import TASKS, make_task
-from pa_bicoop_ros.sim.tasks.base import Region, other_side
-
-# The body whose start pose each task randomises, and the region it is drawn from (mirrored in y
-# for the other arm's role where the task draws roles).
-RANDOMISED = {
-    "lift_tray": ("tray", "region"),
-    "push_box": ("push_box", "region"),
-    "handover_item": ("handover_bar", "region"),
-    "put_item_in_bin": ("bin", "bin_region"),
-}
-ROLE_DRAWN = {"handover_item", "put_item_in_bin"}
-
+from pa_bicoop_ros.sim.task_registry import TASKS, make_task
+from pa_bicoop_ros.sim.tasks.base import other_side
 
 class RegionCorners:
     """Stands in for the episode's numpy Generator: every uniform draw is one end of its range and
@@ -60,18 +49,17 @@ def scene(request, cell):
 
 
 def test_the_four_rlbench2_style_tasks_are_there():
-    assert set(TASKS) == {"lift_tray", "push_box", "handover_item", "put_item_in_bin"}
+    assert set(TASKS) >= {"lift_tray", "push_box", "handover_item", "put_item_in_bin"}
     with pytest.raises(InputError, match="unknown task 'fold_towel'.*lift_tray"):
         make_task("fold_towel")
 
 
 def test_randomisation_is_seeded_wide_and_inside_its_region(scene):
     task, sim = scene
-    body, region_name = RANDOMISED[task.name]
-    region: Region = getattr(task, region_name)
+    body, region = task.placed_body, task.region
     # +-3 cm in x and y (per role where roles are drawn: +-2 cm, the two mirrored halves span more).
     assert region.x[1] - region.x[0] >= 0.06 - 1e-9
-    assert region.y[1] - region.y[0] >= (0.04 if task.name in ROLE_DRAWN else 0.06) - 1e-9
+    assert region.y[1] - region.y[0] >= (0.04 if task.draws_roles else 0.06) - 1e-9
     assert region.yaw_deg[1] - region.yaw_deg[0] >= 40.0
     assert region in task.regions().values()
     positions, instructions = [], set()
@@ -88,7 +76,7 @@ def test_randomisation_is_seeded_wide_and_inside_its_region(scene):
     for position in positions:
         inside = [region.x[0] <= position[0] <= region.x[1] and r.y[0] <= position[1] <= r.y[1]
                   for r in (region, region.mirrored())]
-        assert inside[0] or (task.name in ROLE_DRAWN and inside[1])
+        assert inside[0] or (task.draws_roles and inside[1])
 
 
 def test_asymmetric_tasks_draw_both_roles_and_say_so(cell):
@@ -127,7 +115,7 @@ def test_the_scripted_expert_succeeds_through_ik_ruckig_and_safety(scene, cell, 
     assert result.duration_s < task.time_limit_s
     primaries = [keyframe.primary_arm for keyframe in result.keyframes]
     assert set(primaries) <= set(ARM_SIDES) and len(primaries) >= 4
-    if task.name in ("handover_item", "put_item_in_bin"):  # asymmetric: the roles switch
+    if task.draws_roles:  # asymmetric: the roles switch
         assert set(primaries) == set(ARM_SIDES)
         switches = sum(a != b for a, b in zip(primaries, primaries[1:]))
         assert switches >= 2

@@ -9,6 +9,10 @@ Every task draws its objects and targets from regions as wide as that reach allo
 that must serve them (a policy that does not look cannot succeed), and an asymmetric task also
 draws which arm plays which role. Success is computed from the simulator's state alone (object
 poses and what the grippers hold).
+
+A task owns its scripted expert (`expert`, a sim.experts.ScriptedExpert subclass, in the same
+module). Defining a Task subclass that sets `name` registers it (`REGISTERED_TASKS`, read through
+sim/task_registry.py), so a new task is one module in sim/tasks/ and nothing else lists it.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import mujoco
 import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_SIDES
+from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix, matrix_to_quaternion, quaternion_to_matrix
 from pa_bicoop_ros.geometry.se3 import make_transform
 from pa_bicoop_ros.sim.mjcf import element_id, mujoco_quaternion
@@ -58,6 +63,15 @@ class Task(SceneBuilder):
     name: str
     instructions: tuple[str, ...]
     time_limit_s: float
+    expert: type  # the ScriptedExpert subclass that solves the task (sim.experts.make_expert builds it)
+    placed_body: str  # the body `randomise` places from `region` (mirrored in y for the other role)
+    region: Region
+    draws_roles: bool = False  # whether each episode draws which arm plays which role
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if "name" in vars(cls):
+            _register(cls)
 
     @abstractmethod
     def randomise(self, sim: CellSimulation, rng: np.random.Generator) -> None:
@@ -74,6 +88,20 @@ class Task(SceneBuilder):
     @abstractmethod
     def success(self, sim: CellSimulation) -> bool:
         """Whether the task is done, from the simulator's state."""
+
+
+REGISTERED_TASKS: dict[str, type[Task]] = {}
+_REQUIRED = ("instructions", "time_limit_s", "expert", "placed_body", "region")
+
+
+def _register(task: type[Task]) -> None:
+    missing = [attribute for attribute in _REQUIRED if not hasattr(task, attribute)]
+    if missing:
+        raise InputError(f"task {task.name!r} ({task.__module__}.{task.__qualname__}) does not set {', '.join(missing)}")
+    known = REGISTERED_TASKS.get(task.name)
+    if known is not None and known is not task:
+        raise InputError(f"task name {task.name!r} is taken by {known.__module__}.{known.__qualname__}")
+    REGISTERED_TASKS[task.name] = task
 
 
 def draw_side(rng: np.random.Generator) -> str:

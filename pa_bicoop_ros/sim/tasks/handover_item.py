@@ -7,9 +7,13 @@ primary while it picks and presents the bar, the taker while it takes it over an
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.sim.experts import ArmGoal, ScriptedExpert, lifted
 from pa_bicoop_ros.sim.grasping import Graspable
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import (
@@ -25,6 +29,52 @@ END_SITES = {"right": "handover_bar_end_right", "left": "handover_bar_end_left"}
 TARGET_RADIUS = 0.04
 
 
+class HandoverItemExpert(ScriptedExpert):
+    # Where the giver presents its end of the bar: in front of the cell's centre, on its own side.
+    HANDOVER_POINT = np.array([0.13, 0.06, 0.04])  # for the left arm; y mirrored for the right
+    PLACE_CLEARANCE = 0.004  # the bar is let go this far above the table
+
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        sim = self.sim
+        giver = self.task.giver(sim)
+        taker = other_side(giver)
+        bar = sim.body_pose(BAR)
+        giver_end = sim.site_position(END_SITES[giver])
+        across_bar = bar[:3, 1]
+        above, at = (self.reachable_pose(giver, p, across_bar) for p in (lifted(giver_end, 0.04), giver_end))
+        yield self.keyframe(giver, **{giver: ArmGoal(above, False)})
+        yield self.keyframe(giver, **{giver: ArmGoal(at, False, True)})
+        yield self.keyframe(giver, **{giver: ArmGoal(at, True, True)})
+        point = self.HANDOVER_POINT * np.array([1.0, 1.0 if giver == "left" else -1.0, 1.0])
+        presented = self.reachable_pose(giver, point, carrying_from=at)
+        yield self.keyframe(giver, **{giver: ArmGoal(presented, True)})
+
+        # Take the bar where it really is now, fingers across it.
+        bar = sim.body_pose(BAR)
+        taker_end = sim.site_position(END_SITES[taker])
+        before, grasp = (self.reachable_pose(taker, p, bar[:3, 1]) for p in (lifted(taker_end, 0.04), taker_end))
+        yield self.keyframe(taker, **{taker: ArmGoal(before, False)})
+        yield self.keyframe(taker, **{taker: ArmGoal(grasp, False, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(grasp, True, True)})
+        yield self.keyframe(giver, **{giver: ArmGoal(presented, False, True)})
+        retreat = self.raised(giver, presented, 0.04)
+        yield self.keyframe(giver, **{giver: ArmGoal(retreat, False)})
+
+        # Place: the bar's centre over the target, at its resting height.
+        bar = sim.body_pose(BAR)
+        tool_to_centre = bar[:3, 3] - sim.tool_pose(taker)[:3, 3]
+        target = self.task.target_position(sim)
+        centre = np.array([target[0], target[1], BAR_HALF[2] + self.PLACE_CLEARANCE])
+        place_tool_position = centre - tool_to_centre
+        above_place, place = (
+            self.reachable_pose(taker, p, carrying_from=grasp) for p in (lifted(place_tool_position, 0.04), place_tool_position)
+        )
+        yield self.keyframe(taker, **{taker: ArmGoal(above_place, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(place, True, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(place, False, True)})
+        yield self.keyframe(taker, **{taker: ArmGoal(self.raised(taker, place, 0.04), False)})
+
+
 class HandoverItem(Task):
     name = "handover_item"
     instructions = (
@@ -33,6 +83,9 @@ class HandoverItem(Task):
         "{giver} arm picks up the bar, {taker} arm takes it and puts it down on the target",
     )
     time_limit_s = 30.0
+    expert = HandoverItemExpert
+    placed_body = BAR
+    draws_roles = True
     # For a right-arm giver; a left-arm giver's regions are these mirrored across the centre line.
     region = Region(x=(0.10, 0.16), y=(-0.045, -0.005), yaw_deg=(70.0, 110.0))
     target_region = Region(x=(0.10, 0.16), y=(0.02, 0.07))

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 
+from pa_bicoop_ros.cell.config import ARM_SIDES
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.sim.experts import ScriptedExpert, both_arms, lifted
 from pa_bicoop_ros.sim.grasping import Graspable
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Region, Task, add_box, add_free_body, tilt_deg
@@ -19,6 +24,24 @@ SUCCESS_RISE = 0.025  # the plate must be this much above its resting height
 SUCCESS_TILT_DEG = 12.0
 
 
+class LiftTrayExpert(ScriptedExpert):
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        tray = self.sim.body_pose(TRAY)
+        across_handle = tray[:3, 0]
+        poses = {}
+        for side in ARM_SIDES:
+            handle = self.sim.site_position(HANDLE_SITES[side])
+            # The approach from above needs its own tilt only: the carried waypoints share one.
+            above = self.reachable_pose(side, lifted(handle, 0.05), across_handle)
+            carried = [handle, lifted(handle, LIFT_HEIGHT / 2), lifted(handle, LIFT_HEIGHT)]
+            poses[side] = [above, *self.reachable_poses(side, carried, across_handle)]
+        yield self.keyframe("left", **both_arms(poses, 0, closed=False))
+        yield self.keyframe("left", **both_arms(poses, 1, closed=False, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, 1, closed=True, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, 2, closed=True, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, 3, closed=True, ignore_collisions=True))
+
+
 class LiftTray(Task):
     name = "lift_tray"
     instructions = (
@@ -27,6 +50,8 @@ class LiftTray(Task):
         "raise the tray off the table, keeping it level",
     )
     time_limit_s = 20.0
+    expert = LiftTrayExpert
+    placed_body = TRAY
     # Each handle must stay inside its own arm's reach: the yaw swings them +-0.04 m in x.
     region = Region(x=(0.17, 0.23), y=(-0.04, 0.04), yaw_deg=(-20.0, 20.0))
     graspables = (Graspable(TRAY, tuple(HANDLE_SITES.values())),)

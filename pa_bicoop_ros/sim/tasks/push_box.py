@@ -7,10 +7,15 @@ turned with the box. The box's yaw turns the push, so the goal moves in both x a
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 
 from pa_bicoop_ros.geometry.se3 import invert
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.sim.experts import ScriptedExpert, both_arms, lifted
+from pa_bicoop_ros.sim.mjcf import FingerGeometry
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Region, Task, add_box, add_free_body, add_table_marker, marker_pose, place_marker, tilt_deg
 
@@ -21,6 +26,34 @@ TARGET_HALF = (0.025, 0.10)  # the region's half size on the table, in the mark'
 PUSH_Y = 0.07  # each arm pushes this far from the box's centre along its length
 
 
+class PushBoxExpert(ScriptedExpert):
+    TOOL_HEIGHT = 0.022
+    # From the box's back face to the tool point: half a finger's width (the fingers close along
+    # the box, so they meet it side by side) and a gap.
+    CLEARANCE = 0.02
+
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        box = self.sim.body_pose(BOX)
+        target = self.task.target_position(self.sim)
+        push_axis, length_axis = box[:3, 0], box[:3, 1]
+        # The fingers start a gap behind the box: push that much further.
+        gap = self.CLEARANCE - FingerGeometry().half_size[0]
+        distance = float((target - box[:3, 3])[:2] @ push_axis[:2]) + gap
+        steps = (1.0 / 3.0, 2.0 / 3.0, 1.0)
+        poses = {}
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            contact = box[:3, 3] + sign * PUSH_Y * length_axis - (BOX_HALF[0] + self.CLEARANCE) * push_axis
+            contact[2] = self.TOOL_HEIGHT
+            waypoints = [lifted(contact, 0.03), contact] + [contact + fraction * distance * push_axis for fraction in steps]
+            waypoints.append(lifted(waypoints[-1], 0.05))
+            poses[side] = [self.reachable_pose(side, waypoint, length_axis) for waypoint in waypoints]
+        # The grippers close on the way down and push closed, side by side along the box.
+        yield self.keyframe("left", **both_arms(poses, 0, closed=True))
+        for index in range(1, 2 + len(steps)):
+            yield self.keyframe("left", **both_arms(poses, index, closed=True, ignore_collisions=True))
+        yield self.keyframe("left", **both_arms(poses, len(poses["left"]) - 1, closed=True))
+
+
 class PushBox(Task):
     name = "push_box"
     instructions = (
@@ -29,6 +62,8 @@ class PushBox(Task):
         "use both grippers to push the box to the target",
     )
     time_limit_s = 20.0
+    expert = PushBoxExpert
+    placed_body = BOX
     region = Region(x=(0.13, 0.19), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
     # The mark's centre in the box's start frame: how far ahead (x) and aside (y) it is pushed.
     goal_region = Region(x=(0.04, 0.07), y=(-0.01, 0.01))

@@ -9,10 +9,14 @@ nothing held.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 
 from pa_bicoop_ros.geometry.se3 import invert
+from pa_bicoop_ros.keyframe import BimanualKeyframe
+from pa_bicoop_ros.sim.experts import ArmGoal, ScriptedExpert, lifted
 from pa_bicoop_ros.sim.grasping import Graspable
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Region, Task, add_box, add_free_body, draw_side, is_held, other_side, tilt_deg
@@ -28,6 +32,42 @@ ITEM_SITE = "bin_item_centre"
 BIN_LIFT = 0.03
 
 
+class PutItemInBinExpert(ScriptedExpert):
+    DROP_HEIGHT = 0.075  # above the rim
+    DROP_OFFSET = 0.035  # from the bin's centre towards the picker, away from the holder's gripper on the wall
+
+    def plan(self) -> Iterator[BimanualKeyframe]:
+        sim = self.sim
+        picker = self.task.picker(sim)
+        holder = other_side(picker)
+        wall = sim.site_position(BIN_HANDLE_SITES[holder])
+        bin_pose = sim.body_pose(BIN)
+        above_wall, at_wall = (self.reachable_pose(holder, p, bin_pose[:3, 1]) for p in (lifted(wall, 0.04), wall))
+        wall_lifted = self.reachable_pose(holder, lifted(wall, BIN_LIFT), carrying_from=at_wall)
+        item = sim.site_position(ITEM_SITE)
+        item_pose = sim.body_pose(ITEM)
+        above_item, at_item = (self.reachable_pose(picker, p, item_pose[:3, 0]) for p in (lifted(item, 0.04), item))
+        item_lifted = self.reachable_pose(picker, lifted(item, 0.08), carrying_from=at_item)
+
+        yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True)})
+        yield self.keyframe(holder, **{holder: ArmGoal(wall_lifted, True, True), picker: ArmGoal(above_item, False)})
+        yield self.keyframe(picker, **{picker: ArmGoal(at_item, False, True)})
+        yield self.keyframe(picker, **{picker: ArmGoal(at_item, True, True)})
+        yield self.keyframe(picker, **{picker: ArmGoal(item_lifted, True)})
+
+        bin_pose = sim.body_pose(BIN)
+        towards_picker = bin_pose[:3, 1] * (1.0 if picker == "left" else -1.0)
+        drop = bin_pose[:3, 3] + self.DROP_OFFSET * towards_picker + np.array([0.0, 0.0, BIN_HALF[2] + self.DROP_HEIGHT])
+        over_bin = self.reachable_pose(picker, drop)
+        yield self.keyframe(picker, **{picker: ArmGoal(over_bin, True)})
+        yield self.keyframe(picker, **{picker: ArmGoal(over_bin, False)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True), picker: ArmGoal(self.raised(picker, over_bin, 0.03), False)})
+        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
+        yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
+
+
 class PutItemInBin(Task):
     name = "put_item_in_bin"
     instructions = (
@@ -36,7 +76,10 @@ class PutItemInBin(Task):
         "put the red cube into the bin while the other arm holds the bin",
     )
     time_limit_s = 40.0
-    bin_region = Region(x=(0.10, 0.16), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
+    expert = PutItemInBinExpert
+    placed_body = BIN
+    draws_roles = True
+    region = Region(x=(0.10, 0.16), y=(-0.03, 0.03), yaw_deg=(-20.0, 20.0))
     # For a right-arm picker; a left-arm picker's cube lies in this region mirrored.
     item_region = Region(x=(0.10, 0.16), y=(-0.11, -0.07), yaw_deg=(-45.0, 45.0))
     graspables = (Graspable(BIN, tuple(BIN_HANDLE_SITES.values())), Graspable(ITEM, (ITEM_SITE,)))
@@ -57,12 +100,12 @@ class PutItemInBin(Task):
 
     def randomise(self, sim: CellSimulation, rng: np.random.Generator) -> None:
         picker = draw_side(rng)
-        sim.place_body(BIN, self.bin_region.sample(rng, BIN_HALF[2]))
+        sim.place_body(BIN, self.region.sample(rng, BIN_HALF[2]))
         item_region = self.item_region if picker == "right" else self.item_region.mirrored()
         sim.place_body(ITEM, item_region.sample(rng, ITEM_HALF))
 
     def regions(self) -> dict[str, Region]:
-        return {"bin": self.bin_region, "cube (right arm picks; mirrored in y for the left)": self.item_region}
+        return {"bin": self.region, "cube (right arm picks; mirrored in y for the left)": self.item_region}
 
     def picker(self, sim: CellSimulation) -> str:
         """The arm that puts the cube in: the one on whose side the cube starts."""

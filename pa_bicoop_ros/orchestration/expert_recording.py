@@ -1,6 +1,6 @@
 """`pa-bicoop sim record`: expert demonstrations of a task, one rosbag2 per episode, through the real stack.
 
-Processes (sim/session.py): sim_node in expert mode, `pa-bicoop record` (the recorder node; its bags' log times are its wall clock,
+Processes (node_processes.py): sim_node in expert mode, `pa-bicoop record` (the recorder node; its bags' log times are its wall clock,
 the messages' header stamps the simulated clock) and trajectory_node on the simulated clock
 (use_sim_time). Per episode: the previous trajectory_node stopped (it holds the previous episode's
 pose and would plan from it), ~/reset of the simulator, recorder ~/start, a fresh trajectory_node
@@ -20,9 +20,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from std_srvs.srv import SetBool, Trigger
+
 from pa_bicoop_ros.cell import CellConfig, load_cell
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
-from pa_bicoop_ros.sim.session import SERVICE_TIMEOUT_S, NodeProcesses, SimSession
+from pa_bicoop_ros.orchestration.node_processes import NodeProcesses
+from pa_bicoop_ros.orchestration.sim_session import SERVICE_TIMEOUT_S, SimSession
 
 _TRAJECTORY_STATUS_TOPIC = "/pa_bicoop/trajectory_status"
 
@@ -78,11 +81,16 @@ class RecordingSession(SimSession):
         super().__init__(processes, "sim_record")
 
     def _connect(self) -> None:
-        from std_srvs.srv import SetBool, Trigger
-
         self.start = self.node.create_client(Trigger, "/recorder/start")
         self.stop = self.node.create_client(SetBool, "/recorder/stop")
-        self.SetBool = SetBool
+
+    def start_recording(self) -> Path:
+        """The recorder's ~/start: the path of the new episode's bag."""
+        return Path(self.call(self.start, Trigger.Request()))
+
+    def stop_recording(self, success: bool) -> None:
+        """The recorder's ~/stop, with the episode's success for its metadata."""
+        self.call(self.stop, SetBool.Request(data=success))
 
 
 def record_expert_episodes(settings: RecordSettings, report: Callable[[str], None] = print) -> list[RecordedEpisode]:
@@ -131,19 +139,19 @@ def _record_episode(settings: RecordSettings, processes: NodeProcesses, observer
     started = time.monotonic()
     if "trajectory_node" in processes.processes:
         processes.stop("trajectory_node")
-    observer.call(observer.reset, observer.Trigger.Request())
+    observer.reset_simulation()
     episode_number = str(index + 1)  # sim_node counts its resets from 1
     observer.wait_for(lambda: observer.status_is(episode_number, done=False), SERVICE_TIMEOUT_S,
                       f"the task status of episode {episode_number}")
     # Recording starts before the expert can move: it waits for the trajectory node started next.
-    bag = Path(observer.call(observer.start, observer.Trigger.Request()))
+    bag = observer.start_recording()
     processes.start_node("trajectory_node", {**cell_parameter, "use_sim_time": "true"})
     observer.wait_for(lambda: observer.status_is(episode_number, done=True), settings.episode_timeout_s,
                       f"episode {episode_number} to finish")
     with observer.lock:
         status = dict(observer.task_status)
     success = status["success"] == "true"
-    observer.call(observer.stop, observer.SetBool.Request(data=success))
+    observer.stop_recording(success)
     metadata_file = metadata_path(bag)
     metadata = EpisodeMetadata.read(metadata_file)
     metadata.task, metadata.instruction, metadata.seed = status["task"], status["instruction"], int(status["seed"])

@@ -9,7 +9,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pa_bicoop_ros.messages.image import image_to_rgb
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
-from pa_bicoop_ros.sim.session import NodeProcesses, SimSession
+from pa_bicoop_ros.orchestration.node_processes import NodeProcesses
+from pa_bicoop_ros.orchestration.sim_session import SimSession
 
 
 class DemoSession(SimSession):

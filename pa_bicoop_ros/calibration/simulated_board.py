@@ -7,8 +7,10 @@ it sees on the rig.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
+
+import pa_bicoop_ros.sim  # noqa: F401  (the MUJOCO_GL default, set before mujoco is imported)
+import mujoco
 
 from pa_bicoop_ros.calibration.board import BoardSpec
 from pa_bicoop_ros.geometry.rotations import matrix_to_quaternion
