@@ -1,27 +1,36 @@
 """`pa-bicoop bench TARGET [--json]`: benchmarks that print measured figures.
 
-Each target lives beside the code it measures, as a `run(args) -> dict` function named in
-BENCHMARKS; it is imported only when asked for, so one benchmark's heavy imports (torch, MuJoCo)
-never slow another. Figures are medians / percentiles measured in one run.
+Each target lives beside the code it measures, as a function of the parsed arguments returning a
+flat dict of figures; BENCHMARKS below is the one list of them. Figures are medians / percentiles
+measured in one run.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
+from typing import Callable
 
-# target -> "module:function" returning a flat dict of figures.
-BENCHMARKS: dict[str, str] = {
-    "bus": "pa_bicoop_ros.hardware.benchmark:bus_benchmark",
-    "control": "pa_bicoop_ros.control.benchmark:run",
-    "dataset": "pa_bicoop_ros.data.dataset_benchmark:dataset_benchmark",
-    "model": "pa_bicoop_ros.policy_benchmark:model_benchmark",
-    "node": "pa_bicoop_ros.inference.benchmark:node_benchmark",
-    "record": "pa_bicoop_ros.data.benchmark:record_benchmark",
-    "render": "pa_bicoop_ros.perception.benchmark:render_benchmark",
-    "sim": "pa_bicoop_ros.sim.benchmark:sim_benchmark",
-    "train": "pa_bicoop_ros.training.benchmark:train_benchmark",
+from pa_bicoop_ros.control.benchmark import run as control_benchmark
+from pa_bicoop_ros.data.benchmark import record_benchmark
+from pa_bicoop_ros.data.dataset_benchmark import dataset_benchmark
+from pa_bicoop_ros.hardware.benchmark import bus_benchmark
+from pa_bicoop_ros.inference.benchmark import node_benchmark
+from pa_bicoop_ros.perception.benchmark import render_benchmark
+from pa_bicoop_ros.policy_benchmark import model_benchmark
+from pa_bicoop_ros.sim.benchmark import sim_benchmark
+from pa_bicoop_ros.training.benchmark import train_benchmark
+
+BENCHMARKS: dict[str, Callable[[argparse.Namespace], dict]] = {
+    "bus": bus_benchmark,
+    "control": control_benchmark,
+    "dataset": dataset_benchmark,
+    "model": model_benchmark,
+    "node": node_benchmark,
+    "record": record_benchmark,
+    "render": render_benchmark,
+    "sim": sim_benchmark,
+    "train": train_benchmark,
 }
 
 
@@ -36,8 +45,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    module_name, function_name = BENCHMARKS[args.target].split(":")
-    figures = getattr(importlib.import_module(module_name), function_name)(args)
+    figures = BENCHMARKS[args.target](args)
     if args.json:
         print(json.dumps(figures))
     else:

@@ -1,11 +1,11 @@
 """`pa-bicoop sim ...` and `bench sim` as a user runs them."""
 
-import importlib
 import json
 import subprocess
 import sys
 
 from pa_bicoop_ros.cli.bench import BENCHMARKS
+from pa_bicoop_ros.sim.benchmark import sim_benchmark
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -15,7 +15,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
 def test_sim_tasks_lists_one_name_a_line():
     result = run_cli("sim", "tasks")
     assert result.returncode == 0, result.stderr
-    assert result.stdout.splitlines() == ["lift_tray", "push_box", "handover_item", "put_item_in_bin"]
+    assert result.stdout.splitlines() == ["handover_item", "lift_tray", "push_box", "put_item_in_bin"]
 
 
 def test_sim_expert_reports_the_success_rate_as_json():
@@ -29,9 +29,9 @@ def test_sim_expert_reports_the_success_rate_as_json():
 def test_sim_expert_refuses_an_unknown_task_in_one_line():
     result = run_cli("sim", "expert", "--task", "fold_towel")
     assert result.returncode == 2
-    assert "unknown task 'fold_towel'" in result.stderr and "Traceback" not in result.stderr
+    assert "invalid choice: 'fold_towel'" in result.stderr and "lift_tray" in result.stderr
+    assert "Traceback" not in result.stderr
 
 
 def test_bench_sim_is_registered():
-    module, function = BENCHMARKS["sim"].split(":")
-    assert callable(getattr(importlib.import_module(module), function))
+    assert BENCHMARKS["sim"] is sim_benchmark
