@@ -43,7 +43,7 @@ from pa_bicoop_ros.data.bag_observations import (
     read_timeline,
 )
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, list_episodes, metadata_path
-from pa_bicoop_ros.data.keyframes import GRIPPER_COLUMNS, KeyframeSettings, discover_keyframes, gripper_closed_states
+from pa_bicoop_ros.data.keyframe_discovery import GRIPPER_COLUMNS, KeyframeSettings, discover_keyframes, gripper_closed_states
 from pa_bicoop_ros.data.labels import keyframe_actions, tool_poses_per_frame
 from pa_bicoop_ros.data.player import BagError
 from pa_bicoop_ros.data.roles import RoleSettings, label_roles, read_roles_override, roles_override_path

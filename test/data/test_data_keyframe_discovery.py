@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pa_bicoop_ros.data.keyframes import KeyframeSettings, discover_keyframes, gripper_closed_states
+from pa_bicoop_ros.data.keyframe_discovery import KeyframeSettings, discover_keyframes, gripper_closed_states
 from pa_bicoop_ros.data.synthetic_episode import segment_trajectory
 
 RATE_HZ = 10.0
