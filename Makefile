@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 PIP_VERSION := 26.3
 
-# Every ROS process started from here keeps DDS discovery on this host (STACK.md).
+# Every ROS process started from here keeps DDS discovery on this host (docs/stack.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 

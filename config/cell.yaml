@@ -13,7 +13,7 @@ arms:
       xyz: [0.0, 0.16, 0.0]
       quat_xyzw: [0.0, 0.0, 0.0, 1.0]
     # Servo angle (degrees) = zero_deg + sign * gain * joint angle (degrees). Defaults: the signs and
-    # zero offsets a public ROS 2 port measured on one unit; check them on yours (robot-facts.md).
+    # zero offsets a public ROS 2 port measured on one unit; check them on yours (docs/dofbot-arm.md).
     servo_calibration:
       arm_joint1: {sign: 1, zero_deg: 90.0}
       arm_joint2: {sign: -1, zero_deg: 92.0}

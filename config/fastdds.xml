@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  FastDDS profile for camera images on one host (STACK.md): the default transports lose or delay
+  FastDDS profile for camera images on one host (docs/stack.md): the default transports lose or delay
   640x480 images at 30 Hz; a 16 MB shared-memory segment delivers them in about 8 ms with nothing
   lost. UDP stays for discovery and for peers without shared memory, bound to loopback only, so no
   traffic leaves this host. Select it with FASTRTPS_DEFAULT_PROFILES_FILE=<path to this file>.

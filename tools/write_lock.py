@@ -1,7 +1,7 @@
 """Write requirements.lock: every distribution installed in this interpreter's environment, pinned.
 
 Only `.dist-info` entries count: the ROS wheels also carry `.egg-info` metadata under names that do
-not exist on PyPI (rclpy, sensor_msgs...), which would make the lock uninstallable (STACK.md).
+not exist on PyPI (rclpy, sensor_msgs...), which would make the lock uninstallable (docs/stack.md).
 The project itself is left out: it is installed from the checkout.
 """
 

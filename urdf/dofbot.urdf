@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  One Yahboom DoFbot arm, written for pa_bicoop_ros from the numbers in shared/robot-facts.md.
+  One Yahboom DoFbot arm, written for pa_bicoop_ros from the numbers in docs/dofbot-arm.md (with their sources).
 
   Conventions (they differ from the vendor URDF on purpose, which carries CAD artefacts such as a
   1.5 rad base yaw and a 0.0108 rad roll):
@@ -153,7 +153,7 @@
     </collision>
   </link>
 
-  <!-- One revolute joint stands for the four-bar finger linkage (robot-facts: enough for kinematics). -->
+  <!-- One revolute joint stands for the four-bar finger linkage (docs/dofbot-arm.md: enough for kinematics). -->
   <joint name="grip_joint" type="revolute">
     <parent link="link5"/>
     <child link="grip_link"/>

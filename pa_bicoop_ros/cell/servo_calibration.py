@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# What each servo can physically reach (robot-facts.md): servos 1-4 and the gripper 0..180
+# What each servo can physically reach (docs/dofbot-arm.md): servos 1-4 and the gripper 0..180
 # degrees, the wrist-roll servo 0..270.
 SERVO_RANGE_DEG: dict[str, tuple[float, float]] = {
     "arm_joint1": (0.0, 180.0),

@@ -20,7 +20,7 @@ from pa_bicoop_ros.geometry.se3 import make_transform
 from pa_bicoop_ros.sim.grasping import Graspable, GraspRule, Grasping, add_grasp_welds
 from pa_bicoop_ros.sim.mjcf import TIMESTEP_S, TOOL_LINK, build_cell_spec, element_id, mujoco_quaternion
 
-CONTROL_PERIOD_S = 0.02  # the servo bus's update rate (robot-facts: ~82 Hz sustained, 50 Hz used)
+CONTROL_PERIOD_S = 0.02  # the servo bus's update rate (docs/dofbot-arm.md: ~82 Hz sustained, 50 Hz used)
 
 
 class SceneBuilder(ABC):

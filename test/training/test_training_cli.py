@@ -121,7 +121,7 @@ def test_torchrun_runs_two_gloo_processes_as_one_ddp_run(dataset, tmp_path):
     run = tmp_path / "run"
     command = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "-m", "pa_bicoop_ros.cli.main",
                "train", "--config", config, "--data", str(dataset), "--out", str(run), "--no-progress"]
-    # The environment is passed on unchanged (the ROS wheels' LD_LIBRARY_PATH, see STACK.md).
+    # The environment is passed on unchanged (the ROS wheels' LD_LIBRARY_PATH, see docs/stack.md).
     finished = subprocess.run(command, capture_output=True, text=True, timeout=240)
     assert finished.returncode == 0, finished.stderr[-2000:]
     assert finished.stdout.count("iteration  2/2") == 1  # rank 0 alone reports
