@@ -75,7 +75,7 @@ def markdown(results: dict, settings: dict) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cell", default=None)
-    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=list(TASKS))
     parser.add_argument("--seed-base", type=int, default=100_000, help="first evaluation seed of every cell")
     parser.add_argument("--expert-episodes", type=int, default=50)
     parser.add_argument("--train-seeds", type=seed_list, default=tuple(range(20)), help="mean-keyframes' seeds (default 0-19)")
