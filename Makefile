@@ -11,10 +11,14 @@ PIP_VERSION := 26.3
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: test demo lock clean
+.PHONY: test test-quick demo lock clean
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# Every test but the slowest (marked `slow` in test/conftest.py): the quick loop while editing.
+test-quick: $(STAMP)
+	$(PY) -m pytest -m "not slow"
 
 demo: $(STAMP)
 	$(VENV)/bin/pa-bicoop demo
