@@ -7,14 +7,18 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 PIP_VERSION := 26.3
 
-# Every ROS process started from here keeps DDS discovery on this host (STACK.md).
+# Every ROS process started from here keeps DDS discovery on this host (docs/stack.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: test demo lock clean
+.PHONY: test test-quick demo lock clean
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# Every test but the slowest (marked `slow` in test/conftest.py): the quick loop while editing.
+test-quick: $(STAMP)
+	$(PY) -m pytest -m "not slow"
 
 demo: $(STAMP)
 	$(VENV)/bin/pa-bicoop demo

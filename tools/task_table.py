@@ -22,7 +22,7 @@ from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cli.evaluate import seed_list
 from pa_bicoop_ros.evaluation import PolicySpec, evaluate
 from pa_bicoop_ros.sim.baselines import Noise
-from pa_bicoop_ros.sim.tasks import TASKS, make_task
+from pa_bicoop_ros.sim.task_registry import TASKS, make_task
 
 FULL_NOISE = ((0.5, 2.0), (1.0, 3.0), (2.0, 5.0), (3.0, 8.0))
 CAMERA_SIZE = (64, 36)  # nothing here renders but a failure strip, and none is written
@@ -75,7 +75,7 @@ def markdown(results: dict, settings: dict) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cell", default=None)
-    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=list(TASKS))
     parser.add_argument("--seed-base", type=int, default=100_000, help="first evaluation seed of every cell")
     parser.add_argument("--expert-episodes", type=int, default=50)
     parser.add_argument("--train-seeds", type=seed_list, default=tuple(range(20)), help="mean-keyframes' seeds (default 0-19)")
