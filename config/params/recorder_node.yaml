@@ -11,6 +11,7 @@ recorder:
     storage: mcap                     # mcap or sqlite3
     compression: ""                   # MCAP chunk compression: "" (none), lz4 or zstd
     max_rates: [""]                   # "TOPIC:HZ" entries, e.g. "/camera/color/image_raw:10"; [""]: none
+    depth_millimetres: false          # store 32FC1 depth (metres) as 16UC1 millimetres, invalid -> 0
     task: ""                          # the episode metadata
     instruction: ""
     seed: -1                          # -1: none

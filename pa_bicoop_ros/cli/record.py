@@ -30,6 +30,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="MCAP chunk compression, done in the writer thread (default none)")
     parser.add_argument("--max-rate", action="append", default=[], dest="max_rates", metavar="TOPIC:HZ",
                         help="keep at most HZ messages a second of TOPIC (repeat); what it leaves out is counted")
+    parser.add_argument("--depth-mm", action="store_true", dest="depth_millimetres",
+                        help="store 32FC1 depth images (metres) as 16UC1 millimetres, half the bytes, as a "
+                        "RealSense driver publishes them; NaN, inf and out-of-range depth become 0 (no reading); "
+                        "the episode metadata records it")
     recovery = parser.add_mutually_exclusive_group()
     recovery.add_argument("--recover", action="store_const", const=True, dest="recover",
                           help="recover unfinished episodes in --out before recording, without asking")
@@ -60,6 +64,7 @@ def run_record(args: argparse.Namespace) -> int:
         storage=args.storage,
         compression="" if args.compression == "none" else args.compression,
         max_rates=args.max_rates,
+        depth_millimetres=args.depth_millimetres,
         task=args.task,
         instruction=args.instruction,
         seed=args.seed,

@@ -7,13 +7,18 @@ published, recorded, lost = published - recorded; with the bytes on disk per sec
 compression ratio (message bytes / file bytes) and the recorder's largest queue.
 
 Scenarios: `stereo` (default): two 640x480 rgb8 cameras. `rgbd`: one RealSense-class camera,
-1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s). `rgbd16`: the same with 16UC1 millimetre
-depth, as a RealSense driver publishes it (about 140 MB/s). `rgbd_zstd`, `rgbd16_zstd`: with zstd
-chunks. `rgbd_10hz`: rgbd with both image topics limited to 10 Hz (`--max-rate`), what the
-keyframe policy needs; what the limit leaves out is counted apart from what is lost. The colour
-image is a smooth gradient with sensor-like noise and the depth a tilted plane with noise, so
-compression sees camera-like data (not the best case of a constant image, nor the worst of pure
-noise).
+1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s), stored as it comes. `rgbd_mm`: the same,
+the recorder storing the depth as 16UC1 millimetres (`--depth-mm`, about 140 MB/s to store);
+`rgbd_mm_lz4`: with lz4 chunks too. `rgbd16`: 16UC1 millimetre depth published, as a RealSense
+driver does (about 140 MB/s). `rgbd_zstd`, `rgbd16_zstd`: with zstd chunks. `rgbd_10hz`: rgbd
+with both image topics limited to 10 Hz (`--max-rate`), what the keyframe policy needs; what the
+limit leaves out is counted apart from what is lost. The colour image is a smooth gradient with
+sensor-like noise and the depth a tilted plane with noise, so compression sees camera-like data
+(not the best case of a constant image, nor the worst of pure noise).
+
+Figures: image_mb_per_s (published), stored_mb_per_s (the images as the bag holds them: after a
+depth conversion), disk_mb_per_s (the bag file's growth), compression_ratio (stored / disk: the
+chunk compression alone).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.resources import fastdds_profile_file
 
@@ -47,6 +53,7 @@ class Scenario:
     images: dict[str, tuple[int, int, str]]  # topic -> (height, width, encoding)
     compression: str  # the recorder's --compression
     max_rates: tuple[str, ...] = ()  # the recorder's --max-rate entries
+    depth_mm: bool = False  # the recorder's --depth-mm
 
 
 _RGBD = {"/bench/camera/color/image_raw": (720, 1280, "rgb8"), "/bench/camera/depth/image_raw": (720, 1280, "32FC1")}
@@ -55,6 +62,8 @@ SCENARIOS = {
     "stereo": Scenario({"/bench/camera0/image_raw": (480, 640, "rgb8"),
                         "/bench/camera1/image_raw": (480, 640, "rgb8")}, "none"),
     "rgbd": Scenario(_RGBD, "none"),
+    "rgbd_mm": Scenario(_RGBD, "none", depth_mm=True),
+    "rgbd_mm_lz4": Scenario(_RGBD, "lz4", depth_mm=True),
     "rgbd_zstd": Scenario(_RGBD, "zstd"),
     "rgbd16": Scenario(_RGBD16, "none"),
     "rgbd16_zstd": Scenario(_RGBD16, "zstd"),
@@ -101,6 +110,7 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
     recorder = subprocess.Popen(
         [sys.executable, "-m", "pa_bicoop_ros.cli.main", "record", "--out", str(folder), "--autostart",
          "--status-period", "1", "--compression", scenario.compression, "--no-recover",
+         *(["--depth-mm"] if scenario.depth_mm else []),
          *[arg for entry in scenario.max_rates for arg in ("--max-rate", entry)],
          *[arg for topic in topics for arg in ("--topic", topic)]],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -126,6 +136,8 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
         images = [numpy_to_image(_camera_like(height, width, encoding, rng), encoding)
                   for height, width, encoding in scenario.images.values()]
         image_sizes = {topic: len(image.data) for topic, image in zip(image_topics, images)}
+        stored_sizes = {topic: image.height * image.width * 2 if scenario.depth_mm and image.encoding == "32FC1"
+                        else len(image.data) for topic, image in zip(image_topics, images)}
         names = (ArmJointNames.with_prefix("left_"), ArmJointNames.with_prefix("right_"))
         start = time.monotonic()
         next_image, next_joint = start, start
@@ -165,9 +177,11 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
     for topic in published:
         figures[f"lost{topic.replace('/', '_')}"] = published[topic] - recorded[topic] - rate_limited[topic]
     file_bytes = sum(path.stat().st_size for path in bag.glob("*.mcap"))
-    recorded_bytes = sum(recorded[topic] * size for topic, size in image_sizes.items())  # the joints are noise
+    stored_bytes = sum(recorded[topic] * size for topic, size in stored_sizes.items())  # the joints are noise
     figures["image_mb_per_s"] = round(sum(published[t] * size for t, size in image_sizes.items()) / duration_s / 1e6, 1)
+    figures["stored_mb_per_s"] = round(stored_bytes / duration_s / 1e6, 1)
     figures["disk_mb_per_s"] = round(file_bytes / duration_s / 1e6, 1)
-    figures["compression_ratio"] = round(recorded_bytes / file_bytes, 2) if file_bytes else 0.0
+    figures["compression_ratio"] = round(stored_bytes / file_bytes, 2) if file_bytes else 0.0
+    figures["depth_converted"] = sum(EpisodeMetadata.read(metadata_path(bag)).converted_depth.values())
     figures["peak_queue_mb"] = max((float(size) for size in _QUEUE.findall(log)), default=0.0)
     return figures

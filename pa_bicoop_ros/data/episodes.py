@@ -1,7 +1,8 @@
 """The on-disk layout of recorded demonstrations: one rosbag2 per episode, its metadata beside it.
 
     DIR/episode_0000/          the rosbag2 bag (metadata.yaml + the .mcap or .db3 file)
-    DIR/episode_0000.yaml      the episode's metadata (task, instruction, seed, success, notes, counts),
+    DIR/episode_0000.yaml      the episode's metadata (task, instruction, seed, success, notes, counts,
+                               how depth was stored),
                                written when the episode starts and again when it ends (or is recovered)
 
 The bag's own metadata (rosbag2 custom_data) carries the same task, instruction, seed and success,
@@ -34,6 +35,10 @@ class EpisodeMetadata:
     end_time_ns: int = 0
     message_counts: dict[str, int] = field(default_factory=dict)
     recovered: bool = False  # rebuilt by `pa-bicoop bag recover` after the recorder died
+    # The recorder's rule for 32FC1 depth stored as 16UC1 millimetres (data/depth_storage.py), "" when
+    # depth is stored as it came; written at the start, so a recovered episode says it too.
+    depth_conversion: str = ""
+    converted_depth: dict[str, int] = field(default_factory=dict)  # per topic, the images converted
 
     def write(self, path: Path) -> None:
         temporary = path.with_name(path.name + ".tmp")  # a crash mid-write keeps the previous version
@@ -41,9 +46,11 @@ class EpisodeMetadata:
         temporary.replace(path)
 
     def custom_data(self) -> dict[str, str]:
-        """The bag's rosbag2 custom_data: strings only, "" for what is not known."""
-        return {"task": self.task, "instruction": self.instruction, "seed": _text(self.seed),
+        """The bag's rosbag2 custom_data: strings only, "" for what is not known (the depth
+        conversion only when there was one)."""
+        data = {"task": self.task, "instruction": self.instruction, "seed": _text(self.seed),
                 "success": _text(self.success), "notes": self.notes, "recovered": _text(self.recovered)}
+        return data | ({"depth_conversion": self.depth_conversion} if self.depth_conversion else {})
 
     @classmethod
     def read(cls, path: Path) -> "EpisodeMetadata":
@@ -61,6 +68,8 @@ class EpisodeMetadata:
             end_time_ns=node.integer("end_time_ns", 0),
             message_counts={str(k): int(v) for k, v in dict(counts).items()},
             recovered=bool(node.raw("recovered", False)),
+            depth_conversion=str(node.raw("depth_conversion", "")),
+            converted_depth={str(k): int(v) for k, v in dict(node.raw("converted_depth", {})).items()},
         )
         node.finish()
         return metadata

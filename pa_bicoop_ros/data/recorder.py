@@ -11,7 +11,9 @@ reaches the file while recording (data/mcap_storage.py: a chunk at least every 0
 so after a SIGKILL or a power cut `pa-bicoop bag recover` rebuilds a bag missing at most the
 last fraction of a second. Chunk compression (lz4, zstd) runs in the writer thread, never in the
 receiving one. A per-topic rate limit (`max_rates`) keeps one message per period, by choice: every
-message it leaves out is counted as rate-limited.
+message it leaves out is counted as rate-limited. With `depth_millimetres`, 32FC1 depth images are
+stored as 16UC1 millimetres (data/depth_storage.py: half the bytes, what a RealSense driver sends
+itself), converted in the writer thread; the episode metadata records the rule and the count.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from pa_bicoop_ros.data import depth_storage
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path, next_episode_path
 from pa_bicoop_ros.data.mcap_storage import COMPRESSIONS, DurableWriter
 
@@ -68,6 +71,7 @@ class EpisodeRecorder:
         queue_limit_bytes: int = 1 << 30,
         compression: str = "",
         max_rates: dict[str, float] | None = None,
+        depth_millimetres: bool = False,
     ) -> None:
         if storage not in STORAGE_PLUGINS:
             raise ValueError(f"storage must be one of {', '.join(STORAGE_PLUGINS)}, got {storage!r}")
@@ -83,6 +87,8 @@ class EpisodeRecorder:
             if not rate > 0:
                 raise ValueError(f"the maximum rate of {topic} must be positive, got {rate}")
         self.compression = compression
+        self.depth_millimetres = depth_millimetres
+        self._converted: dict[str, int] = {}  # the writer thread's: depth images stored as millimetres
         self._min_periods_ns = {topic: int(1e9 / rate) for topic, rate in max_rates.items()}
         self._last_kept_ns: dict[str, int] = {}
         self.directory = Path(directory)
@@ -129,6 +135,7 @@ class EpisodeRecorder:
                 raise RecorderError(f"cannot open {episode}: {self._write_error}") from self._write_error
             self._metadata = metadata or EpisodeMetadata()
             self._metadata.start_time_ns = time.time_ns()
+            self._metadata.depth_conversion = depth_storage.CONVERSION if self.depth_millimetres else ""
             # Written now, so a recorder that dies still leaves what the episode is (recovery marks it).
             self._metadata.write(metadata_path(episode))
             self._counts = {topic: TopicCounts() for topic in self.topics}
@@ -195,6 +202,16 @@ class EpisodeRecorder:
         self._last_kept_ns[topic] = timestamp_ns
         return True
 
+    def _stored(self, topic: str, data: bytes) -> bytes | memoryview:
+        """The bytes that go to the bag for a message of `topic` (the writer thread's)."""
+        if not self.depth_millimetres or self.topics[topic] != depth_storage.IMAGE_TYPE:
+            return data
+        converted = depth_storage.millimetre_depth_message(data)
+        if converted is None:
+            return data
+        self._converted[topic] = self._converted.get(topic, 0) + 1
+        return converted
+
     def _finish(self, success: bool | None = None, notes: str | None = None) -> tuple[Path, EpisodeMetadata]:
         with self._lock:
             if self._episode is None:
@@ -207,7 +224,7 @@ class EpisodeRecorder:
         if notes is not None:
             metadata.notes = notes
         metadata.end_time_ns = time.time_ns()
-        self._queue.put((_STOP, metadata.custom_data()))
+        self._queue.put((_STOP, metadata))
         thread.join()
         if self._write_error is not None:
             raise RecorderError(f"writing {episode} failed: {self._write_error}") from self._write_error
@@ -226,6 +243,7 @@ class EpisodeRecorder:
         finally:
             opened.set()
         flush_if_due = getattr(writer, "flush_if_due", lambda: None)  # sqlite3: written at close
+        self._converted = {}
         # A topic's connection is added with its first message: by then its subscription exists
         # and whether its publisher latches is known (one may start after the episode).
         connections = {}
@@ -236,7 +254,8 @@ class EpisodeRecorder:
                 except queue.Empty:
                     item = None
                 if item is not None and item[0] is _STOP:
-                    for key, value in item[1].items():
+                    item[1].converted_depth = dict(self._converted)
+                    for key, value in item[1].custom_data().items():
                         writer.set_custom_data(key, value)
                     break
                 try:
@@ -246,7 +265,7 @@ class EpisodeRecorder:
                             offered = _offered_qos(topic in self.latched_topics, topic not in self.best_effort_topics)
                             connections[topic] = writer.add_connection(topic, self.topics[topic], typestore=self._typestore,
                                                                        offered_qos_profiles=[offered])
-                        writer.write(connections[topic], timestamp_ns, data)
+                        writer.write(connections[topic], timestamp_ns, self._stored(topic, data))
                     if self._write_error is None:
                         flush_if_due()
                 except Exception as error:  # surfaced by stop(); never swallowed

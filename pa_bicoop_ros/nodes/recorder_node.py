@@ -3,7 +3,8 @@
 Parameters: output_dir, topics (entries `name` or `name:pkg/msg/Type`; a bare name takes its type
 from the publishers in the graph), storage (mcap | sqlite3), compression ("" | lz4 | zstd, MCAP
 chunks), max_rates (entries `name:HZ`: at most HZ messages a second of that topic, the rest counted
-as rate-limited), task, instruction, seed, autostart, status_period_s. Services (std_srvs):
+as rate-limited), depth_millimetres (32FC1 depth images stored as 16UC1 millimetres, half the
+bytes; data/depth_storage.py), task, instruction, seed, autostart, status_period_s. Services (std_srvs):
 ~/start (Trigger), ~/stop (SetBool: data = episode success), ~/discard (Trigger). Its status
 (idle or recording, each topic's counts) goes to /diagnostics (diagnostic_msgs/DiagnosticArray) on
 change and at 1 Hz. A topic is subscribed once it has a publisher, matching its reliability, so a reliable stream
@@ -47,6 +48,7 @@ class RecorderSettings:
     storage: str = "mcap"
     compression: str = ""
     max_rates: list[str] = field(default_factory=list)
+    depth_millimetres: bool = False
     task: str = ""
     instruction: str = ""
     seed: int = -1  # -1: none
@@ -61,6 +63,7 @@ _PARAMETERS = {
     "storage": ("bag storage plugin", {"choices": tuple(STORAGE_PLUGINS)}),
     "compression": ("MCAP chunk compression, in the writer's threads; empty: none", {"choices": COMPRESSIONS}),
     "max_rates": ("at most HZ messages a second of a topic: name:HZ entries; the rest is counted", {}),
+    "depth_millimetres": ("store 32FC1 depth images as 16UC1 millimetres (invalid -> 0), as the metadata says", {}),
     "task": ("task name, in each episode's metadata", {}),
     "instruction": ("instruction, in each episode's metadata", {}),
     "seed": ("episode seed, in its metadata; -1: none", {"minimum": -1}),
@@ -77,7 +80,8 @@ class RecorderNode(Node):
         self.settings = settings
         topic_types = self._resolve_topic_types(settings.topics)
         self.recorder = EpisodeRecorder(settings.output_dir, topic_types, storage=settings.storage,
-                                        compression=settings.compression, max_rates=parse_max_rates(settings.max_rates))
+                                        compression=settings.compression, max_rates=parse_max_rates(settings.max_rates),
+                                        depth_millimetres=settings.depth_millimetres)
         self._unsubscribed = dict(topic_types)
         self._subscribe_to_published_topics()
         self.create_timer(_SUBSCRIBE_POLL_S, self._poll)
