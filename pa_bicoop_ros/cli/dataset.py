@@ -1,10 +1,12 @@
-"""`pa-bicoop dataset build BAGS... --out DIR`: episode bags -> a keyframe dataset (data.dataset)."""
+"""`pa-bicoop dataset build BAGS... --out DIR`: episode bags -> a keyframe dataset (data.dataset);
+`dataset episodes | edit | show` (cli/dataset_episodes.py): a folder of episodes listed, curated, looked at."""
 
 from __future__ import annotations
 
 import argparse
 
 from pa_bicoop_ros.cell import load_cell
+from pa_bicoop_ros.cli import dataset_episodes
 from pa_bicoop_ros.errors import InputError
 
 
@@ -27,6 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--joint-states", default="/joint_states", metavar="TOPIC")
     build.add_argument("--instruction", default="/instruction", metavar="TOPIC")
     build.set_defaults(handler=run_build)
+    dataset_episodes.add_actions(actions)
 
 
 def run_build(args: argparse.Namespace) -> int:

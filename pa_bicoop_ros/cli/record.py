@@ -1,4 +1,5 @@
-"""`pa-bicoop record`: record topics to one rosbag2 per episode until Ctrl-C / SIGTERM / ~/stop."""
+"""`pa-bicoop record`: record topics to one rosbag2 per episode until Ctrl-C / SIGTERM / ~/stop;
+with --session, a keyboard-driven session of N demonstrations (data/record_session.py)."""
 
 from __future__ import annotations
 
@@ -16,12 +17,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Record raw messages of the given topics. Episodes are started and ended through "
         "the ~/start, ~/stop (SetBool: success) and ~/discard services, or with --autostart "
         "for one episode that ends at Ctrl-C or SIGTERM with a complete, readable bag. An episode "
-        "left unfinished in --out by a recorder that died is offered for recovery first.",
+        "left unfinished in --out by a recorder that died is offered for recovery first. "
+        "With --session: N demonstrations, each a warm-up, the episode (arms in teach mode) and a reset, "
+        "driven by keys (Enter/right: save, f: failure, left: discard and record again, p: pause, "
+        "Esc: end) in a terminal, or by the same commands one a line on stdin without one.",
     )
     parser.add_argument("--out", required=True, help="folder of the episodes (numbering resumes)")
     parser.add_argument(
-        "--topic", action="append", required=True, dest="topics", metavar="NAME[:pkg/msg/Type]",
-        help="a topic to record (repeat); without a type it is taken from the publishers",
+        "--topic", action="append", default=[], dest="topics", metavar="NAME[:pkg/msg/Type]",
+        help="a topic to record (repeat); without a type it is taken from the publishers. Required "
+        "without --session; with it, recorded besides the cell's cameras, /joint_states and /instruction",
     )
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                         help="mcap (default) is crash-safe: a killed recording loses at most its last "
@@ -44,6 +49,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=-1)
     parser.add_argument("--autostart", action="store_true", help="start the first episode at once")
     parser.add_argument("--status-period", type=float, default=2.0, metavar="S")
+    session = parser.add_argument_group("session (--session)")
+    session.add_argument("--session", action="store_true", help="record a session of --episodes demonstrations")
+    session.add_argument("--episodes", type=int, default=1, metavar="N", help="episodes to save (default 1)")
+    session.add_argument("--warmup", type=float, default=3.0, metavar="S", help="countdown before each episode")
+    session.add_argument("--episode-time", type=float, default=0.0, metavar="S",
+                         help="save an episode (success not judged) after S s; default 0: no limit")
+    session.add_argument("--reset-time", type=float, default=10.0, metavar="S",
+                         help="time to reset the scene between episodes (Enter: go on sooner)")
+    session.add_argument("--cell", help="cell file: cameras and topics (default: the shipped config/cell.yaml)")
+    session.add_argument("--driver", default="dofbot_driver", metavar="NODE",
+                         help="the node whose ~/set_teach_mode frees the arms (sim_node over the simulator)")
+    session.add_argument("--no-teach", action="store_false", dest="teach_mode",
+                         help="leave the arms' torque as it is (e.g. a scripted or teleoperated demonstration)")
+    session.add_argument("--reset-to-ready", action="store_true",
+                         help="between episodes, move the arms to the cell's home pose through trajectory_node")
     parser.set_defaults(handler=run_record)
 
 
@@ -55,6 +75,8 @@ def run_record(args: argparse.Namespace) -> int:
         parse_max_rates(args.max_rates)
     except InputError as error:
         raise SystemExit(f"pa-bicoop record: --max-rate: {error}") from None
+    if not args.session and not args.topics:
+        raise SystemExit("pa-bicoop record: --topic is required (or --session, which records the cell's topics)")
     offer_recovery(Path(args.out), args.recover)
     from pa_bicoop_ros.nodes.ros_io import run_node
 
@@ -71,5 +93,43 @@ def run_record(args: argparse.Namespace) -> int:
         autostart=args.autostart,
         status_period_s=args.status_period,
     )
+    if args.session:
+        return run_session(args, settings)
     run_node(lambda: start_recorder(settings), on_exit=RecorderNode.close)
+    return 0
+
+
+def run_session(args: argparse.Namespace, recorder: "RecorderSettings") -> int:
+    from pa_bicoop_ros.cell import load_cell
+    from pa_bicoop_ros.data.record_session import RecordingSession, SessionDisplay, SessionSettings
+    from pa_bicoop_ros.data.session_keys import SessionKeys
+    from pa_bicoop_ros.nodes.record_session_node import (SessionCellError, cell_topics, start_session_cell,
+                                                         stop_session_cell)
+    from pa_bicoop_ros.resources import default_cell_file
+
+    try:
+        settings = SessionSettings(out=Path(args.out), episodes=args.episodes, task=args.task,
+                                   instruction=args.instruction, warmup_s=args.warmup,
+                                   episode_time_s=args.episode_time, reset_s=args.reset_time,
+                                   teach_mode=args.teach_mode, reset_to_ready=args.reset_to_ready)
+    except ValueError as error:
+        raise InputError(f"record --session: {error}") from None
+    cell_file = Path(args.cell) if args.cell else default_cell_file()
+    cell = load_cell(cell_file)
+    recorder.topics = cell_topics(cell) + [t for t in recorder.topics if t not in cell_topics(cell)]
+    recorder.autostart = False
+    recorder.status_period_s = 3600.0  # the session's own status line says it
+    display = SessionDisplay()
+    keys = SessionKeys(warn=display.say)
+    session_cell = None
+    try:
+        session_cell = start_session_cell(cell, cell_file, recorder, args.driver)
+        RecordingSession(settings, session_cell, keys, display).run()
+    except (SessionCellError, KeyboardInterrupt) as error:
+        display.say(f"session ended: {error or 'interrupted'}")
+        return 1
+    finally:
+        keys.close()
+        if session_cell is not None:
+            stop_session_cell(session_cell)
     return 0

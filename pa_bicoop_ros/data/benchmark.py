@@ -9,7 +9,8 @@ compression ratio (message bytes / file bytes) and the recorder's largest queue.
 Scenarios: `stereo` (default): two 640x480 rgb8 cameras. `rgbd`: one RealSense-class camera,
 1280x720 rgb8 colour + 32FC1 depth (about 190 MB/s), stored as it comes. `rgbd_mm`: the same,
 the recorder storing the depth as 16UC1 millimetres (`--depth-mm`, about 140 MB/s to store);
-`rgbd_mm_lz4`: with lz4 chunks too. `rgbd16`: 16UC1 millimetre depth published, as a RealSense
+`rgbd_mm_lz4`, `rgbd_mm_zstd`: with lz4 or zstd chunks too (millimetre depth compresses about 2:1
+with lz4 and 3:1 with zstd; the noisy colour barely does). `rgbd16`: 16UC1 millimetre depth published, as a RealSense
 driver does (about 140 MB/s). `rgbd_zstd`, `rgbd16_zstd`: with zstd chunks. `rgbd_10hz`: rgbd
 with both image topics limited to 10 Hz (`--max-rate`), what the keyframe policy needs; what the
 limit leaves out is counted apart from what is lost. The colour image is a smooth gradient with
@@ -64,6 +65,7 @@ SCENARIOS = {
     "rgbd": Scenario(_RGBD, "none"),
     "rgbd_mm": Scenario(_RGBD, "none", depth_mm=True),
     "rgbd_mm_lz4": Scenario(_RGBD, "lz4", depth_mm=True),
+    "rgbd_mm_zstd": Scenario(_RGBD, "zstd", depth_mm=True),
     "rgbd_zstd": Scenario(_RGBD, "zstd"),
     "rgbd16": Scenario(_RGBD16, "none"),
     "rgbd16_zstd": Scenario(_RGBD16, "zstd"),
