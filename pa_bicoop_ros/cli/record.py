@@ -101,10 +101,9 @@ def run_record(args: argparse.Namespace) -> int:
 
 def run_session(args: argparse.Namespace, recorder: "RecorderSettings") -> int:
     from pa_bicoop_ros.cell import load_cell
-    from pa_bicoop_ros.data.record_session import RecordingSession, SessionDisplay, SessionSettings
+    from pa_bicoop_ros.data.record_session import RecordingSession, SessionDisplay, SessionSettings, cell_topics
     from pa_bicoop_ros.data.session_keys import SessionKeys
-    from pa_bicoop_ros.nodes.record_session_node import (SessionCellError, cell_topics, start_session_cell,
-                                                         stop_session_cell)
+    from pa_bicoop_ros.nodes.record_session_node import SessionCellError, start_session_cell, stop_session_cell
     from pa_bicoop_ros.resources import default_cell_file
 
     try:

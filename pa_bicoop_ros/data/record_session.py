@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, TextIO
 
+from pa_bicoop_ros.cell import CellConfig
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, list_episodes, next_episode_path
 from pa_bicoop_ros.data.recorder import RecorderStatus
 from pa_bicoop_ros.data.session_keys import Key, SessionKeys
@@ -50,6 +51,15 @@ class SessionSettings:
         for name in ("warmup_s", "episode_time_s", "reset_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must not be negative, got {getattr(self, name)}")
+
+
+def cell_topics(cell: CellConfig, joint_states: str = "/joint_states", instruction: str = "/instruction") -> list[str]:
+    """What a demonstration needs recorded: each camera's colour, depth and info, joints, instruction."""
+    topics = []
+    for camera in cell.cameras.values():
+        topics += [f"{camera.topics.color}:sensor_msgs/msg/Image", f"{camera.topics.depth}:sensor_msgs/msg/Image",
+                   f"{camera.topics.camera_info}:sensor_msgs/msg/CameraInfo"]
+    return topics + [f"{joint_states}:sensor_msgs/msg/JointState", f"{instruction}:std_msgs/msg/String"]
 
 
 class SessionCell(Protocol):

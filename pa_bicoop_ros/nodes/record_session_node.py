@@ -45,15 +45,6 @@ class SessionCellError(RuntimeError):
     """The rig does not answer as the session needs (no camera, no teach-mode service, ...)."""
 
 
-def cell_topics(cell: CellConfig, joint_states: str = "/joint_states", instruction: str = "/instruction") -> list[str]:
-    """What a demonstration needs recorded: each camera's colour, depth and info, joints, instruction."""
-    topics = []
-    for camera in cell.cameras.values():
-        topics += [f"{camera.topics.color}:sensor_msgs/msg/Image", f"{camera.topics.depth}:sensor_msgs/msg/Image",
-                   f"{camera.topics.camera_info}:sensor_msgs/msg/CameraInfo"]
-    return topics + [f"{joint_states}:sensor_msgs/msg/JointState", f"{instruction}:std_msgs/msg/String"]
-
-
 class RosSessionCell:
     def __init__(self, cell: CellConfig, cell_file: Path, recorder: RecorderSettings, driver: str = "dofbot_driver") -> None:
         self.cell, self.cell_file = cell, cell_file

@@ -21,11 +21,11 @@ _WAIT_S = 120.0  # for one prompt, on a loaded machine (sim_node compiles its mo
 class Session:
     """A session process whose stdout lines are read as they come and whose stdin takes commands."""
 
-    def __init__(self, out, episodes, log):
+    def __init__(self, out, episodes, log, *options):
         self.process = subprocess.Popen(
             [sys.executable, "-m", "pa_bicoop_ros.cli.main", "record", "--session", "--out", str(out),
              "--episodes", str(episodes), "--task", "lift_tray", "--instruction", "lift the tray",
-             "--driver", "sim_node", "--warmup", "600", "--reset-time", "600"],
+             "--driver", "sim_node", "--warmup", "600", "--reset-time", "600", *options],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
         self.lines: queue.Queue = queue.Queue()
         self.log = log
@@ -118,3 +118,16 @@ def test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera(star
     assert "camera front size: 96x54 before, 128x72 now" in text, text
     assert [bag.name for bag in list_episodes(out)] == ["episode_0000", "episode_0001", "episode_0002"]
     assert yaml.safe_load((out / PROFILE_FILE).read_text())["cameras"]["front"]["width"] == 96
+
+
+def test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node(start_node, tmp_path):
+    start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
+    start_node("trajectory_node", use_sim_time="true")
+    log = []
+    session = Session(tmp_path / "demos", 2, log, "--reset-to-ready")
+    _record_one(session, "episode_0000", "", "a success")
+    session.expect(r"reset: moving the arms to the ready pose")
+    session.expect(r"reset the scene")  # only once trajectory_node reported the arms arrived
+    session.send("")
+    _record_one(session, "episode_0001", "", "a success")
+    assert session.finish() == 0, "\n".join(log)
