@@ -84,3 +84,31 @@ def test_without_the_option_depth_is_stored_as_it_came(tmp_path):
     assert _bag_messages(episode) == [(DEPTH, data)]
     metadata = EpisodeMetadata.read(metadata_path(episode))
     assert (metadata.depth_conversion, metadata.converted_depth) == ("", {})
+
+
+def test_an_episode_cut_off_mid_recording_recovers_with_its_depth_conversion(tmp_path):
+    import shutil
+    import time
+
+    from pa_bicoop_ros.data.bag_recovery import recover_bag
+
+    depth_m = np.full((4, 5), 0.75, dtype=np.float32)
+    recorder = EpisodeRecorder(tmp_path / "live", TOPICS, depth_millimetres=True)
+    episode = recorder.start(EpisodeMetadata(task="lift_tray"))
+    for index in range(3):
+        recorder.on_message(DEPTH, serialize_message(numpy_to_image(depth_m, "32FC1")), 1000 * (index + 1))
+    time.sleep(1.0)  # past the 0.25 s flush: the chunk is in the file
+    # What a crash now leaves on disk: the bag folder without metadata.yaml, and the sidecar.
+    crashed = tmp_path / "crashed"
+    crashed.mkdir()
+    shutil.copytree(episode, crashed / episode.name)
+    shutil.copy(metadata_path(episode), metadata_path(crashed / episode.name))
+    recorder.stop()
+
+    recover_bag(crashed / episode.name)
+    stored = _bag_messages(crashed / episode.name)
+    assert len(stored) == 3
+    assert all(deserialize_message(data, Image).encoding == "16UC1" for _, data in stored)
+    assert EpisodeMetadata.read(metadata_path(crashed / episode.name)).depth_conversion == CONVERSION
+    bag_metadata = yaml.safe_load((crashed / episode.name / "metadata.yaml").read_text())
+    assert bag_metadata["rosbag2_bagfile_information"]["custom_data"]["depth_conversion"] == CONVERSION
