@@ -94,9 +94,10 @@ def file_sha256(path: Path) -> str:
 
 
 def check_folder(directory: Path, profile: SessionProfile, has_episodes: bool) -> None:
-    """Accept `profile` for `directory`: a new folder gets it, one with a profile must match it;
+    """Accept `profile` for `directory`: a folder without episodes gets it (a session that ended
+    before its first episode binds nothing), one with episodes and a profile must match it;
     episodes without a profile (recorded outside a session) cannot be checked and are refused."""
-    if (directory / PROFILE_FILE).exists():
+    if has_episodes and (directory / PROFILE_FILE).exists():
         differences = profile.differences(SessionProfile.read(directory))
         if differences:
             raise InputError(f"{directory} holds episodes recorded differently; not resuming there: "
