@@ -5,9 +5,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pa_bicoop_ros.cli.bag import offer_recovery
 from pa_bicoop_ros.errors import InputError
+
+if TYPE_CHECKING:
+    from pa_bicoop_ros.nodes.recorder_node import RecorderSettings
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -99,7 +103,8 @@ def run_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_session(args: argparse.Namespace, recorder: "RecorderSettings") -> int:
+def run_session(args: argparse.Namespace, recorder: RecorderSettings) -> int:
+    """The --session variant: the recorder runs in this process, driven by the session's keys."""
     from pa_bicoop_ros.cell import load_cell
     from pa_bicoop_ros.data.record_session import RecordingSession, SessionDisplay, SessionSettings, cell_topics
     from pa_bicoop_ros.data.session_keys import SessionKeys
