@@ -5,8 +5,11 @@ at close, so a killed recorder leaves a file no reader opens, and a slow topic's
 in memory for as long as the chunk takes to fill. This one closes a chunk when it holds
 `chunk_bytes` or when its first message is `flush_interval_s` old (`flush_if_due`, called by the
 recorder's writer thread also while no message arrives), writes the chunk and its message indexes
-in one system call, unbuffered, from a worker thread, and fsyncs on every timed flush. After a SIGKILL everything older than
-the flush interval is in the file; after a power cut, everything fsynced. `pa-bicoop bag recover`
+in one system call, unbuffered, from a worker thread, and fsyncs what it wrote at most every
+`flush_interval_s` (an fsync per 8 MiB chunk of a 1280x720 RGB-D stream kept the writer waiting
+on the disk two thirds of the time and cost a third of the throughput). After a SIGKILL
+everything older than the flush interval is in the file; after a power cut, everything fsynced:
+all but about the last two flush intervals. `pa-bicoop bag recover`
 (data/bag_recovery.py) then rebuilds the summary and metadata from what is there.
 
 The channel metadata carries the offered QoS profiles and the type hash (as rosbag2's own MCAP
@@ -66,6 +69,7 @@ class DurableMcapStorage:
         self.chunks: list[ChunkIndex] = []  # the worker's, complete after close
         self.bytes_in = 0  # uncompressed record bytes, for the compression ratio
         self._unsynced = False
+        self._last_sync = time.monotonic()
         self._new_chunk()
         self._submit(self._append, [mcap_file.MAGIC + mcap_file.header_record(
             f"pa_bicoop_ros+rosbags-{version('rosbags')}")])
@@ -97,11 +101,13 @@ class DurableMcapStorage:
             self._close_chunk()
 
     def flush_if_due(self) -> None:
-        """Close the open chunk if its first message is flush_interval_s old, then fsync."""
+        """Close the open chunk if its first message is flush_interval_s old; fsync what was written
+        if the last fsync is flush_interval_s old."""
         if self._chunk and time.monotonic() - self._chunk_opened >= self.flush_interval_s:
             self._close_chunk()
-        if self._unsynced:
+        if self._unsynced and time.monotonic() - self._last_sync >= self.flush_interval_s:
             self._submit(self._sync)
+            self._last_sync = time.monotonic()
         self._collect(wait=False)  # a failed write surfaces here, not only at close
 
     def close(self, version: int, metadata: str) -> None:
