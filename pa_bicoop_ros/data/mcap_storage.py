@@ -6,8 +6,9 @@ in memory for as long as the chunk takes to fill. This one closes a chunk when i
 `chunk_bytes` or when its first message is `flush_interval_s` old (`flush_if_due`, called by the
 recorder's writer thread also while no message arrives), writes the chunk and its message indexes
 in one system call, unbuffered, from a worker thread, and fsyncs what it wrote at most every
-`flush_interval_s` (an fsync per 8 MiB chunk of a 1280x720 RGB-D stream kept the writer waiting
-on the disk two thirds of the time and cost a third of the throughput). After a SIGKILL
+`flush_interval_s` (an fsync after every 8 MiB chunk of a 1280x720 RGB-D stream kept the writer
+waiting on the disk two thirds of the time: 80 MB/s and 633 frames dropped in 30 s of
+`bench record --config rgbd_mm`, against 138 MB/s and none with one fsync per interval). After a SIGKILL
 everything older than the flush interval is in the file; after a power cut, everything fsynced:
 all but about the last two flush intervals. `pa-bicoop bag recover`
 (data/bag_recovery.py) then rebuilds the summary and metadata from what is there.
