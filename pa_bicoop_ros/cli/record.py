@@ -4,6 +4,7 @@ with --session, a keyboard-driven session of N demonstrations (data/record_sessi
 from __future__ import annotations
 
 import argparse
+import signal
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -126,14 +127,20 @@ def run_session(args: argparse.Namespace, recorder: RecorderSettings) -> int:
     display = SessionDisplay()
     keys = SessionKeys(warn=display.say)
     session_cell = None
+    signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM ends the session as Ctrl-C does: the episode kept
     try:
         session_cell = start_session_cell(cell, cell_file, recorder, args.driver)
         RecordingSession(settings, session_cell, keys, display).run()
     except (SessionCellError, KeyboardInterrupt) as error:
-        display.say(f"session ended: {error or 'interrupted'}")
+        display.say(f"session ended: {error}" if str(error) else "session interrupted: an open episode is kept")
         return 1
     finally:
         keys.close()
         if session_cell is not None:
             stop_session_cell(session_cell)
     return 0
+
+
+def _interrupt(signum: int, _frame) -> None:
+    signal.signal(signum, signal.SIG_IGN)  # a second one (e.g. sent to the process group too) waits for the first
+    raise KeyboardInterrupt

@@ -20,6 +20,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
@@ -68,8 +69,9 @@ class RosSessionCell:
         self._spinner.start()
 
     def close(self) -> None:
-        self.recorder_node.close()
+        """Stop the callbacks, then close an episode still open (kept, as `pa-bicoop record` does)."""
         self._executor.shutdown()
+        self.recorder_node.close()
         self.node.destroy_node()
         self.recorder_node.destroy_node()
 
@@ -179,7 +181,9 @@ def _camera_profile(infos: list[tuple[int, int, int, int]]) -> CameraProfile:
 
 
 def start_session_cell(cell: CellConfig, cell_file: Path, recorder: RecorderSettings, driver: str) -> RosSessionCell:
-    rclpy.init()
+    """rclpy without its signal handlers: Ctrl-C reaches the session as KeyboardInterrupt with the
+    context still valid, so the cell closes in order (rclpy's own would invalidate it first)."""
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         return RosSessionCell(cell, cell_file, recorder, driver)
     except BaseException:

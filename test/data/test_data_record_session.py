@@ -131,3 +131,22 @@ def test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node(star
     session.send("")
     _record_one(session, "episode_0001", "", "a success")
     assert session.finish() == 0, "\n".join(log)
+
+
+def test_ctrl_c_during_an_episode_keeps_it(start_node, tmp_path):
+    import signal
+
+    start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
+    log = []
+    session = Session(tmp_path / "demos", 2, log)
+    session.expect(r"get ready")
+    session.send("")
+    session.expect(r"recording episode_0000")
+    time.sleep(1.5)
+    session.process.send_signal(signal.SIGINT)
+    assert session.process.wait(timeout=_WAIT_S) == 1
+    session.expect(r"session interrupted: an open episode is kept")
+    (bag,) = list_episodes(tmp_path / "demos")
+    assert EpisodeMetadata.read(metadata_path(bag)).success is None  # kept, not judged
+    with AnyReader([bag]) as reader:
+        assert sum(connection.msgcount for connection in reader.connections) > 10
