@@ -40,6 +40,7 @@ KEYFRAME_TOPIC = "/pa_bicoop/keyframe"
 TRAJECTORY_STATUS_TOPIC = "/pa_bicoop/trajectory_status"
 _CAMERA_FRAMES = 8  # camera_info messages that give a camera's rate
 _WAIT_S = 30.0  # for the cameras, a service, the arms to reach the ready pose
+_RESEND_S = 3.0  # the ready keyframe again when trajectory_node has not answered it
 
 
 class SessionCellError(RuntimeError):
@@ -60,7 +61,7 @@ class RosSessionCell:
                                           lambda msg, name=name: self._on_camera_info(name, msg), SENSOR_QOS)
         self._teach = self.node.create_client(SetBool, f"/{driver.strip('/')}/set_teach_mode")
         self._keyframes = self.node.create_publisher(JointTrajectory, KEYFRAME_TOPIC, COMMAND_QOS)
-        self._trajectory_state: tuple[str, str] = ("", "")
+        self._trajectory_state: tuple[str, str, int] = ("", "", -1)  # state, reason, keyframe stamp
         self.node.create_subscription(DiagnosticStatus, TRAJECTORY_STATUS_TOPIC, self._on_trajectory_status, LATCHED_QOS)
         self._executor = MultiThreadedExecutor(num_threads=2)
         self._executor.add_node(self.recorder_node)
@@ -135,26 +136,33 @@ class RosSessionCell:
                                    f"{response.message}")
 
     def move_to_ready(self) -> None:
-        """The cell's home pose as a keyframe to trajectory_node; returns once it has arrived."""
+        """The cell's home pose as a keyframe to trajectory_node; returns once it has arrived.
+
+        Sent once trajectory_node subscribes and has reported a status (it drops a keyframe that comes
+        before its clock runs), and again while no status answers it (a volatile keyframe published
+        before the subscription matched is lost); a status answers the keyframe whose stamp it names."""
         poses = CellKinematics(self.cell).home_tool_poses()
         targets = {side: ArmTarget(pose[:3, 3], matrix_to_quaternion(pose[:3, :3]), gripper_closed=False,
                                    ignore_collisions=False) for side, pose in poses.items()}
-        with self._lock:
-            self._trajectory_state = ("", "")
-        stamp = self.node.get_clock().now().nanoseconds
-        self._keyframes.publish(keyframe_to_message(BimanualKeyframe(
-            targets["left"], targets["right"], "left", 1.0, stamp, "cell")))
         deadline = time.monotonic() + _WAIT_S
+        stamp, sent_at = None, 0.0
         while True:
             with self._lock:
-                state, reason = self._trajectory_state
-            if state == "arrived":
+                state, reason, answered_stamp = self._trajectory_state
+            answered = stamp is not None and answered_stamp == stamp
+            if answered and state == "arrived":
                 return
-            if state in ("aborted", "refused", "stopped"):
+            if answered and state in ("aborted", "refused", "stopped"):
                 raise SessionCellError(f"trajectory_node did not reach the ready pose: {state} ({reason})")
             if time.monotonic() > deadline:
                 raise SessionCellError(f"the arms did not reach the ready pose in {_WAIT_S:g} s "
                                        f"(is trajectory_node running? its last status: {state or 'none'})")
+            listening = state and self._keyframes.get_subscription_count() > 0
+            if listening and not answered and time.monotonic() - sent_at > _RESEND_S:
+                stamp = self.node.get_clock().now().nanoseconds
+                self._keyframes.publish(keyframe_to_message(BimanualKeyframe(
+                    targets["left"], targets["right"], "left", 1.0, stamp, "cell")))
+                sent_at = time.monotonic()
             time.sleep(0.05)
 
     # --- callbacks -----------------------------------------------------------------------------
@@ -167,7 +175,7 @@ class RosSessionCell:
     def _on_trajectory_status(self, msg: DiagnosticStatus) -> None:
         values = {entry.key: entry.value for entry in msg.values}
         with self._lock:
-            self._trajectory_state = (msg.message, values.get("reason", ""))
+            self._trajectory_state = (msg.message, values.get("reason", ""), int(values.get("keyframe_stamp_ns", -1)))
 
 
 def _camera_profile(infos: list[tuple[int, int, int, int]]) -> CameraProfile:

@@ -122,11 +122,12 @@ def test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera(star
 
 def test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node(start_node, tmp_path):
     start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
-    start_node("trajectory_node", use_sim_time="true")
     log = []
     session = Session(tmp_path / "demos", 2, log, "--reset-to-ready")
     _record_one(session, "episode_0000", "", "a success")
     session.expect(r"reset: moving the arms to the ready pose")
+    # Started only now: the session waits for it to listen before it sends the ready pose.
+    start_node("trajectory_node", use_sim_time="true")
     session.expect(r"reset the scene")  # only once trajectory_node reported the arms arrived
     session.send("")
     _record_one(session, "episode_0001", "", "a success")
