@@ -151,3 +151,23 @@ def test_ctrl_c_during_an_episode_keeps_it(start_node, tmp_path):
     assert EpisodeMetadata.read(metadata_path(bag)).success is None  # kept, not judged
     with AnyReader([bag]) as reader:
         assert sum(connection.msgcount for connection in reader.connections) > 10
+
+
+def test_esc_during_an_episode_asks_and_ends_the_session(start_node, tmp_path):
+    start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
+    log = []
+    session = Session(tmp_path / "demos", 3, log)
+    session.expect(r"get ready")
+    session.send("p")  # the countdown paused: it waits for the key
+    session.expect(r"paused")
+    session.send("")
+    session.expect(r"recording episode_0000")
+    time.sleep(1.0)
+    session.send("esc")
+    session.expect(r"end of session: the episode in progress\?")
+    session.send("f")
+    session.expect(r"saved episode_0000 as a failure")
+    session.expect(r"session: 1 episode\(s\) saved \(episode_0000\), 0 discarded, ended early")
+    assert session.finish() == 0, "\n".join(log)
+    (bag,) = list_episodes(tmp_path / "demos")
+    assert EpisodeMetadata.read(metadata_path(bag)).success is False
