@@ -47,7 +47,7 @@ def run_episodes(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.data.bag_observations import ObservationTopics, read_timeline
     from pa_bicoop_ros.data.episode_folder import episode_summary
     from pa_bicoop_ros.data.episodes import list_episodes
-    from pa_bicoop_ros.data.keyframes import discover_keyframes
+    from pa_bicoop_ros.data.keyframe_discovery import discover_keyframes
 
     directory = Path(args.directory)
     if not directory.is_dir():

@@ -69,9 +69,13 @@ def test_record_replay_record_gives_identical_streams(tmp_path, ros_node, start_
     time.sleep(1.0)  # let the second recorder come up before the player looks for subscribers
     replay = start_cli("replay", str(tmp_path / "first" / "episode_0000"), "--rate", "2", "--wait-for-subscribers", "20")
     assert replay.wait(timeout=60) == 0, replay.stderr.read()
+    replay_log = replay.stderr.read()
     time.sleep(0.5)
-    stop_recorder(second)
-    assert read_streams(tmp_path / "second" / "episode_0000") == original
+    log = stop_recorder(second)
+    replayed = read_streams(tmp_path / "second" / "episode_0000")
+    counts = lambda streams: {topic: len(messages) for topic, messages in streams.items()}  # noqa: E731
+    assert counts(replayed) == counts(original), f"player:\n{replay_log}\nrecorder:\n{log}"
+    assert replayed == original
 
 
 def test_sigint_mid_recording_leaves_a_readable_complete_bag(tmp_path, ros_node, start_cli):
