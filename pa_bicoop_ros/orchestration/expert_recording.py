@@ -24,6 +24,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from pa_bicoop_ros.cell import CellConfig, load_cell
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
+from pa_bicoop_ros.data.record_session import cell_topics
 from pa_bicoop_ros.orchestration.node_processes import NodeProcesses
 from pa_bicoop_ros.orchestration.sim_session import SERVICE_TIMEOUT_S, SimSession
 
@@ -64,14 +65,10 @@ class RecordedEpisode:
 
 
 def recorded_topics(cell: CellConfig) -> list[str]:
-    """The recorder's `topics` entries (typed, so nothing waits for discovery)."""
-    topics = []
-    for camera in cell.cameras.values():
-        topics += [f"{camera.topics.color}:sensor_msgs/msg/Image", f"{camera.topics.depth}:sensor_msgs/msg/Image",
-                   f"{camera.topics.camera_info}:sensor_msgs/msg/CameraInfo"]
-    return topics + ["/joint_states:sensor_msgs/msg/JointState", "/instruction:std_msgs/msg/String",
-                     "/pa_bicoop/keyframe:trajectory_msgs/msg/JointTrajectory",
-                     f"{_TRAJECTORY_STATUS_TOPIC}:diagnostic_msgs/msg/DiagnosticStatus"]
+    """The recorder's `topics` entries (typed, so nothing waits for discovery): a demonstration's
+    topics, and the expert's keyframes and trajectory statuses (the dataset's keyframe labels)."""
+    return cell_topics(cell) + ["/pa_bicoop/keyframe:trajectory_msgs/msg/JointTrajectory",
+                                f"{_TRAJECTORY_STATUS_TOPIC}:diagnostic_msgs/msg/DiagnosticStatus"]
 
 
 class RecordingSession(SimSession):
