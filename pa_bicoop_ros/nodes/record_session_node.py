@@ -10,6 +10,7 @@ Both nodes spin in a background thread; the session calls from the main thread.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections import deque
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo
@@ -63,15 +64,21 @@ class RosSessionCell:
         self._keyframes = self.node.create_publisher(JointTrajectory, KEYFRAME_TOPIC, COMMAND_QOS)
         self._trajectory_state: tuple[str, str, int] = ("", "", -1)  # state, reason, keyframe stamp
         self.node.create_subscription(DiagnosticStatus, TRAJECTORY_STATUS_TOPIC, self._on_trajectory_status, LATCHED_QOS)
-        self._executor = MultiThreadedExecutor(num_threads=2)
+        # One thread for every callback (they are short): rclpy's multi-threaded executor can stop
+        # serving a callback group on a loaded machine (docs/control.md).
+        self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.recorder_node)
         self._executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._executor.spin, name="session-spin", daemon=True)
         self._spinner.start()
 
     def close(self) -> None:
-        """Stop the callbacks, then close an episode still open (kept, as `pa-bicoop record` does)."""
-        self._executor.shutdown()
+        """Stop the callbacks, then close an episode still open (kept, as `pa-bicoop record` does).
+        A callback that does not return within _WAIT_S does not keep the episode from being closed."""
+        if not self._executor.shutdown(timeout_sec=_WAIT_S):
+            print(f"record_session: callbacks still running after {_WAIT_S:g} s; closing the episode anyway",
+                  file=sys.stderr)
+        self._spinner.join(timeout=_WAIT_S)
         self.recorder_node.close()
         self.node.destroy_node()
         self.recorder_node.destroy_node()

@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 
+import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
@@ -55,7 +56,31 @@ class Session:
 
     def finish(self):
         self.process.stdin.close()
-        return self.process.wait(timeout=_WAIT_S)
+        return self.wait()
+
+    def wait(self):
+        """The exit code, or AssertionError with the session's output if it does not end."""
+        try:
+            return self.process.wait(timeout=_WAIT_S)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the session did not end in {_WAIT_S:g} s:\n" + "\n".join(self.log)) from None
+
+
+@pytest.fixture
+def sessions():
+    """Start sessions (Session's arguments); any still running at teardown is killed, so that its
+    recorder cannot answer the next test's services."""
+    started = []
+
+    def start(*args):
+        started.append(Session(*args))
+        return started[-1]
+
+    yield start
+    for session in started:
+        if session.process.poll() is None:
+            session.process.kill()
+            session.process.wait()
 
 
 def _record_one(session, name, key, saved_as, settle_s=1.5):
@@ -70,11 +95,11 @@ def _record_one(session, name, key, saved_as, settle_s=1.5):
         session.expect(rf"saved {name} as {saved_as}")
 
 
-def test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera(start_node, tmp_path):
+def test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera(sessions, start_node, tmp_path):
     out = tmp_path / "demos"
     sim = start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
     log = []
-    session = Session(out, 3, log)
+    session = sessions(out, 3, log)
     _record_one(session, "episode_0000", "", "a success")
     session.expect(r"reset the scene")
     session.send("enter")  # the reset phase ended early
@@ -112,7 +137,7 @@ def test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera(star
     sim.wait(timeout=30)
     start_node("sim_node", task="lift_tray", camera_width=128, camera_height=72, camera_rate_hz=10.0)
     resumed_log = []
-    resumed = Session(out, 1, resumed_log)
+    resumed = sessions(out, 1, resumed_log)
     assert resumed.finish() != 0
     text = "\n".join(resumed_log)
     assert "camera front size: 96x54 before, 128x72 now" in text, text
@@ -120,10 +145,10 @@ def test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera(star
     assert yaml.safe_load((out / PROFILE_FILE).read_text())["cameras"]["front"]["width"] == 96
 
 
-def test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node(start_node, tmp_path):
+def test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node(sessions, start_node, tmp_path):
     start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
     log = []
-    session = Session(tmp_path / "demos", 2, log, "--reset-to-ready")
+    session = sessions(tmp_path / "demos", 2, log, "--reset-to-ready")
     _record_one(session, "episode_0000", "", "a success")
     session.expect(r"reset: moving the arms to the ready pose")
     # Started only now: the session waits for it to listen before it sends the ready pose.
@@ -134,18 +159,18 @@ def test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node(star
     assert session.finish() == 0, "\n".join(log)
 
 
-def test_ctrl_c_during_an_episode_keeps_it(start_node, tmp_path):
+def test_ctrl_c_during_an_episode_keeps_it(sessions, start_node, tmp_path):
     import signal
 
     start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
     log = []
-    session = Session(tmp_path / "demos", 2, log)
+    session = sessions(tmp_path / "demos", 2, log)
     session.expect(r"get ready")
     session.send("")
     session.expect(r"recording episode_0000")
     time.sleep(1.5)
     session.process.send_signal(signal.SIGINT)
-    assert session.process.wait(timeout=_WAIT_S) == 1
+    assert session.wait() == 1
     session.expect(r"session interrupted: an open episode is kept")
     (bag,) = list_episodes(tmp_path / "demos")
     assert EpisodeMetadata.read(metadata_path(bag)).success is None  # kept, not judged
@@ -153,10 +178,10 @@ def test_ctrl_c_during_an_episode_keeps_it(start_node, tmp_path):
         assert sum(connection.msgcount for connection in reader.connections) > 10
 
 
-def test_esc_during_an_episode_asks_and_ends_the_session(start_node, tmp_path):
+def test_esc_during_an_episode_asks_and_ends_the_session(sessions, start_node, tmp_path):
     start_node("sim_node", task="lift_tray", camera_width=96, camera_height=54, camera_rate_hz=10.0)
     log = []
-    session = Session(tmp_path / "demos", 3, log)
+    session = sessions(tmp_path / "demos", 3, log)
     session.expect(r"get ready")
     session.send("p")  # the countdown paused: it waits for the key
     session.expect(r"paused")

@@ -85,7 +85,8 @@ def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
     # Back towards home, then the e-stop mid-motion: the arms stop and stay stopped.
     keyframes.publish(keyframe_to_message(make_keyframe(kinematics, cell.home, cell.home, 2)))
     observer.wait(lambda o: o.statuses[-1] == "moving", 10, "moving again")
-    time.sleep(0.8)
+    # Mid-motion: once the arm has left the first keyframe (on a loaded machine that takes longer).
+    observer.wait(lambda o: np.max(np.abs(o.joints[:5] - q_left[:5])) > np.radians(3.0), 20, "the arm on its way home")
     estop.publish(Bool(data=True))
     observer.wait(lambda o: o.statuses[-1] == "stopped", 5, "stopped")
     time.sleep(0.3)
@@ -94,7 +95,7 @@ def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
     time.sleep(1.0)
     with observer.lock:
         assert np.max(np.abs(observer.joints - stopped_at)) < np.radians(1.0)
-    assert np.max(np.abs(stopped_at[:5] - q_left[:5])) > np.radians(3.0)  # it had left the first keyframe
+    assert np.max(np.abs(stopped_at[:5] - cell.home[:5])) > np.radians(3.0)  # stopped before home
 
 
 def test_driver_follows_a_joint_trajectory(ros_node, start_node):
