@@ -22,12 +22,16 @@ from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.decoding import KeyframePrediction, decode_keyframes
 from pa_bicoop_ros.model.network import PABiCoopNetwork
 from pa_bicoop_ros.errors import InputError
-from pa_bicoop_ros.perception.point_cloud import CameraFrame, batch_point_clouds, fuse_point_cloud, lifting_stride
+from pa_bicoop_ros.perception.point_cloud import (
+    CLOUD_POINTS,
+    CameraFrame,
+    batch_point_clouds,
+    fuse_point_cloud,
+    lifting_stride,
+)
 from pa_bicoop_ros.perception.synthetic_depth import plane_depth_image
 from pa_bicoop_ros.perception.virtual_views import VirtualViews
 
-# Enough points to fill the views of the shipped configs; more only costs rendering time.
-DEFAULT_MAX_POINTS = 20_000
 
 
 class ObservationError(InputError):
@@ -62,7 +66,7 @@ class Policy:
     views: VirtualViews
     cell: CellConfig
     device: torch.device
-    max_points: int = DEFAULT_MAX_POINTS
+    max_points: int = CLOUD_POINTS  # the dataset builder's budget
     seed: int = 0
     last_timings: PredictionTimings = field(default_factory=PredictionTimings)
     trained_instructions: tuple[str, ...] | None = None  # from the checkpoint; None: not listed

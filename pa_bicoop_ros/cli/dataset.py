@@ -21,7 +21,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--out", required=True, help="the dataset folder (new or empty)")
     build.add_argument("--cell", help="cell file (default: the shipped config/cell.yaml)")
     build.add_argument("--include-failed", action="store_true", help="keep episodes whose metadata says success: false")
-    build.add_argument("--max-points", type=int, default=16384, metavar="N", help="points per cloud at most")
+    build.add_argument("--max-points", type=int, metavar="N",
+                       help="points per cloud at most (default: the policy's budget at inference, 16384)")
     build.add_argument("--stride", type=int, default=1, metavar="N", help="lift every N-th pixel row and column only")
     build.add_argument("--shard-size", type=int, default=256, metavar="N", help="samples per shard")
     build.add_argument("--joint-states", default="/joint_states", metavar="TOPIC")
@@ -36,7 +37,8 @@ def run_build(args: argparse.Namespace) -> int:
 
     cell = load_cell(args.cell)
     try:
-        settings = DatasetSettings(max_points=args.max_points, stride=args.stride, shard_size=args.shard_size)
+        budget = {} if args.max_points is None else {"max_points": args.max_points}
+        settings = DatasetSettings(stride=args.stride, shard_size=args.shard_size, **budget)
     except ValueError as error:
         raise InputError(str(error)) from None
     topics = ObservationTopics.from_cell(cell, joint_states=args.joint_states, instruction=args.instruction)

@@ -1,13 +1,9 @@
 """Time alignment of one episode bag: RGB-D images, camera info and joint states -> aligned frames.
 
-A frame is one colour image of the reference camera (the first camera of the topics) together with
-
-* for every camera, the colour image nearest in header stamp to the reference image (the reference
-  camera: that image itself), and the depth image and camera info nearest to that colour image, each
-  at most ``camera_tolerance_s`` away; depth images are taken as registered to their colour image
-  (an RGB-D driver's aligned-depth stream);
-* the joint state nearest in header stamp, at most ``joint_tolerance_s`` away. Nearest, not
-  interpolated: a frame's joints are exactly a recorded message, so labels are FK of recorded joints.
+A frame is one colour image of the reference camera (the first camera of the topics) with the
+messages data.alignment pairs with it (the rule inference uses too): every other camera's nearest
+colour image, each camera's nearest depth and camera info, the nearest joint state. Nearest, not
+interpolated: a frame's joints are exactly a recorded message, so labels are FK of recorded joints.
 
 Frames that miss any part, or repeat the previous frame's stamp, are dropped and counted by reason.
 The instruction is the last std_msgs/String on the instruction topic (the episode metadata's when
@@ -29,6 +25,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 
 from pa_bicoop_ros.cell.config import ARM_SIDES, CameraTopics, CellConfig
+from pa_bicoop_ros.data.alignment import NS_PER_S, AlignmentSettings, nearest_indices
 from pa_bicoop_ros.data.player import BagError, open_bag
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics
@@ -42,7 +39,7 @@ IMAGE_TYPE = "sensor_msgs/msg/Image"
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 STRING_TYPE = "std_msgs/msg/String"
-_NS = 1_000_000_000
+_NS = NS_PER_S
 
 
 class EpisodeError(InputError):
@@ -67,24 +64,6 @@ class ObservationTopics:
         for camera in self.cameras.values():
             topics.update({camera.color: IMAGE_TYPE, camera.depth: IMAGE_TYPE, camera.camera_info: CAMERA_INFO_TYPE})
         return topics
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
-class AlignmentSettings:
-    """camera_tolerance_s: the most a camera's colour, depth and info stamps (and other cameras'
-    colour stamps) may differ from the reference; under half a 30 Hz frame period, so a neighbouring
-    frame never matches. joint_tolerance_s: the most the nearest joint state may be away."""
-
-    camera_tolerance_s: float = 0.015
-    joint_tolerance_s: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not value >= 0:
-                raise ValueError(f"{name} must be >= 0, got {value}")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -236,24 +215,11 @@ def _stamp_ns(stamp) -> int:
     return stamp.sec * _NS + stamp.nanosec
 
 
-def _nearest(stamps: np.ndarray, queries: np.ndarray, tolerance_ns: int) -> np.ndarray:
-    """For each query, the index of the nearest stamp (in the unsorted `stamps`), -1 beyond tolerance."""
-    if len(stamps) == 0:
-        return np.full(len(queries), -1)
-    order = np.argsort(stamps, kind="stable")
-    ordered = stamps[order]
-    after = np.clip(np.searchsorted(ordered, queries), 0, len(ordered) - 1)
-    before = np.clip(after - 1, 0, len(ordered) - 1)
-    pick = np.where(np.abs(ordered[before] - queries) <= np.abs(ordered[after] - queries), before, after)
-    found = np.abs(ordered[pick] - queries) <= tolerance_ns
-    return np.where(found, order[pick], -1)
-
-
 def _align(bag, topics, settings, stamps, joint_rows, intrinsics, instruction) -> EpisodeTimeline:
     def stamps_of(topic: str) -> np.ndarray:
         return np.asarray(stamps.get(topic, []), dtype=np.int64)
 
-    camera_ns = round(settings.camera_tolerance_s * _NS)
+    camera_ns = settings.camera_tolerance_ns
     reference = next(iter(topics.cameras.values()))
     reference_stamps = stamps_of(reference.color)
     frames = np.argsort(reference_stamps, kind="stable")
@@ -268,17 +234,17 @@ def _align(bag, topics, settings, stamps, joint_rows, intrinsics, instruction) -
 
     matches: dict[str, dict[str, np.ndarray]] = {}
     for name, camera in topics.cameras.items():
-        color = frames if camera is reference else _nearest(stamps_of(camera.color), query, camera_ns)
+        color = frames if camera is reference else nearest_indices(stamps_of(camera.color), query, camera_ns)
         require(color, f"{name}: no colour image within {settings.camera_tolerance_s} s")
         # Where no colour image matched, the frame is dropped already; the query stands in.
         color_topic = stamps_of(camera.color)
         color_stamps = np.where(color >= 0, color_topic[np.maximum(color, 0)], query) if len(color_topic) else query
         matches[name] = {"color": color}
         for kind in ("depth", "camera_info"):
-            found = _nearest(stamps_of(getattr(camera, kind)), color_stamps, camera_ns)
+            found = nearest_indices(stamps_of(getattr(camera, kind)), color_stamps, camera_ns)
             require(found, f"{name}: no {kind.replace('_', ' ')} within {settings.camera_tolerance_s} s")
             matches[name][kind] = found
-    joints = _nearest(stamps_of(topics.joint_states), query, round(settings.joint_tolerance_s * _NS))
+    joints = nearest_indices(stamps_of(topics.joint_states), query, settings.joint_tolerance_ns)
     require(joints, f"no joint state within {settings.joint_tolerance_s} s")
     repeated = np.concatenate([[False], np.diff(query) == 0])
     require(np.where(repeated, -1, 0), "repeated colour stamp")

@@ -35,23 +35,30 @@ from pathlib import Path
 import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
+from pa_bicoop_ros.data.alignment import AlignmentSettings
 from pa_bicoop_ros.data.bag_observations import (
-    AlignmentSettings,
     EpisodeError,
     ObservationTopics,
     read_camera_frames,
     read_timeline,
 )
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, list_episodes, metadata_path
-from pa_bicoop_ros.data.keyframes import GRIPPER_COLUMNS, KeyframeSettings, discover_keyframes, gripper_closed_states
+from pa_bicoop_ros.data.keyframes import (
+    GRIPPER_COLUMNS,
+    KeyframeSettings,
+    discover_keyframes,
+    gripper_closed_states,
+    observation_frames,
+)
 from pa_bicoop_ros.data.labels import keyframe_actions, tool_poses_per_frame
 from pa_bicoop_ros.data.player import BagError
 from pa_bicoop_ros.data.roles import RoleSettings, label_roles, read_roles_override, roles_override_path
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.perception.point_cloud import fuse_point_cloud
+from pa_bicoop_ros.perception.point_cloud import CLOUD_POINTS, fuse_point_cloud
 
-DATASET_FORMAT_VERSION = 1
+# 2: observations after a gripper keyframe are taken once the grippers are still (keyframes.observation_frames)
+DATASET_FORMAT_VERSION = 2
 MANIFEST_NAME = "manifest.json"
 
 # name -> what it holds, per sample (S = samples in the shard, N = max_points, arm axis = left, right).
@@ -90,7 +97,7 @@ class DatasetSettings:
     keyframes: KeyframeSettings = KeyframeSettings()
     roles: RoleSettings = RoleSettings()
     alignment: AlignmentSettings = AlignmentSettings()
-    max_points: int = 16384
+    max_points: int = CLOUD_POINTS  # the policy's budget too
     stride: int = 1
     shard_size: int = 256
 
@@ -227,14 +234,14 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
     report.frames, report.dropped = len(positions), timeline.dropped
     keyframes = discover_keyframes(timeline.times_s, positions, settings.keyframes, timeline.joint_velocities)
     keyframe_frames = np.array([keyframe.frame for keyframe in keyframes])
-    observation_frames = np.concatenate([[0], keyframe_frames[:-1]])
+    observed = observation_frames(keyframes, timeline.times_s, positions, settings.keyframes, timeline.joint_velocities)
     closed = gripper_closed_states(positions[:, GRIPPER_COLUMNS], settings.keyframes)
     tool_poses = tool_poses_per_frame(kinematics, positions)
     override_file = roles_override_path(bag)
     overrides = read_roles_override(override_file, len(keyframes)) if override_file.exists() else None
-    roles = label_roles(observation_frames, keyframe_frames, closed, tool_poses[:, :, :3, 3], settings.roles, overrides)
+    roles = label_roles(observed, keyframe_frames, closed, tool_poses[:, :, :3, 3], settings.roles, overrides)
     actions = keyframe_actions(keyframe_frames, tool_poses, closed, roles.primary)
-    camera_frames = read_camera_frames(timeline, observation_frames.tolist(), cell, topics)
+    camera_frames = read_camera_frames(timeline, observed.tolist(), cell, topics)
 
     count = len(keyframes)
     points = np.zeros((count, settings.max_points, 3), dtype=np.float16)
@@ -257,7 +264,7 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
         "points": points,
         "colors": colors,
         "point_count": point_count,
-        "proprioception": positions[observation_frames].astype(np.float32),
+        "proprioception": positions[observed].astype(np.float32),
         "tool_poses": actions.tool_poses,
         "gripper_closed": actions.gripper_closed,
         "ignore_collisions": actions.ignore_collisions,
@@ -268,9 +275,9 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
         "instruction": np.array([instruction] * count),
         "episode": np.array([identifier] * count),
         "keyframe_index": np.arange(count, dtype=np.int32),
-        "observation_frame": observation_frames.astype(np.int32),
+        "observation_frame": observed.astype(np.int32),
         "keyframe_frame": keyframe_frames.astype(np.int32),
-        "stamp_ns": timeline.stamps_ns[observation_frames],
+        "stamp_ns": timeline.stamps_ns[observed],
         "task": np.array([metadata.task] * count),
         "seed": np.full(count, -1 if metadata.seed is None else metadata.seed, dtype=np.int64),
     }

@@ -137,3 +137,31 @@ def discover_keyframes(
         if reasons:
             keyframes.append(Keyframe(frame, tuple(reasons)))
     return keyframes
+
+
+def observation_frames(
+    keyframes: list[Keyframe],
+    times_s: np.ndarray,
+    positions: np.ndarray,
+    settings: KeyframeSettings = KeyframeSettings(),
+    velocities: np.ndarray | None = None,
+) -> np.ndarray:
+    """The frame each keyframe's action is predicted from: frame 0 for the first, then the frame of
+    the keyframe before, or, where a gripper was still moving there, the first frame after it
+    with both grippers still (below stop_speed_rad_s), and never the keyframe's own frame.
+
+    A gripper keyframe is where the grip joint crosses a threshold, midway through closing or
+    opening; the policy acts once the arms (grippers included) have arrived, so it must be trained
+    on the scene and proprioception of a finished grip.
+    """
+    frames = np.array([keyframe.frame for keyframe in keyframes], dtype=np.int64)
+    if len(frames) == 0:
+        return frames
+    speed = np.abs(joint_velocities(np.asarray(times_s, dtype=np.float64), positions, velocities))
+    grippers_still = np.all(speed[:, GRIPPER_COLUMNS] < settings.stop_speed_rad_s, axis=1)
+    observed = np.zeros(len(frames), dtype=np.int64)
+    for index in range(1, len(frames)):
+        start, stop = frames[index - 1], frames[index]
+        still = np.flatnonzero(grippers_still[start:stop])
+        observed[index] = start + still[0] if len(still) else stop - 1
+    return observed

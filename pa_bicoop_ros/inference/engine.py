@@ -1,9 +1,10 @@
 """The inference node's core: RGB-D of every camera, the instruction and the joints -> keyframe.
 
-An observation is the first frame of every camera taken at or after a moment (the trigger: the
-arms' arrival), or the newest frames (at a fixed rate), with the joint state nearest to it in
-stamp, as the dataset builder pairs them; chosen by stamps, not by arrival times, so a replayed bag gives the
-same keyframes every time. Everything that arrives is validated where it arrives and, if bad,
+An observation is the reference camera's (the cell's first camera's) first frame taken at or after
+a moment (the trigger: the arms' arrival), or its newest frame (at a fixed rate), with the other
+cameras' frames and the joint state nearest to it in stamp: data.alignment's rule and tolerances,
+the dataset builder's; chosen by stamps, not by arrival times, so a replayed bag gives the same
+keyframes every time. Everything that arrives is validated where it arrives and, if bad,
 dropped and counted with the reason; `infer` then either returns the policy's keyframe or says
 why it cannot act yet or at all (no instruction, stale joints, no frame since the trigger, images
 that do not decode or disagree in size, no depth inside the workspace, a camera gone stale). A
@@ -26,6 +27,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from pa_bicoop_ros.cell.config import CellConfig, WorkspaceBounds
 from pa_bicoop_ros.control.safety import TABLE_HEIGHT_M, SafetyParameters
+from pa_bicoop_ros.data.alignment import AlignmentSettings
 from pa_bicoop_ros.inference.frame_sync import RGBDSynchroniser
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
@@ -42,7 +44,6 @@ from pa_bicoop_ros.policy import (
 
 CELL_FRAME_ID = "cell"
 _JOINT_HISTORY = 256  # joint states kept for pairing with frames (2.5 s of a 100 Hz driver)
-_JOINT_PAIRING_TOLERANCE_NS = 50_000_000  # as the dataset builder's default joint tolerance
 CAMERA_TIMEOUT_S = 1.0  # a camera whose newest colour image is older is stale
 # The tools' lowest height, as the executor's safety layer checks it (control/safety.py).
 _TOOL_FLOOR_M = TABLE_HEIGHT_M + SafetyParameters().tool_floor_margin_m
@@ -68,8 +69,9 @@ class InferenceOutcome:
 class InferenceEngine:
     def __init__(self, policy: Policy, cell: CellConfig, joint_state_timeout_s: float = 0.5,
                  trained_instructions: Iterable[str] | None = None, refuse_unknown_instruction: bool = False,
-                 camera_timeout_s: float = CAMERA_TIMEOUT_S) -> None:
+                 camera_timeout_s: float = CAMERA_TIMEOUT_S, alignment: AlignmentSettings = AlignmentSettings()) -> None:
         self.policy = policy
+        self.alignment = alignment
         self.cell = cell
         self.joint_state_timeout_s = joint_state_timeout_s
         self.camera_timeout_s = camera_timeout_s
@@ -78,7 +80,7 @@ class InferenceEngine:
                                      else {normalised_instruction(text): text for text in trained_instructions})
         self.refuse_unknown_instruction = refuse_unknown_instruction
         self._instruction_known = True
-        self.synchronisers = {name: RGBDSynchroniser() for name in cell.cameras}
+        self.synchronisers = {name: RGBDSynchroniser(alignment) for name in cell.cameras}
         self.names = cell_joint_names(cell)
         self.dropped: Counter[str] = Counter()  # reason -> count
         self.last_problem = ""
@@ -133,22 +135,19 @@ class InferenceEngine:
         problem = self._not_ready(now_s)
         if problem:
             return self._refuse(problem)
-        synced = {}
-        for name, synchroniser in self.synchronisers.items():
-            synced[name] = synchroniser.frame(after_ns)
+        reference, *others = self.synchronisers
+        reference_frame = self.synchronisers[reference].frame(after_ns)
+        if reference_frame is None:
+            return self._no_frame(reference, now_s, after_ns)
+        synced = {reference: reference_frame}
+        stamp = reference_frame.stamp_ns
+        for name in others:
+            synced[name] = self.synchronisers[name].frame_near(stamp)
             if synced[name] is None:
-                # A queued frame is used however late it is handled (a replay gives the same
-                # keyframes on a loaded machine); only with none left does silence mean a stopped camera.
                 stale = self._stale(name, now_s)
-                if stale:
-                    return self._refuse(stale)
-                newest = synchroniser.newest_stamp_ns()
-                seen = "no image yet" if newest is None else f"the newest colour image is stamped {newest} ns"
-                since = "" if after_ns is None else f" stamped at or after the trigger ({after_ns} ns)"
-                behind = (after_ns - newest) / 1e9 if after_ns is not None and newest is not None and newest < after_ns else None
-                return self._refuse(f"camera {name}: no synchronised colour + depth + camera info{since} yet; {seen}",
-                                    frames_behind_trigger_s=behind)
-        stamp = min(frame.stamp_ns for frame in synced.values())
+                tolerance_ms = self.alignment.camera_tolerance_s * 1e3
+                return self._refuse(stale or f"camera {name}: no synchronised colour + depth + camera info within "
+                                    f"{tolerance_ms:g} ms of camera {reference}'s frame stamped {stamp} ns yet")
         joints, problem = self._joints_at(stamp)
         if joints is None:
             return self._refuse(problem)
@@ -172,6 +171,20 @@ class InferenceEngine:
             return InferenceOutcome(None, prediction, problem, self.policy.last_timings, rejected=keyframe)
         return InferenceOutcome(keyframe, prediction, "", self.policy.last_timings)
 
+    def _no_frame(self, name: str, now_s: float, after_ns: int | None) -> InferenceOutcome:
+        """The refusal when a camera has no matched frame (at or after the trigger) queued."""
+        # A queued frame is used however late it is handled (a replay gives the same keyframes on
+        # a loaded machine); only with none left does silence mean a stopped camera.
+        stale = self._stale(name, now_s)
+        if stale:
+            return self._refuse(stale)
+        newest = self.synchronisers[name].newest_stamp_ns()
+        seen = "no image yet" if newest is None else f"the newest colour image is stamped {newest} ns"
+        since = "" if after_ns is None else f" stamped at or after the trigger ({after_ns} ns)"
+        behind = (after_ns - newest) / 1e9 if after_ns is not None and newest is not None and newest < after_ns else None
+        return self._refuse(f"camera {name}: no synchronised colour + depth + camera info{since} yet; {seen}",
+                            frames_behind_trigger_s=behind)
+
     def _unsafe_target(self, keyframe: BimanualKeyframe) -> str:
         """Why a predicted keyframe must not be published (counted by reason), "" if it may."""
         problem = target_problem(keyframe, self.cell.workspace)
@@ -194,8 +207,8 @@ class InferenceEngine:
                           f"stamped {newest} ns: joint states must carry their header stamps)")
         # Ties go to the earlier state, so the choice never depends on the order of arrival.
         joint_stamp, joints = min(self._joint_history, key=lambda entry: (abs(entry[0] - stamp_ns), entry[0]))
-        if abs(joint_stamp - stamp_ns) > _JOINT_PAIRING_TOLERANCE_NS:
-            return None, (f"no joint state within {_JOINT_PAIRING_TOLERANCE_NS / 1e6:g} ms of the frame stamped "
+        if abs(joint_stamp - stamp_ns) > self.alignment.joint_tolerance_ns:
+            return None, (f"no joint state within {self.alignment.joint_tolerance_s * 1e3:g} ms of the frame stamped "
                           f"{stamp_ns} ns (nearest {joint_stamp} ns)")
         return joints.copy(), ""
 

@@ -1,8 +1,8 @@
 """A short-lived rclpy node that takes one camera's RGB-D frames and the joint states from live topics.
 
 For `pa-bicoop calibrate camera --live` and `cell check --live`: the same frames a bag would give
-(colour with the depth nearest in stamp and the newest camera_info, each with the joint state
-nearest in stamp), taken one after another as they arrive, until enough or the time is up.
+(data.alignment's rule: colour with the depth and camera_info nearest in stamp, each with the
+joint state nearest in stamp), taken one after another as they arrive, until enough or the time is up.
 """
 
 from __future__ import annotations
@@ -18,14 +18,12 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from pa_bicoop_ros.calibration.extrinsics import CalibrationError
 from pa_bicoop_ros.calibration.recorded_frames import RecordedFrames, camera_topics
 from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
+from pa_bicoop_ros.data.alignment import AlignmentSettings, nearest_index
 from pa_bicoop_ros.inference.frame_sync import RGBDSynchroniser, stamp_ns
 from pa_bicoop_ros.messages.camera_frame import camera_frame_from_messages
 from pa_bicoop_ros.messages.camera_info import intrinsics_from_camera_info
 from pa_bicoop_ros.messages.joint_state import cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.nodes.ros_io import SENSOR_QOS
-
-JOINT_TOLERANCE_NS = 50_000_000  # as the bag alignment's
-
 
 def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: float, joint_states: str = "/joint_states") -> RecordedFrames:
     """`frames` frames of the camera from its topics; CalibrationError naming the silent topic after `timeout_s`."""
@@ -34,7 +32,8 @@ def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: f
     rclpy.init(context=context)
     try:
         node = rclpy.create_node("pa_bicoop_camera_capture", context=context)
-        sync = RGBDSynchroniser()
+        alignment = AlignmentSettings()
+        sync = RGBDSynchroniser(alignment)
         states: deque[JointState] = deque(maxlen=50)
         heard: dict[str, int] = {topics.color: 0, topics.depth: 0, topics.camera_info: 0, joint_states: 0}
 
@@ -56,9 +55,11 @@ def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: f
         while len(taken) < frames and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
             frame = sync.frame(None)
-            state = None if frame is None else min(states, key=lambda s: abs(stamp_ns(s) - frame.stamp_ns), default=None)
-            if state is None or abs(stamp_ns(state) - frame.stamp_ns) > JOINT_TOLERANCE_NS:
+            nearest = -1 if frame is None else nearest_index([stamp_ns(s) for s in states], frame.stamp_ns,
+                                                             alignment.joint_tolerance_ns)
+            if nearest < 0:
                 continue
+            state = states[nearest]
             sync.consume(frame)
             try:
                 intrinsics = intrinsics_from_camera_info(frame.camera_info)

@@ -26,6 +26,11 @@ from pa_bicoop_ros.cell import CameraConfig, WorkspaceBounds
 from pa_bicoop_ros.geometry.camera import PinholeIntrinsics, depth_to_points
 from pa_bicoop_ros.geometry.se3 import apply, invert
 
+# The point budget of a cloud, in training samples (the dataset builder) and at inference (the
+# policy) alike: the renderer sees clouds as dense as those it was trained on. It fills the shipped
+# configs' views (96 px over the workspace box) from one 320 x 180 camera.
+CLOUD_POINTS = 16384
+
 
 @dataclass(frozen=True, eq=False)
 class CameraFrame:

@@ -9,7 +9,8 @@ import pytest
 
 from pa_bicoop_ros.cli.main import main
 from pa_bicoop_ros.configuration import ConfigError
-from pa_bicoop_ros.data.bag_observations import AlignmentSettings, EpisodeError, ObservationTopics, read_timeline
+from pa_bicoop_ros.data.alignment import AlignmentSettings
+from pa_bicoop_ros.data.bag_observations import EpisodeError, ObservationTopics, read_timeline
 from pa_bicoop_ros.data.dataset import (
     DATASET_FORMAT_VERSION,
     MANIFEST_NAME,
@@ -122,7 +123,10 @@ def test_labels_are_forward_kinematics_of_the_recorded_joints(demos, tmp_path, c
     positions = demo_positions()
     kinematics = CellKinematics(cell)
     assert [s.keyframe_frame for s in dataset] == [16, 27, 55, 60]
-    assert [s.observation_frame for s in dataset] == [0, 16, 27, 55]
+    # Keyframe 27 is the left grip closing past 0.4 rad: the next action is seen from frame 34,
+    # the first with the grip finished (as the policy sees the arms after they arrive).
+    assert [s.observation_frame for s in dataset] == [0, 16, 34, 55]
+    assert 0.4 <= positions[27, 5] < positions[34, 5] == positions[35, 5]
     for sample in dataset:
         q = positions[sample.keyframe_frame]
         poses = kinematics.tool_poses(q[:6], q[6:])
@@ -212,7 +216,7 @@ def test_the_reader_refuses_another_version_and_missing_shards(demos, tmp_path, 
         build_dataset([demos / "episode_0001"], out, cell, SETTINGS, progress=lambda line: None)
     manifest = json.loads((out / MANIFEST_NAME).read_text())
     (out / MANIFEST_NAME).write_text(json.dumps({**manifest, "format_version": 99}))
-    with pytest.raises(DatasetError, match="format version 99, this code reads version 1"):
+    with pytest.raises(DatasetError, match=f"format version 99, this code reads version {DATASET_FORMAT_VERSION}"):
         load_dataset(out)
     (out / MANIFEST_NAME).write_text(json.dumps(manifest))
     (out / "shard_0001.npz").unlink()

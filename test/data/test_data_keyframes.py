@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pa_bicoop_ros.data.keyframes import KeyframeSettings, discover_keyframes, gripper_closed_states
+from pa_bicoop_ros.data.keyframes import Keyframe, KeyframeSettings, discover_keyframes, gripper_closed_states, observation_frames
 from pa_bicoop_ros.data.synthetic_episode import segment_trajectory
 
 RATE_HZ = 10.0
@@ -47,6 +47,20 @@ def test_constructed_demo_has_exactly_the_expected_keyframes():
         (60, ("gripper",)),
         (68, ("last",)),
     ]
+
+
+def test_after_a_gripper_keyframe_the_observation_waits_for_the_grip_to_finish():
+    times, positions = constructed_demo()
+    keyframes = discover_keyframes(times, positions)
+    observed = observation_frames(keyframes, times, positions)
+    # 0 before the first; the stop at 21 as it is; after the grasp at 30 (grip 0.48 rad, still
+    # closing) frame 37, its first with the grip at 1.2 and still; the stop at 47; after the
+    # release at 60 frame 63, the grip at 0 and still.
+    assert observed.tolist() == [0, 21, 37, 47, 63]
+    assert positions[37, LEFT_GRIP] == pytest.approx(1.2) and positions[30, LEFT_GRIP] < 1.2
+    # A grip still moving until the next keyframe: the frame just before it (never the action's own).
+    short = [keyframes[1], Keyframe(33, ("stopped",))]
+    assert observation_frames(short, times, positions).tolist() == [0, 32]
 
 
 def test_a_pause_of_one_arm_alone_is_not_a_keyframe():

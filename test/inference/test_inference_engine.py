@@ -94,6 +94,7 @@ def test_unsupported_encoding_is_dropped_and_counted(cell, policy):
     color.encoding = "yuv422"
     engine.on_color("front", color)
     engine.on_depth("front", depth)
+    engine.on_camera_info("front", info)
     engine.on_joint_state(arms_to_joint_state(cell.home, cell.home, *joint_names(cell), stamp=Time(sec=2)), 10.1)
     outcome = engine.infer(10.1, 1_500_000_000)  # the frame after a trigger at 1.5 s is the bad one
     assert outcome.keyframe is None and "yuv422" in outcome.problem
