@@ -30,7 +30,9 @@ loss:
   lambda_auxiliary: 1.0
   lambda_role: 1.0
   kappa: 0.002777777777777778  # 1 / 360
+  auxiliary_point_unit_px: 4.0  # the 2D-point MSE in 4 px units: at the start it weighs about what L_P does (#15)
 ablation:
   decoders: primary_auxiliary
   auxiliary_frame: primary
   role: learned
+  primary_token: argmax        # the paper; soft: differentiable expectations (before #15)

@@ -27,7 +27,9 @@ loss:
   lambda_auxiliary: 1.0
   lambda_role: 1.0
   kappa: 0.002777777777777778  # 1 / 360
+  auxiliary_point_unit_px: 4.0  # the 2D-point MSE in 4 px units: at the start it weighs about what L_P does (#15)
 ablation:
   decoders: primary_auxiliary  # or primary_primary (then auxiliary_frame must be base)
   auxiliary_frame: primary     # C_pc (the paper) or base (C_bc)
   role: learned                # or fixed_left / fixed_right
+  primary_token: argmax        # the paper; soft: differentiable expectations (before #15)

@@ -29,7 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="stop with a checkpoint once N iterations are done (resume later with --resume)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--ablation", action="append", default=[], metavar="KEY=VALUE",
-                        help="change one of the model's ablation switches (decoders, auxiliary_frame, role), "
+                        help="change one of the model's ablation switches (decoders, auxiliary_frame, role, primary_token), "
                         "e.g. role=fixed_left; repeatable")
     parser.set_defaults(handler=run_train)
 

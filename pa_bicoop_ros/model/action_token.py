@@ -1,13 +1,15 @@
 """The token that summarises a primary prediction for the auxiliary decoder and the role module.
 
-Features, all differentiable so that the auxiliary (and role) losses train the primary decoder
-too:
-* per-view 2D points: the soft-argmax (expected) pixels of each view's heatmap, from the
-  renderer's soft_pixels, divided by S; for a sharp heatmap this is the peak that decoding uses;
-* the three Euler angles: each angle's bin distribution summarised by its expected (sin, cos),
-  which is periodic (bins 0 and 71 are neighbours) and, for a confident prediction, the direction
-  of the argmax bin;
-* the gripper-closed and ignore-collisions probabilities.
+Features (ablation switch ``primary_token``):
+* ``argmax`` (the paper): each view's heatmap peak pixel, divided by S; the three Euler angles of
+  the highest-scoring bins, as (sin, cos) so that bins 0 and 71 are neighbours; the predicted
+  gripper-closed and ignore-collisions classes (0 / 1). Not differentiable: the auxiliary and role
+  losses reach the shared encoder through the decoders' attention, never the primary heads, so
+  they cannot reshape the primary heatmap.
+* ``soft`` (checkpoints before the switch; an ablation): the same features as expectations, all
+  differentiable: soft-argmax pixels (the renderer's soft_pixels), each angle's expected
+  (sin, cos) under its bin distribution, and the two probabilities. The auxiliary and role losses
+  then train the primary decoder too.
 """
 
 from __future__ import annotations
@@ -36,6 +38,23 @@ class PrimaryActionToken(nn.Module):
 
     def forward(self, primary: PrimaryPrediction, projection: ViewProjection) -> torch.Tensor:
         """-> (B, 1, D)."""
+        features = self._soft(primary, projection) if self.config.primary_token == "soft" else self._argmax(primary)
+        return self.mlp(features)[:, None, :]
+
+    @torch.no_grad()
+    def _argmax(self, primary: PrimaryPrediction) -> torch.Tensor:
+        size = self.config.image_size
+        peak = primary.heatmap_logits.flatten(-2).argmax(-1)  # (B, V), row-major: v * S + u
+        pixels = torch.stack([peak % size, peak // size], dim=-1).to(primary.heatmap_logits.dtype) / size
+        bins = primary.rotation_logits.argmax(-1)  # (B, 3)
+        rotation = torch.stack([self.bin_sin[bins], self.bin_cos[bins]], dim=-1)
+        binaries = torch.stack(
+            [primary.gripper_logits.argmax(-1) == GRIPPER_CLOSED, primary.collision_logits.argmax(-1) == IGNORE_COLLISIONS],
+            dim=-1,
+        ).to(pixels.dtype)
+        return torch.cat([pixels.flatten(1), rotation.flatten(1), binaries], dim=-1)
+
+    def _soft(self, primary: PrimaryPrediction, projection: ViewProjection) -> torch.Tensor:
         pixels = projection.soft_pixels(primary.heatmap_logits) / self.config.image_size
         probabilities = torch.softmax(primary.rotation_logits, dim=-1)
         rotation = torch.stack([probabilities @ self.bin_sin, probabilities @ self.bin_cos], dim=-1)
@@ -46,5 +65,4 @@ class PrimaryActionToken(nn.Module):
             ],
             dim=-1,
         )
-        features = torch.cat([pixels.flatten(1), rotation.flatten(1), binaries], dim=-1)
-        return self.mlp(features)[:, None, :]
+        return torch.cat([pixels.flatten(1), rotation.flatten(1), binaries], dim=-1)

@@ -17,10 +17,13 @@ VIEW_NAMES = ("top", "front", "side", "back", "left", "right")
 DECODER_MODES = ("primary_auxiliary", "primary_primary")
 AUXILIARY_FRAMES = ("primary", "base")  # C_pc (the paper) or C_bc
 ROLE_MODES = ("learned", "fixed_left", "fixed_right")
+PRIMARY_TOKENS = ("argmax", "soft")  # the auxiliary decoder reads the primary's argmax (the paper) or expectations
 
 
-_LOSS_KEYS = ("heatmap_sigma_px", "lambda_auxiliary", "lambda_role", "kappa")
-_ABLATION_KEYS = ("decoders", "auxiliary_frame", "role")
+_LOSS_KEYS = ("heatmap_sigma_px", "lambda_auxiliary", "lambda_role", "kappa", "auxiliary_point_unit_px")
+_ABLATION_KEYS = ("decoders", "auxiliary_frame", "role", "primary_token")
+# What a config written before a key existed was trained with: checkpoints keep loading unchanged.
+_LEGACY_DEFAULTS = {"auxiliary_point_unit_px": 1.0, "primary_token": "soft"}
 
 
 @dataclass(frozen=True)
@@ -55,9 +58,11 @@ class ModelConfig:
     lambda_auxiliary: float
     lambda_role: float
     kappa: float
+    auxiliary_point_unit_px: float  # the auxiliary 2D-point MSE is in units of this many pixels
     decoders: str
     auxiliary_frame: str
     role: str
+    primary_token: str  # PRIMARY_TOKENS
 
     @property
     def view_count(self) -> int:
@@ -90,10 +95,14 @@ def load_model_config(name_or_file: str | Path) -> ModelConfig:
 
 
 def model_config_from_dict(data: dict[str, Any], source: str = "checkpoint") -> ModelConfig:
-    return read_model_config(ConfigNode(data, source))
+    """A config as to_dict() wrote it; one written before a key existed gets the value it was
+    trained with (_LEGACY_DEFAULTS)."""
+    return read_model_config(ConfigNode(data, source), _LEGACY_DEFAULTS)
 
 
-def read_model_config(root: ConfigNode) -> ModelConfig:
+def read_model_config(root: ConfigNode, defaults: dict[str, Any] | None = None) -> ModelConfig:
+    """defaults: values of keys a YAML may omit (none: every key is required)."""
+    defaults = defaults or {}
     views = root.raw("views")
     if (
         not isinstance(views, (list, tuple))
@@ -134,6 +143,7 @@ def read_model_config(root: ConfigNode) -> ModelConfig:
     decoders = ablation.choice("decoders", DECODER_MODES)
     auxiliary_frame = ablation.choice("auxiliary_frame", AUXILIARY_FRAMES)
     role = ablation.choice("role", ROLE_MODES)
+    primary_token = ablation.choice("primary_token", PRIMARY_TOKENS, **_default(defaults, "primary_token"))
     if decoders == "primary_primary" and auxiliary_frame != "base":
         # Two primary decoders both predict heatmaps in C_bc: there is no C_pc prediction to switch.
         raise ablation.error(
@@ -165,10 +175,17 @@ def read_model_config(root: ConfigNode) -> ModelConfig:
         lambda_auxiliary=loss.number("lambda_auxiliary", minimum=0.0),
         lambda_role=loss.number("lambda_role", minimum=0.0),
         kappa=loss.number("kappa", positive=True),
+        auxiliary_point_unit_px=loss.number("auxiliary_point_unit_px", positive=True,
+                                            **_default(defaults, "auxiliary_point_unit_px")),
         decoders=decoders,
         auxiliary_frame=auxiliary_frame,
         role=role,
+        primary_token=primary_token,
     )
     loss.finish()
     root.finish()
     return config
+
+
+def _default(defaults: dict[str, Any], key: str) -> dict[str, Any]:
+    return {"default": defaults[key]} if key in defaults else {}

@@ -4,8 +4,9 @@ Reductions (batch means throughout):
 * L_P = CE(heatmaps) + CE(rotation bins) + CE(gripper) + CE(collision). The heatmap term is the
   cross-entropy between each view's softmax and its Gaussian target, averaged over views; the
   rotation term sums the three Euler axes' CEs (as RVT does).
-* L_A = MSE(2D points, in pixels / S, averaged over views and u, v) + CE(gripper) + CE(collision)
-  + kappa * circular MSE(Euler angles), the circular term averaged over the three angles.
+* L_A = MSE(2D points, in units of auxiliary_point_unit_px pixels, averaged over views and u, v)
+  + CE(gripper) + CE(collision) + kappa * circular MSE(Euler angles, in degrees), the circular term
+  averaged over the three angles.
   With decoders primary_primary the second decoder is a primary decoder and L_A is its L_P
   (both arms get primary losses; lambda_A still weights it).
 * L_xi = CE(role logits, primary-arm class); 0 when the role is fixed.
@@ -56,12 +57,14 @@ def primary_loss(prediction: PrimaryPrediction, targets: ArmTargets) -> torch.Te
 
 
 def auxiliary_loss(
-    prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float, image_size: int
+    prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float, image_size: int, point_unit_px: float = 1.0
 ) -> torch.Tensor:
-    # The paper's MSE over the multi-view 2D points, in pixels. The network works in fractions of
-    # the image; an MSE in those is image_size^2 times weaker than the heatmap and rotation terms,
-    # and the auxiliary arm's translation barely learns (5-9 cm off on the episodes it was fitted to).
-    points = functional.mse_loss(prediction.points * image_size, targets.auxiliary_points * image_size)
+    # The paper's MSE over the multi-view 2D points; the paper leaves its unit open. The network
+    # works in fractions of the image: an MSE in those is image_size^2 times weaker than the other
+    # terms and the auxiliary translation barely learns (v1), one in pixels starts near 360 and
+    # outweighs the rest (v3); the unit sets that balance (config: loss.auxiliary_point_unit_px).
+    scale = image_size / point_unit_px
+    points = functional.mse_loss(prediction.points * scale, targets.auxiliary_points * scale)
     rotation = circular_squared_error(prediction.euler_deg, targets.auxiliary_euler_deg).mean()
     gripper = functional.cross_entropy(prediction.gripper_logits, targets.auxiliary.gripper)
     collision = functional.cross_entropy(prediction.collision_logits, targets.auxiliary.collision)
@@ -73,7 +76,8 @@ def pabicoop_loss(
 ) -> LossBreakdown:
     primary = primary_loss(output.primary, targets.primary)
     if isinstance(output.auxiliary, AuxiliaryPrediction):
-        auxiliary = auxiliary_loss(output.auxiliary, targets, config.kappa, config.image_size)
+        auxiliary = auxiliary_loss(output.auxiliary, targets, config.kappa, config.image_size,
+                                   config.auxiliary_point_unit_px)
     else:
         auxiliary = primary_loss(output.auxiliary, targets.auxiliary)
     if output.role_logits is not None:

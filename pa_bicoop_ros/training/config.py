@@ -69,7 +69,7 @@ class TrainingConfig:
 
 
 def with_ablation(config: TrainingConfig, overrides: dict[str, str]) -> TrainingConfig:
-    """The same recipe with some of the model's ablation switches changed (decoders, auxiliary_frame,
+    """The same recipe with some of the model's ablation switches changed (decoders, auxiliary_frame, primary_token,
     role), validated as a model YAML would be: an ablation run differs from the full one in nothing else."""
     if not overrides:
         return config

@@ -47,7 +47,7 @@ def test_auxiliary_rotation_term_is_kappa_times_the_mean_circular_error(tiny_con
     assert float(loss) == pytest.approx(135.0**2 / 360 / 6, rel=1e-4)
 
 
-def test_auxiliary_points_term_is_the_mse_in_pixels(tiny_config):
+def test_auxiliary_points_term_is_the_mse_in_units_of_the_configured_pixels(tiny_config):
     targets = build_targets(_labels(), make_views(tiny_config), tiny_config)
     confident = torch.nn.functional.one_hot(targets.auxiliary.gripper, 2).float() * 50
     collision = torch.nn.functional.one_hot(targets.auxiliary.collision, 2).float() * 50
@@ -56,6 +56,8 @@ def test_auxiliary_points_term_is_the_mse_in_pixels(tiny_config):
     prediction = AuxiliaryPrediction(points, targets.auxiliary_euler_deg.clone(), confident, collision)
     loss = auxiliary_loss(prediction, targets, kappa=1 / 360, image_size=tiny_config.image_size)
     assert float(loss) == pytest.approx(3.0**2 / points.numel(), rel=1e-4)
+    in_fours = auxiliary_loss(prediction, targets, kappa=1 / 360, image_size=tiny_config.image_size, point_unit_px=4.0)
+    assert float(in_fours) == pytest.approx((3.0 / 4) ** 2 / points.numel(), rel=1e-4)
 
 
 def test_heatmap_targets_are_gaussians_peaked_at_the_projected_ground_truth(tiny_config):

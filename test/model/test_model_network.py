@@ -6,6 +6,7 @@ import pytest
 import torch
 from model_support import make_views, synthetic_images
 
+from pa_bicoop_ros.model.action_token import PrimaryActionToken
 from pa_bicoop_ros.model.decoding import decode_keyframes
 from pa_bicoop_ros.model.losses import auxiliary_loss
 from pa_bicoop_ros.model.network import PABiCoopNetwork
@@ -103,8 +104,9 @@ def test_auxiliary_frame_base_skips_the_transform_on_identical_weights(tiny_conf
     assert not torch.allclose(_tensor(primary_frame_arm.position), _tensor(base_arm.position))
 
 
-def test_auxiliary_loss_reaches_the_primary_heatmaps(tiny_config):
-    network = _network(tiny_config)
+def _auxiliary_loss_gradients(config):
+    """Back-propagate the auxiliary loss alone: (the primary heatmap's gradient, the encoder's)."""
+    network = _network(config)
     output = network(*_inputs(network))
     output.primary.heatmap_logits.retain_grad()
     labels = KeyframeLabels(
@@ -114,11 +116,42 @@ def test_auxiliary_loss_reaches_the_primary_heatmaps(tiny_config):
         ignore_collisions=torch.zeros(2, 2, dtype=torch.long),
         primary_arm=torch.tensor([0, 1]),
     )
-    targets = build_targets(labels, network.projection, tiny_config)
-    auxiliary_loss(output.auxiliary, targets, tiny_config.kappa, tiny_config.image_size).backward()
-    gradient = output.primary.heatmap_logits.grad
-    assert gradient is not None and float(gradient.abs().sum()) > 0
-    assert network.primary_decoder.heatmap_projection.weight.grad.abs().sum() > 0
+    targets = build_targets(labels, network.projection, config)
+    auxiliary_loss(output.auxiliary, targets, config.kappa, config.image_size).backward()
+    encoder = sum(float(p.grad.abs().sum()) for p in network.encoder.parameters() if p.grad is not None)
+    return output.primary.heatmap_logits.grad, network.primary_decoder.heatmap_projection.weight.grad, encoder
+
+
+def test_the_auxiliary_loss_trains_the_encoder_but_not_the_primary_heads(tiny_config):
+    # The paper's argmax token: the auxiliary decoder reads the primary prediction, detached.
+    assert tiny_config.primary_token == "argmax"
+    heatmap, projection, encoder = _auxiliary_loss_gradients(tiny_config)
+    assert heatmap is None and projection is None
+    assert encoder > 0
+
+
+def test_the_soft_token_ablation_lets_the_auxiliary_loss_reach_the_primary_heatmaps(tiny_config):
+    heatmap, projection, _ = _auxiliary_loss_gradients(replace(tiny_config, primary_token="soft"))
+    assert heatmap is not None and float(heatmap.abs().sum()) > 0
+    assert projection.abs().sum() > 0
+
+
+def test_the_argmax_token_reads_the_heatmap_peaks_and_the_best_bins(tiny_config):
+    token = PrimaryActionToken(tiny_config)
+    size, views = tiny_config.image_size, tiny_config.view_count
+    heatmaps = torch.zeros(1, views, size, size)
+    peaks = [(3, 7), (20, 1), (31, 30)][:views]  # (u, v)
+    for view, (u, v) in enumerate(peaks):
+        heatmaps[0, view, v, u] = 5.0
+    rotation = torch.zeros(1, 3, tiny_config.rotation_bins)
+    rotation[0, torch.arange(3), torch.tensor([0, 18, 36])] = 4.0  # 0, 90, 180 degrees
+    primary = PrimaryPrediction(heatmaps, rotation, torch.tensor([[0.0, 2.0]]), torch.tensor([[2.0, 0.0]]))
+    features = token._argmax(primary)[0]
+    pixels = features[: 2 * views].reshape(views, 2) * size
+    assert torch.equal(pixels, torch.tensor(peaks, dtype=torch.float32))
+    angles = features[2 * views : 2 * views + 6].reshape(3, 2)
+    assert torch.allclose(angles, torch.tensor([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0]]), atol=1e-6)
+    assert features[-2:].tolist() == [1.0, 0.0]  # gripper closed, collisions not ignored
 
 
 def test_role_module_reads_the_auxiliary_action_tokens(tiny_config):
