@@ -67,8 +67,14 @@ def run_train(args: argparse.Namespace) -> int:
     final = f"iteration  {result.iteration}/{config.iterations}"
     if result.validation:
         figures = result.validation
-        final += (f"\nvalidation loss {figures['loss']:.4g}, translation {figures['translation_error_cm']:.2f} cm, "
-                  f"rotation {figures['rotation_error_deg']:.1f} deg, gripper {figures['gripper_accuracy']:.2f}, "
-                  f"xi {figures['xi_accuracy']:.2f}")
+
+        def roles(prefix: str) -> str:  # medians per arm role
+            return "; ".join(
+                f"{role} {figures[f'{prefix}{role}_translation_cm']:.2f} cm {figures[f'{prefix}{role}_rotation_deg']:.1f} deg "
+                f"gripper {figures[f'{prefix}{role}_gripper_accuracy']:.0%}" for role in ("primary", "auxiliary")
+            )
+
+        final += (f"\nvalidation loss {figures['loss']:.4g}, xi {figures['xi_accuracy']:.2f}; {roles('')}"
+                  f"\ntraining fit {roles('fit_')}")
     print(final)
     return 0

@@ -27,19 +27,33 @@ class EpisodeSplit:
     validation_episodes: tuple[str, ...]
 
 
-def split_by_episode(episodes: Sequence[str], fraction: float, seed: int) -> EpisodeSplit:
-    """Hold out round(fraction * episodes) whole episodes (at least 1 when fraction > 0, never all)."""
+def split_by_episode(
+    episodes: Sequence[str], fraction: float, seed: int, tasks: Sequence[str] | None = None
+) -> EpisodeSplit:
+    """Hold out round(fraction * episodes) whole episodes (at least 1 when fraction > 0, never all).
+
+    With `tasks` (each sample's task), per task: every task with two episodes or more keeps at
+    least one out, so the validation errors speak for every task, not only for the drawn ones.
+    """
     names = sorted(set(episodes))
-    held_out = 0
-    if fraction > 0:
-        if len(names) < 2:
-            raise InputError(
-                f"a validation split needs at least 2 episodes, the data has {len(names)}: "
-                "record more or set validation.fraction to 0"
-            )
-        held_out = min(max(1, round(fraction * len(names))), len(names) - 1)
-    order = np.random.default_rng([seed, 0x5B117]).permutation(len(names))
-    validation_episodes = {names[i] for i in order[:held_out]}
+    if fraction > 0 and len(names) < 2:
+        raise InputError(
+            f"a validation split needs at least 2 episodes, the data has {len(names)}: "
+            "record more or set validation.fraction to 0"
+        )
+    task_of = dict(zip(episodes, tasks)) if tasks is not None else {name: "" for name in names}
+    groups = sorted(set(task_of.values()))
+    validation_episodes: set[str] = set()
+    for number, group in enumerate(groups):
+        members = [name for name in names if task_of[name] == group]
+        held_out = 0
+        if fraction > 0 and len(members) >= 2:
+            held_out = min(max(1, round(fraction * len(members))), len(members) - 1)
+        stream = [seed, 0x5B117] if tasks is None else [seed, 0x5B117, number]
+        order = np.random.default_rng(stream).permutation(len(members))
+        validation_episodes |= {members[i] for i in order[:held_out]}
+    if fraction > 0 and not validation_episodes:  # every task has one episode: hold out one anyway
+        validation_episodes = {names[np.random.default_rng([seed, 0x5B117]).integers(len(names))]}
     train = tuple(i for i, episode in enumerate(episodes) if episode not in validation_episodes)
     validation = tuple(i for i, episode in enumerate(episodes) if episode in validation_episodes)
     return EpisodeSplit(train, validation, tuple(sorted(validation_episodes)))

@@ -1,10 +1,14 @@
-"""Validation metrics of decoded keyframes against the labels, per physical arm (left, right).
+"""Open-loop metrics of decoded keyframes against the labels, per physical arm and per arm role.
 
 translation_error_cm: |predicted - true position| of each arm, from the decoded heatmaps, in cm;
 rotation_error_deg: geodesic angle between predicted (from the rotation bins / continuous angles)
 and true orientation, 2 acos |<q_pred, q_true>|; gripper_accuracy: both arms' open/closed;
 xi_accuracy: the predicted primary arm. Arms are compared as the decoding assigns them (through the
 predicted xi), so a wrong role shows in the pose errors too, as it would on the robot.
+
+Per role (the labelled one: primary_*, auxiliary_*): the median translation (cm) and rotation
+(deg) errors and the gripper accuracy, the figures the targets are stated in (#15: median <= 1 cm,
+<= 5 deg, gripper >= 98 % for each role). The means of the first block stay for older logs.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ class ValidationMetrics:
         self._rotation_deg: list[np.ndarray] = []
         self._gripper_correct: list[np.ndarray] = []
         self._xi_correct: list[bool] = []
+        self._primary_index: list[int] = []  # the labelled primary arm of each sample
 
     def add(self, keyframes: list[KeyframePrediction], labels: KeyframeLabels) -> None:
         positions = labels.positions.detach().cpu().double().numpy()
@@ -40,21 +45,30 @@ class ValidationMetrics:
             )
             self._gripper_correct.append(np.array([arm.gripper_closed for arm in arms]) == grippers[row])
             self._xi_correct.append(keyframe.primary_arm == ARM_SIDES[int(primary[row])])
+            self._primary_index.append(int(primary[row]))
 
     def summary(self) -> dict[str, float]:
         if not self._xi_correct:
             raise ValueError("no validation samples were added")
         translation = np.stack(self._translation_cm)
         rotation = np.stack(self._rotation_deg)
-        return {
+        gripper = np.stack(self._gripper_correct)
+        rows = np.arange(len(translation))
+        primary = np.array(self._primary_index)
+        figures = {
             "translation_error_cm": float(translation.mean()),
             "translation_error_cm_left": float(translation[:, 0].mean()),
             "translation_error_cm_right": float(translation[:, 1].mean()),
             "rotation_error_deg": float(rotation.mean()),
-            "gripper_accuracy": float(np.stack(self._gripper_correct).mean()),
+            "gripper_accuracy": float(gripper.mean()),
             "xi_accuracy": float(np.mean(self._xi_correct)),
             "samples": len(self._xi_correct),
         }
+        for role, arm in (("primary", primary), ("auxiliary", 1 - primary)):
+            figures[f"{role}_translation_cm"] = float(np.median(translation[rows, arm]))
+            figures[f"{role}_rotation_deg"] = float(np.median(rotation[rows, arm]))
+            figures[f"{role}_gripper_accuracy"] = float(gripper[rows, arm].mean())
+        return figures
 
 
 def geodesic_deg(quaternion_a: np.ndarray, quaternion_b: np.ndarray) -> float:

@@ -5,8 +5,11 @@ RUN folder::
 
     run.json               the recipe (training config with its model config), data, split, world size
     log.jsonl              one object per logged iteration ({"kind": "train", ...}) and per
-                           validation ({"kind": "validation", ...})
-    curves.png             training and validation loss (training.curves), redrawn at each validation
+                           validation ({"kind": "validation", ...}: the held-out episodes' loss and
+                           open-loop errors per arm role, and "fit_..." the same errors on as many
+                           training samples)
+    curves.png             training and validation loss and the open-loop errors (training.curves),
+                           redrawn at each validation
     checkpoints/last.pt    every checkpoint_interval iterations and at the end, with training state
     checkpoints/best.pt    the weights of the lowest validation loss so far (no training state)
 
@@ -142,8 +145,9 @@ class _Trainer:
         self.data_source = data_source
         self.scene = SceneSpec.from_cell(cell, cameras)
         self.renderer: VirtualViews = self.scene.renderer(self.model_config)
-        episodes = [sample.episode for sample in samples]
-        self.split = split_by_episode(episodes, config.validation_fraction, config.seed)
+        labels = [(sample.episode, sample.task) for sample in samples]  # one pass: each sample is read
+        self.split = split_by_episode([episode for episode, _ in labels], config.validation_fraction, config.seed,
+                                      [task for _, task in labels])
         self.provenance = training_provenance(samples, data_source)
         self.log_path = out / LOG_NAME
         self.checkpoints = out / "checkpoints"
@@ -297,11 +301,23 @@ class _Trainer:
 
     @torch.no_grad()
     def _validate(self, iteration: int) -> dict[str, float]:
+        """The validation episodes' loss and open-loop errors, and the same errors on a fixed,
+        unaugmented subset of the training samples ("fit_..."): the two together tell
+        underfitting (both high) from overfitting (only validation high)."""
         self.network.eval()
+        loss, figures = self._evaluate(self.split.validation)
+        _, fit = self._evaluate(fit_subset(self.split.train, len(self.split.validation)))
+        self.network.train()
+        figures = {"loss": loss, **figures, **{f"fit_{name}": value for name, value in fit.items()}}
+        self._log({"kind": "validation", "iteration": iteration, **figures})
+        draw_loss_curves(read_log(self.log_path), self.out / CURVES_NAME)
+        return figures
+
+    def _evaluate(self, indices: Sequence[int]) -> tuple[float, dict[str, float]]:
+        """(mean loss, ValidationMetrics.summary()) of the samples at `indices`, as they are."""
         metrics = ValidationMetrics()
-        total, count = 0.0, 0
+        total = 0.0
         size = self.config.validation_batch_size
-        indices = self.split.validation
         for first in range(0, len(indices), size):
             batch = collate_samples([self.samples[i] for i in indices[first : first + size]]).to(self.context.device)
             images, proprioception, token_ids, padding = network_inputs(batch, self.renderer, self.network.tokenize)
@@ -309,13 +325,8 @@ class _Trainer:
                 output = self.network(images, proprioception, token_ids, padding)
                 loss = pabicoop_loss(output, build_targets(batch.labels, self.renderer, self.model_config), self.model_config)
             total += float(loss.total) * len(batch)
-            count += len(batch)
             metrics.add(decode_keyframes(output, self.renderer, self.model_config), batch.labels)
-        self.network.train()
-        figures = {"loss": total / count, **metrics.summary()}
-        self._log({"kind": "validation", "iteration": iteration, **figures})
-        draw_loss_curves(read_log(self.log_path), self.out / CURVES_NAME)
-        return figures
+        return total / len(indices), metrics.summary()
 
     def _save_last(self, iteration: int, best: float | None) -> None:
         state: dict[str, Any] = {
@@ -337,6 +348,13 @@ class _Trainer:
         if self.context.is_main:
             with open(self.log_path, "a") as file:
                 file.write(json.dumps(entry) + "\n")
+
+
+def fit_subset(train: Sequence[int], count: int) -> list[int]:
+    """`count` training samples spread evenly over the training set (all of them if it is smaller)."""
+    if count >= len(train):
+        return list(train)
+    return [train[i] for i in np.linspace(0, len(train) - 1, count).round().astype(int)]
 
 
 def training_provenance(samples, data_source: str) -> dict:

@@ -102,7 +102,7 @@ def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, 
     assert main(arguments + ["--ablation", "decoders=primary_primary", "--ablation", "auxiliary_frame=base"]) == 0
     recipe = json.loads((run / "run.json").read_text())["recipe"]
     assert recipe["model_config"]["ablation"] == {"decoders": "primary_primary", "auxiliary_frame": "base",
-                                                  "role": "learned"}
+                                                  "role": "learned", "primary_token": "argmax"}
     full = load_training_config(config).recipe()
     full["model_config"].pop("ablation")
     recipe["model_config"].pop("ablation")

@@ -6,6 +6,7 @@ import dataclasses
 import json
 
 import cv2
+import numpy as np
 import pytest
 
 from pa_bicoop_ros.errors import InputError
@@ -67,9 +68,17 @@ def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quic
         assert entry["samples"] == 2  # the held-out episode's keyframes
         assert 0 <= entry["xi_accuracy"] <= 1 and 0 <= entry["gripper_accuracy"] <= 1
         assert 0 <= entry["rotation_error_deg"] <= 180 and entry["translation_error_cm"] > 0
+        for prefix in ("", "fit_"):  # the held-out episode, and as many training samples
+            for role in ("primary", "auxiliary"):
+                assert entry[f"{prefix}{role}_translation_cm"] > 0
+                assert 0 <= entry[f"{prefix}{role}_rotation_deg"] <= 180
+                assert 0 <= entry[f"{prefix}{role}_gripper_accuracy"] <= 1
+        assert entry["fit_samples"] == 2
     assert result.best_validation_loss == min(e["loss"] for e in validations)
     image = cv2.imread(str(run / "curves.png"))
-    assert image.shape == (540, 960, 3) and (image != 255).any()
+    # Two panels: the losses, and the errors per role; each has drawn lines in its role's colour.
+    assert image.shape == (840, 960, 3) and (image[:420] != 255).any()
+    assert (np.abs(image[420:].astype(int) - (40, 150, 40)).sum(-1) < 30).any()
     last = load_checkpoint(run / "checkpoints" / "last.pt", expected_cell=cell)
     assert last.training["iteration"] == 6
     # inference_node checks instructions against these
@@ -102,6 +111,17 @@ def test_the_split_keeps_each_episode_on_one_side_and_is_seeded():
     assert split_by_episode(episodes, 0.2, seed=5).validation_episodes != split.validation_episodes
     with pytest.raises(InputError, match="at least 2 episodes"):
         split_by_episode(["only"] * 4, 0.2, seed=0)
+
+
+def test_with_tasks_every_task_holds_out_episodes_of_its_own():
+    # 8 episodes of lift, 3 of push, 1 of hand: 10 % of each, at least one where a task has two.
+    counts = {"lift": 8, "push": 3, "hand": 1}
+    episodes = [f"{task}/{number}" for task, count in counts.items() for number in range(count) for _ in range(2)]
+    tasks = [episode.split("/")[0] for episode in episodes]
+    split = split_by_episode(episodes, 0.1, seed=0, tasks=tasks)
+    held = [episode.split("/")[0] for episode in split.validation_episodes]
+    assert sorted(held) == ["lift", "push"]  # hand's only episode trains
+    assert split_by_episode(episodes, 0.1, seed=0, tasks=tasks) == split
 
 
 def test_ranks_read_disjoint_shards_of_every_epoch():
