@@ -1,6 +1,6 @@
 # Deployment on a small CPU (2 cores): the paper's decoder depths, RVT-2's three views, small
 # images and width so that render + forward + decode fit a 20 fps camera. Measured on the 2-core
-# dev machine, batch 1: 64 px -> ~23 ms, 96 px -> ~28 ms for render (20k points) + forward +
+# dev machine, batch 1: 64 px -> ~23 ms, 96 px -> ~28 ms for render (20k points then; 16384 now) + forward +
 # decode; 96 px keeps the same 8 x 8 patch grid and gives sub-centimetre voxels (0.6-0.75 cm) in
 # the shipped cell's 0.60 x 0.72 x 0.60 m workspace.
 name: cpu

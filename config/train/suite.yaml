@@ -10,7 +10,7 @@ num_workers: 0
 log_interval: 25
 checkpoint_interval: 250
 optimizer:
-  lr: 5.0e-4                 # the paper's lr
+  lr: 2.0e-3                 # not the paper's 5e-4: at batch 8 x 3000 iterations it barely moves the primary decoder (models/pa_bicoop_cpu.md, #15)
   weight_decay: 1.0e-6
   betas: [0.9, 0.999]
   eps: 1.0e-6
