@@ -14,7 +14,7 @@ Reductions (batch means throughout):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch.nn import functional
@@ -31,10 +31,14 @@ class LossBreakdown:
     primary: torch.Tensor  # L_P
     auxiliary: torch.Tensor  # L_A, before lambda_A
     role: torch.Tensor  # L_xi, before lambda_xi
+    # The terms L_P and L_A sum, as they enter them (kappa applied): "primary_heatmap", ...,
+    # "auxiliary_points", "auxiliary_rotation", ...; the log shows which one dominates.
+    terms: dict[str, torch.Tensor] = field(default_factory=dict)
 
     def as_floats(self) -> dict[str, float]:
         names = ("total", "primary", "auxiliary", "role")
-        return {name: float(getattr(self, name).detach()) for name in names}
+        values = {name: float(getattr(self, name).detach()) for name in names}
+        return {**values, **{f"term_{name}": float(value.detach()) for name, value in self.terms.items()}}
 
 
 def circular_squared_error(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tensor:
@@ -46,6 +50,10 @@ def circular_squared_error(predicted_deg: torch.Tensor, target_deg: torch.Tensor
 
 
 def primary_loss(prediction: PrimaryPrediction, targets: ArmTargets) -> torch.Tensor:
+    return sum(primary_terms(prediction, targets).values())
+
+
+def primary_terms(prediction: PrimaryPrediction, targets: ArmTargets) -> dict[str, torch.Tensor]:
     log_heatmaps = torch.log_softmax(prediction.heatmap_logits.flatten(2), dim=-1)
     heatmap = -(targets.heatmaps.flatten(2) * log_heatmaps).sum(-1).mean()
     rotation = functional.cross_entropy(
@@ -53,12 +61,18 @@ def primary_loss(prediction: PrimaryPrediction, targets: ArmTargets) -> torch.Te
     ).reshape(targets.rotation_bins.shape).sum(-1).mean()
     gripper = functional.cross_entropy(prediction.gripper_logits, targets.gripper)
     collision = functional.cross_entropy(prediction.collision_logits, targets.collision)
-    return heatmap + rotation + gripper + collision
+    return {"heatmap": heatmap, "rotation": rotation, "gripper": gripper, "collision": collision}
 
 
 def auxiliary_loss(
     prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float, image_size: int, point_unit_px: float = 1.0
 ) -> torch.Tensor:
+    return sum(auxiliary_terms(prediction, targets, kappa, image_size, point_unit_px).values())
+
+
+def auxiliary_terms(
+    prediction: AuxiliaryPrediction, targets: LossTargets, kappa: float, image_size: int, point_unit_px: float = 1.0
+) -> dict[str, torch.Tensor]:
     # The paper's MSE over the multi-view 2D points; the paper leaves its unit open. The network
     # works in fractions of the image: an MSE in those is image_size^2 times weaker than the other
     # terms and the auxiliary translation barely learns (v1), one in pixels starts near 360 and
@@ -68,21 +82,23 @@ def auxiliary_loss(
     rotation = circular_squared_error(prediction.euler_deg, targets.auxiliary_euler_deg).mean()
     gripper = functional.cross_entropy(prediction.gripper_logits, targets.auxiliary.gripper)
     collision = functional.cross_entropy(prediction.collision_logits, targets.auxiliary.collision)
-    return points + gripper + collision + kappa * rotation
+    return {"points": points, "gripper": gripper, "collision": collision, "rotation": kappa * rotation}
 
 
 def pabicoop_loss(
     output: NetworkOutput, targets: LossTargets, config: ModelConfig
 ) -> LossBreakdown:
-    primary = primary_loss(output.primary, targets.primary)
+    primary_parts = primary_terms(output.primary, targets.primary)
     if isinstance(output.auxiliary, AuxiliaryPrediction):
-        auxiliary = auxiliary_loss(output.auxiliary, targets, config.kappa, config.image_size,
-                                   config.auxiliary_point_unit_px)
+        auxiliary_parts = auxiliary_terms(output.auxiliary, targets, config.kappa, config.image_size,
+                                          config.auxiliary_point_unit_px)
     else:
-        auxiliary = primary_loss(output.auxiliary, targets.auxiliary)
+        auxiliary_parts = primary_terms(output.auxiliary, targets.auxiliary)
+    primary, auxiliary = sum(primary_parts.values()), sum(auxiliary_parts.values())
     if output.role_logits is not None:
         role = functional.cross_entropy(output.role_logits, targets.primary_arm)
     else:
         role = torch.zeros((), device=primary.device)
     total = primary + config.lambda_auxiliary * auxiliary + config.lambda_role * role
-    return LossBreakdown(total=total, primary=primary, auxiliary=auxiliary, role=role)
+    terms = {**{f"primary_{k}": v for k, v in primary_parts.items()}, **{f"auxiliary_{k}": v for k, v in auxiliary_parts.items()}}
+    return LossBreakdown(total=total, primary=primary, auxiliary=auxiliary, role=role, terms=terms)
