@@ -1,9 +1,9 @@
 """Training curves as a PNG, drawn with OpenCV from the run's log (RUN/log.jsonl is the one source).
 
 Top panel: the training total loss per logged iteration (blue) and the validation loss (orange
-dots joined). Bottom panel, once validations have run: the open-loop median translation errors
-per arm role in cm, on the validation episodes (solid) and on the fit subset of training samples
-(thin): whether the policy is learning to place the arms, not only to lower its loss. Both on
+dots joined). Bottom panel, once validations (or, without validation episodes, fit checks) have
+run: the open-loop median translation errors per arm role in cm, on the validation episodes
+(thick) and on the fit subset of training samples (thin): whether the policy is learning to place the arms, not only to lower its loss. Both on
 log10 axes (they fall over orders of magnitude), iterations on x.
 """
 
@@ -34,6 +34,7 @@ def read_log(path: Path) -> list[dict]:
 def draw_loss_curves(log: list[dict], path: Path) -> None:
     """Write the curves of `log` (entries of kind train / validation) to `path` (PNG)."""
     validations = [entry for entry in log if entry["kind"] == "validation"]
+    evaluations = [entry for entry in log if entry["kind"] in ("validation", "fit")]  # fit: no held-out episodes
     loss_series = [
         ("train loss", _TRAIN_COLOUR, 2, False, [(e["iteration"], e["loss"]) for e in log if e["kind"] == "train"]),
         ("validation loss", _VALIDATION_COLOUR, 2, True, [(e["iteration"], e["loss"]) for e in validations]),
@@ -42,7 +43,7 @@ def draw_loss_curves(log: list[dict], path: Path) -> None:
     for role, colour in _ROLE_COLOURS.items():
         for prefix, label, thickness in (("", "validation", 2), ("fit_", "training fit", 1)):
             key = f"{prefix}{role}_translation_cm"
-            points = [(e["iteration"], e[key]) for e in validations if key in e]
+            points = [(e["iteration"], e[key]) for e in evaluations if key in e]
             if points:
                 error_series.append((f"{role} cm, {label}", colour, thickness, True, points))
     panels = [loss_series] + ([error_series] if error_series else [])

@@ -7,7 +7,8 @@ RUN folder::
     log.jsonl              one object per logged iteration ({"kind": "train", ...}) and per
                            validation ({"kind": "validation", ...}: the held-out episodes' loss and
                            open-loop errors per arm role, and "fit_..." the same errors on as many
-                           training samples)
+                           training samples; without validation episodes {"kind": "fit", ...}
+                           holds the fit_... errors on a tenth of the training samples)
     curves.png             training and validation loss and the open-loop errors (training.curves),
                            redrawn at each validation
     checkpoints/last.pt    every checkpoint_interval iterations and at the end, with training state
@@ -267,6 +268,8 @@ class _Trainer:
                     "kind": "train", "iteration": done, "loss": parts.pop("total"), **parts, "lr": lr,
                     "samples_per_s": (done - start) * config.batch_size * self.context.world_size / elapsed,
                 })
+            if main and not self.split.validation and (done % config.validation_interval == 0 or done == stop):
+                self._fit_only(done)
             if self.split.validation and (done % config.validation_interval == 0 or done == stop):
                 validation = self._validate(done) if main else None
                 if main and (best is None or validation["loss"] < best):
@@ -312,6 +315,16 @@ class _Trainer:
         self._log({"kind": "validation", "iteration": iteration, **figures})
         draw_loss_curves(read_log(self.log_path), self.out / CURVES_NAME)
         return figures
+
+    @torch.no_grad()
+    def _fit_only(self, iteration: int) -> None:
+        """Without validation episodes, still the open-loop errors on a fixed subset of the
+        training samples (as many as a tenth of the data would hold out): is it fitting?"""
+        self.network.eval()
+        _, fit = self._evaluate(fit_subset(self.split.train, max(1, len(self.split.train) // 10)))
+        self.network.train()
+        self._log({"kind": "fit", "iteration": iteration, **{f"fit_{name}": value for name, value in fit.items()}})
+        draw_loss_curves(read_log(self.log_path), self.out / CURVES_NAME)
 
     def _evaluate(self, indices: Sequence[int]) -> tuple[float, dict[str, float]]:
         """(mean loss, ValidationMetrics.summary()) of the samples at `indices`, as they are."""

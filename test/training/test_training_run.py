@@ -42,6 +42,10 @@ def test_a_short_run_on_a_tiny_dataset_lowers_the_loss(cell, tmp_path):
     result = train(config, samples, cell, tmp_path / "run", show_progress=False)
     assert len(result.losses) == 20
     assert sum(result.losses[-3:]) / 3 < 0.6 * sum(result.losses[:3]) / 3
+    # No validation episodes: the log still says how well it fits its own samples, at the end.
+    fits = [entry for entry in read_log(tmp_path / "run") if entry["kind"] == "fit"]
+    assert fits and fits[-1]["iteration"] == 20 and fits[-1]["fit_samples"] >= 1
+    assert fits[-1]["fit_primary_translation_cm"] > 0 and result.validation is None
 
 
 def test_a_resumed_run_continues_exactly_where_it_stopped(cell, samples, quick, tmp_path):
