@@ -30,11 +30,14 @@ $(STAMP): requirements.lock setup.py
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $@
 
-# Re-resolve requirements.in in a scratch venv and rewrite requirements.lock from it.
+# Resolve requirements.in in a scratch venv and rewrite requirements.lock from it. The existing
+# pins are constraints, so only new requirements (and their new dependencies) are added and no
+# pinned version moves; `make lock LOCK_UPGRADE=1` re-resolves everything on purpose (docs/stack.md).
+LOCK_CONSTRAINTS := $(if $(LOCK_UPGRADE),,$(if $(wildcard requirements.lock),-c requirements.lock))
 lock:
 	rm -rf .lock-venv && $(PYTHON) -m venv .lock-venv
 	.lock-venv/bin/pip install --quiet pip==$(PIP_VERSION)
-	.lock-venv/bin/pip install --quiet -r requirements.in
+	.lock-venv/bin/pip install --quiet -r requirements.in $(LOCK_CONSTRAINTS)
 	.lock-venv/bin/python tools/write_lock.py requirements.lock
 	rm -rf .lock-venv
 

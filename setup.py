@@ -37,6 +37,8 @@ setup(
         *data_files(DATA_FOLDERS),
     ],
     install_requires=["setuptools"],
+    # `pa-bicoop dataset export-lerobot` (data/lerobot_export.py); both are in requirements.lock too.
+    extras_require={"lerobot": ["pyarrow", "av"]},
     zip_safe=True,
     maintainer="pa_bicoop_ros maintainers",
     description="PA-BiCoop bimanual policy on two DoFbot arms under ROS 2 Jazzy",

@@ -1,5 +1,6 @@
 """`pa-bicoop dataset build BAGS... --out DIR`: episode bags -> a keyframe dataset (data.dataset);
-`dataset episodes | edit | show` (cli/dataset_episodes.py): a folder of episodes listed, curated, looked at."""
+`dataset episodes | edit | show | export-lerobot` (cli/dataset_episodes.py): a folder of episodes listed,
+curated, looked at, exported."""
 
 from __future__ import annotations
 

@@ -6,6 +6,8 @@
                                          validated whole first: a bad index changes nothing
     dataset show EPISODE --out PNG [--plot PNG]
                                          contact sheet of the keyframes, and the joint plot
+    dataset export-lerobot DIR --out OUT [--include-failures]
+                                         the episodes as a LeRobot dataset (v2.1: parquet + mp4)
 """
 
 from __future__ import annotations
@@ -40,6 +42,17 @@ def add_actions(actions: argparse._SubParsersAction) -> None:
     show.add_argument("--plot", metavar="PNG", help="the joint plot (default: OUT with _joints before .png)")
     show.add_argument("--cell", help="cell file (default: the shipped config/cell.yaml)")
     show.set_defaults(handler=run_show)
+
+    export = actions.add_parser("export-lerobot", help="the episodes as a LeRobot dataset (parquet + mp4)",
+                                description="LeRobot dataset format v2.1, one row per aligned frame: both arms' "
+                                "joint positions as observation.state, the next frame's as action, each camera's "
+                                "colour as an mp4, the instruction as the task (data/lerobot_export.py). Needs "
+                                "pyarrow and av (the extra `lerobot`).")
+    export.add_argument("directory", metavar="DIR", help="a folder of episodes")
+    export.add_argument("--out", required=True, metavar="OUT", help="the dataset folder (new or empty)")
+    export.add_argument("--include-failures", action="store_true", help="export episodes marked as failures too")
+    export.add_argument("--cell", help="cell file (default: the shipped config/cell.yaml)")
+    export.set_defaults(handler=run_export)
 
 
 def run_episodes(args: argparse.Namespace) -> int:
@@ -101,4 +114,21 @@ def run_show(args: argparse.Namespace) -> int:
     write_png(out, contact_sheet(view, cell, topics))
     write_png(plot, joint_plot(view))
     print(f"{view.bag.name}: {len(view.keyframes)} keyframes; contact sheet {out}, joint plot {plot}")
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.cell import load_cell
+    from pa_bicoop_ros.data.bag_observations import ObservationTopics
+    from pa_bicoop_ros.data.lerobot_export import export_lerobot
+
+    cell = load_cell(args.cell)
+    summary = export_lerobot(Path(args.directory), Path(args.out), cell, ObservationTopics.from_cell(cell),
+                             include_failures=args.include_failures)
+    for bag, frames in summary.exported:
+        print(f"exported   {bag.name}: {frames} frames")
+    for bag, why in summary.left_out:
+        print(f"left out   {bag.name}: {why}")
+    print(f"dataset    {summary.out}: {len(summary.exported)} episode(s), {summary.frames} frames at "
+          f"{summary.fps} frames/s, {len(summary.tasks)} task(s), video {summary.codec}")
     return 0

@@ -62,10 +62,12 @@ def write_synthetic_episode(
     start_ns: int = 1_000 * _NS,
     joint_offset_ns: int = 2_000_000,
     drop_depth_frames: Collection[int] = (),
+    blue_step: int = 0,
 ) -> Path:
     """Record one episode of len(positions) frames into `directory`; returns the bag path.
 
     `drop_depth_frames` lists frames whose depth images are left out, as a driver drops them.
+    `blue_step` adds that much to the blue channel each frame (modulo 256), so that frames differ.
     """
     topics = ObservationTopics.from_cell(cell)
     recorder = EpisodeRecorder(directory, {**topics.required(), topics.instruction: STRING_TYPE})
@@ -84,6 +86,9 @@ def write_synthetic_episode(
         stamp_ns = start_ns + round(frame * _NS / rate_hz)
         stamp = _time(stamp_ns)
         for camera_topics, intrinsics, rgb, depth_mm in cameras:
+            if blue_step:
+                rgb = rgb.copy()
+                rgb[..., 2] = (128 + frame * blue_step) % 256
             messages = (
                 (camera_topics.color, numpy_to_image(rgb, "rgb8", stamp)),
                 (camera_topics.depth, numpy_to_image(depth_mm, "16UC1", stamp)),
