@@ -88,6 +88,7 @@ def export_lerobot(directory: Path, out: Path, cell: CellConfig, topics: Observa
                    include_failures: bool = False) -> ExportSummary:
     """Write the LeRobot dataset of `directory`'s episodes to `out` (new, or an empty folder)."""
     directory, out = Path(directory), Path(out)
+    _require_packages()
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise LeRobotExportError(f"--out {out} exists and is not an empty folder; nothing written")
     episodes, left_out = _read_episodes(directory, cell, topics, include_failures)
@@ -104,6 +105,15 @@ def export_lerobot(directory: Path, out: Path, cell: CellConfig, topics: Observa
         shutil.rmtree(partial, ignore_errors=True)
         raise
     return summary
+
+
+def _require_packages() -> None:
+    try:
+        import av  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as error:
+        raise LeRobotExportError(f"the LeRobot export needs pyarrow and av ({error}): "
+                                 "pip install 'pa_bicoop_ros[lerobot]', or install requirements.lock") from None
 
 
 def _read_episodes(directory: Path, cell: CellConfig, topics: ObservationTopics,
@@ -352,7 +362,7 @@ def _info(episodes: list[_Episode], cell: CellConfig, fps: int, codec: str, tota
         "index": {"dtype": "int64", **scalar},
         "task_index": {"dtype": "int64", **scalar},
         "keyframe": {"dtype": "bool", **scalar},
-        "primary_arm": {"dtype": "int64", "shape": [1], "names": list(ARM_SIDES)},
+        "primary_arm": {"dtype": "int64", **scalar},  # an index into ARM_SIDES: 0 left, 1 right
     })
     count = len(episodes)
     return {

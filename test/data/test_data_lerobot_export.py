@@ -3,6 +3,7 @@ format's own readers (pyarrow for the tables, av for the videos) and compared wi
 folders that cannot be exported are refused with nothing written."""
 
 import json
+import sys
 
 import av
 import numpy as np
@@ -175,3 +176,10 @@ def test_a_folder_that_cannot_be_exported_is_refused_with_nothing_written(tmp_pa
     error = capsys.readouterr().err
     assert expected in error and "nothing written" in error, error
     assert written(tmp_path) == before
+
+
+def test_without_av_the_export_says_what_to_install(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "av", None)  # `import av` now fails as on an install without the extra
+    (tmp_path / "demos").mkdir()
+    assert main(["dataset", "export-lerobot", str(tmp_path / "demos"), "--out", str(tmp_path / "out")]) == 2
+    assert "needs pyarrow and av" in capsys.readouterr().err and not (tmp_path / "out").exists()
