@@ -127,7 +127,11 @@ def run_session(args: argparse.Namespace, recorder: RecorderSettings) -> int:
     display = SessionDisplay()
     keys = SessionKeys(warn=display.say)
     session_cell = None
-    signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM ends the session as Ctrl-C does: the episode kept
+    # SIGINT and SIGTERM end the session, the episode kept. SIGINT explicitly too: a process
+    # started in the background by a non-interactive shell inherits it ignored, and Python then
+    # installs no handler of its own (rclpy's, which `record` uses, is installed regardless).
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _interrupt)
     try:
         session_cell = start_session_cell(cell, cell_file, recorder, args.driver)
         RecordingSession(settings, session_cell, keys, display).run()

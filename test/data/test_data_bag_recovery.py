@@ -41,7 +41,8 @@ def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp
             driver.send_signal(signal.SIGKILL)
         finally:
             driver.kill()
-            acknowledged = [line.split() for line in driver.communicate()[0].splitlines()]
+            # What follows the last newline is a line the kill cut off: not acknowledged.
+            acknowledged = [line.split() for line in driver.communicate()[0].split("\n")[:-1]]
         assert unfinished_bags(out) == [episode]
         report = recover_bag(episode)
         recorded = set(read_all(episode))
