@@ -8,6 +8,13 @@ Each episode is the same loop the nodes run (sim/episode.py: render the cameras,
 keyframe, IK + one synchronised trajectory through the safety layer, physics), from a seed that
 fixes the scene and the instruction. Evaluation seeds must not be seeds the policy was trained
 on: `check_disjoint_seeds` refuses any overlap it can see.
+
+Open loop (`open_loop=True`): the clean scripted expert drives every episode, and at each of its
+keyframes the evaluated policy predicts from the same state (the same rendered cameras), without
+acting. Its errors against the expert's keyframe, per arm role (the expert's label) and for the
+first keyframe apart (both arms at home: the one keyframe that must be read from the scene alone),
+are the figures the training log gives on held-out episodes (training/metrics.py), here on
+evaluation seeds and on the observations the closed loop renders.
 """
 
 from __future__ import annotations
@@ -20,18 +27,21 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from pa_bicoop_ros.cell.config import CellConfig
+from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
 from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.policy import Policy
 from pa_bicoop_ros.sim.controller import KeyframeController
 from pa_bicoop_ros.sim.baselines import MeanKeyframes, Noise, NoisyExpert, expert_keyframes, mean_keyframes
 from pa_bicoop_ros.sim.episode import EpisodeResult, KeyframePolicy, run_episode
+from pa_bicoop_ros.sim.experts import make_expert
 from pa_bicoop_ros.sim.learned_policy import LearnedPolicy
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
 from pa_bicoop_ros.sim.snapshots import write_strip
 from pa_bicoop_ros.sim.task_registry import make_task
+from pa_bicoop_ros.training.metrics import ValidationMetrics
 
 
 class SeedOverlapError(InputError):
@@ -42,6 +52,21 @@ class SeedOverlapError(InputError):
 class TaskScore:
     task: str
     results: list[EpisodeResult] = field(default_factory=list)
+    open_loop: dict[str, ValidationMetrics] = field(default_factory=dict)  # OPEN_LOOP_GROUPS -> errors
+
+    def add_open_loop(self, index: int, predicted: BimanualKeyframe, truth: BimanualKeyframe) -> None:
+        """The evaluated policy's keyframe against the expert's, the `index`-th of its episode."""
+        groups = ("all", "first_keyframe" if index == 0 else "later_keyframes")
+        arms = [truth.arm(side) for side in ARM_SIDES]
+        for group in groups:
+            self.open_loop.setdefault(group, ValidationMetrics()).add_sample(
+                predicted,
+                predicted.primary_arm,
+                np.array([arm.position for arm in arms]),
+                np.array([arm.quaternion_xyzw for arm in arms]),
+                np.array([arm.gripper_closed for arm in arms]),
+                ARM_SIDES.index(truth.primary_arm),
+            )
 
     @property
     def successes(self) -> int:
@@ -66,7 +91,32 @@ class TaskScore:
             "failures": failures,
             "refusals": sum(len(result.refusals) for result in self.results),
             "projections": sum(len(result.projections) for result in self.results),
+            **({"open_loop": {group: self.open_loop[group].summary() for group in OPEN_LOOP_GROUPS
+                              if group in self.open_loop}} if self.open_loop else {}),
         }
+
+
+OPEN_LOOP_GROUPS = ("all", "first_keyframe", "later_keyframes")
+
+
+class ExpertLed:
+    """Open loop: `expert` drives; at each of its keyframes `evaluated` predicts from the same
+    state first (it is never executed), and `record(index, predicted, truth)` keeps the pair."""
+
+    def __init__(self, expert: KeyframePolicy, evaluated: KeyframePolicy,
+                 record: Callable[[int, BimanualKeyframe, BimanualKeyframe], None]) -> None:
+        self.expert = expert
+        self.evaluated = evaluated
+        self.record = record
+        self._index = 0
+
+    def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None:
+        predicted = self.evaluated.next_keyframe(sim)
+        truth = self.expert.next_keyframe(sim)
+        if truth is not None and predicted is not None:
+            self.record(self._index, predicted, truth)
+            self._index += 1
+        return truth
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -122,10 +172,12 @@ def evaluate(
     on_episode: Callable[[EpisodeResult, float], None] | None = None,
     failure_strips: Path | None = None,
     project_near_misses: bool = True,
+    open_loop: bool = False,
 ) -> dict[str, TaskScore]:
     """`episodes` closed-loop episodes per task from seeds seed_base, seed_base + 1, ...; with
     failure_strips, a PNG of the first camera at each keyframe (a checkpoint's) and at the end of
-    every failed episode goes there as TASK_SEED.png."""
+    every failed episode goes there as TASK_SEED.png. open_loop: the expert drives and the policy
+    is scored against it (the module notes); the episodes' results are then the expert's."""
     if spec.kind not in POLICY_KINDS:
         raise InputError(f"unknown policy {spec.kind!r}; the policies are: {', '.join(POLICY_KINDS)}")
     cameras = [resized_camera(camera, *camera_size) for camera in cell.cameras.values()]
@@ -152,6 +204,8 @@ def evaluate(
                         made.append(MeanKeyframes(replay))
                     else:
                         made.append(LearnedPolicy(spec.checkpoint, renderers, instruction))
+                    if open_loop:
+                        return ExpertLed(make_expert(task, sim_, kinematics), made[-1], score.add_open_loop)
                     return made[-1]
 
                 controller = KeyframeController(cell, kinematics, project_near_misses)
@@ -170,8 +224,11 @@ def evaluate(
     return scores
 
 
-def evaluation_report(scores: dict[str, TaskScore], policy: dict, seed_base: int, project_near_misses: bool = True) -> dict:
-    """The JSON report; `policy` names what ran (PolicySpec.describe, plus the checkpoint's path)."""
+def evaluation_report(scores: dict[str, TaskScore], policy: dict, seed_base: int, project_near_misses: bool = True,
+                      open_loop: bool = False) -> dict:
+    """The JSON report; `policy` names what ran (PolicySpec.describe, plus the checkpoint's path).
+    Open loop: each task's success figures are the driving expert's, and "open_loop" holds the
+    policy's errors."""
     tasks = {name: score.summary() for name, score in scores.items()}
     rates = [summary["success_rate"] for summary in tasks.values()]
     return {
@@ -180,4 +237,5 @@ def evaluation_report(scores: dict[str, TaskScore], policy: dict, seed_base: int
         "policy": policy,
         "projection": project_near_misses,
         "seed_base": seed_base,
+        "open_loop": open_loop,
     }

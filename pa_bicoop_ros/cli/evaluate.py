@@ -9,6 +9,10 @@ refused instead of projected. One line per episode on stderr; the last line of s
 object: {"tasks": {NAME: {"success_rate", "episodes", "ci95", "seeds", "failures", "refusals",
 "projections"}}, "average_success", "policy": {"kind", ...}, "projection", "seed_base"}.
 Seeds the checkpoint was trained on (or the mean-keyframes' training seeds) are refused.
+`--open-loop`: the clean expert drives and the policy only predicts, at each expert keyframe, from
+the same state; each task then also has "open_loop": {"all", "first_keyframe", "later_keyframes"}
+with the training log's per-role errors (primary_translation_cm, ..._rotation_deg,
+..._gripper_accuracy, the same for auxiliary, xi_accuracy against the expert's role label).
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--noise-cm", type=float, default=0.0, help="--policy expert: median position error per arm (cm)")
     parser.add_argument("--noise-deg", type=float, default=0.0, help="--policy expert: median rotation error per arm (deg)")
     parser.add_argument("--no-projection", action="store_true", help="refuse near-miss targets instead of projecting them")
+    parser.add_argument("--open-loop", action="store_true",
+                        help="the expert drives; score the policy's keyframe against the expert's at each of its keyframes")
     parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), metavar="TASK", help="task names (default: every task: %(choices)s)")
     parser.add_argument("--episodes", type=int, default=25, help="episodes per task (default 25)")
     parser.add_argument("--seed-base", type=int, default=100_000, help="seed of each task's first episode")
@@ -91,9 +97,16 @@ def run_eval(args: argparse.Namespace) -> int:
 
     projection = not args.no_projection
     scores = evaluate(spec, cell, tasks, args.episodes, args.seed_base, (args.camera_width, args.camera_height),
-                      report, args.failure_strips, projection)
-    summary = evaluation_report(scores, described, args.seed_base, projection)
-    if not args.json:
+                      report, args.failure_strips, projection, args.open_loop)
+    summary = evaluation_report(scores, described, args.seed_base, projection, args.open_loop)
+    if not args.json and args.open_loop:
+        for name, task in summary["tasks"].items():
+            for group, figures in task["open_loop"].items():
+                print(f"{name} {group}: " + ", ".join(
+                    f"{role} {figures[role + '_translation_cm']:.2f} cm {figures[role + '_rotation_deg']:.1f} deg "
+                    f"grip {figures[role + '_gripper_accuracy']:.0%}" for role in ("primary", "auxiliary"))
+                      + f" ({figures['samples']} keyframes)")
+    elif not args.json:
         for name, task in summary["tasks"].items():
             low, high = task["ci95"]
             print(f"{name}: {task['success_rate']:.0%} of {task['episodes']} (95 % CI {low:.0%}..{high:.0%})")

@@ -13,11 +13,19 @@ Per role (the labelled one: primary_*, auxiliary_*): the median translation (cm)
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 
 from pa_bicoop_ros.model.decoding import KeyframePrediction
 from pa_bicoop_ros.model.outputs import ARM_SIDES
 from pa_bicoop_ros.model.targets import KeyframeLabels
+
+
+class ArmsBySide(Protocol):
+    """A decoded prediction or a keyframe: one arm target per side."""
+
+    def arm(self, side: str): ...
 
 
 class ValidationMetrics:
@@ -36,16 +44,30 @@ class ValidationMetrics:
         grippers = labels.gripper_closed.detach().cpu().numpy().astype(bool)
         primary = labels.primary_arm.detach().cpu().numpy()
         for row, keyframe in enumerate(keyframes):
-            arms = [keyframe.arm(side) for side in ARM_SIDES]
-            self._translation_cm.append(
-                np.array([np.linalg.norm(arm.position - positions[row, i]) * 100 for i, arm in enumerate(arms)])
-            )
-            self._rotation_deg.append(
-                np.array([geodesic_deg(arm.quaternion_xyzw, quaternions[row, i]) for i, arm in enumerate(arms)])
-            )
-            self._gripper_correct.append(np.array([arm.gripper_closed for arm in arms]) == grippers[row])
-            self._xi_correct.append(keyframe.primary_arm == ARM_SIDES[int(primary[row])])
-            self._primary_index.append(int(primary[row]))
+            self.add_sample(keyframe, keyframe.primary_arm, positions[row], quaternions[row], grippers[row], int(primary[row]))
+
+    def add_sample(
+        self,
+        predicted: ArmsBySide,
+        predicted_primary: str,
+        positions: np.ndarray,
+        quaternions: np.ndarray,
+        grippers: np.ndarray,
+        primary_index: int,
+    ) -> None:
+        """One sample: the predicted arms (anything with .arm(side) giving position,
+        quaternion_xyzw, gripper_closed) against the true (2, 3) positions, (2, 4) quaternions,
+        (2,) grippers of the left and right arm and the labelled primary arm's index."""
+        arms = [predicted.arm(side) for side in ARM_SIDES]
+        self._translation_cm.append(
+            np.array([np.linalg.norm(arm.position - positions[i]) * 100 for i, arm in enumerate(arms)])
+        )
+        self._rotation_deg.append(
+            np.array([geodesic_deg(arm.quaternion_xyzw, quaternions[i]) for i, arm in enumerate(arms)])
+        )
+        self._gripper_correct.append(np.array([arm.gripper_closed for arm in arms]) == np.asarray(grippers, dtype=bool))
+        self._xi_correct.append(predicted_primary == ARM_SIDES[primary_index])
+        self._primary_index.append(primary_index)
 
     def summary(self) -> dict[str, float]:
         if not self._xi_correct:

@@ -70,3 +70,33 @@ def test_eval_needs_what_each_policy_runs_on(capsys):
     code = main(["eval", "--policy", "mean-keyframes", "--train-seeds", "3-5", "--tasks", "push_box", "--episodes", "2",
                  "--seed-base", "4"])
     assert code == 2 and "were training seeds" in capsys.readouterr().err
+
+
+def open_loop_summary(capsys, *policy_arguments: str) -> dict:
+    code = main(["eval", "--open-loop", *policy_arguments, "--tasks", "push_box", "--episodes", "1",
+                 "--seed-base", "500", "--json"])
+    assert code == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_open_loop_scores_the_expert_against_itself_as_exact(capsys):
+    summary = open_loop_summary(capsys, "--policy", "expert")
+    assert summary["open_loop"] is True
+    groups = summary["tasks"]["push_box"]["open_loop"]
+    assert set(groups) == {"all", "first_keyframe", "later_keyframes"}
+    assert groups["first_keyframe"]["samples"] == 1
+    assert groups["all"]["samples"] == groups["first_keyframe"]["samples"] + groups["later_keyframes"]["samples"]
+    for role in ("primary", "auxiliary"):
+        assert groups["all"][f"{role}_translation_cm"] < 1e-6
+        assert groups["all"][f"{role}_rotation_deg"] < 1e-3
+        assert groups["all"][f"{role}_gripper_accuracy"] == 1.0
+    assert groups["all"]["xi_accuracy"] == 1.0
+
+
+def test_open_loop_measures_the_noise_and_the_blind_replay(capsys):
+    noisy = open_loop_summary(capsys, "--policy", "expert", "--noise-cm", "2", "--noise-deg", "5")
+    figures = noisy["tasks"]["push_box"]["open_loop"]["all"]
+    # The noise is scaled to a 2 cm / 5 deg median per arm; a few keyframes give a rough median.
+    assert 0.5 < figures["primary_translation_cm"] < 5.0 and 1.0 < figures["primary_rotation_deg"] < 12.0
+    blind = open_loop_summary(capsys, "--policy", "mean-keyframes", "--train-seeds", "0-1")
+    assert blind["tasks"]["push_box"]["open_loop"]["all"]["primary_translation_cm"] > 0.5
