@@ -5,7 +5,7 @@ inference_node:
     cell: ""                          # empty: the shipped config/cell.yaml
     checkpoint: ""                    # empty: the shipped models/pa_bicoop_cpu.pt
     device: cpu                       # cpu or cuda
-    threads: 0                        # torch intra-op threads; 0: torch's default
+    threads: 1                        # torch intra-op threads; 0: torch's default (one per core, slow on a shared CPU)
     trigger: arrived                  # arrived: a keyframe after each arrival; rate: at rate_hz
     rate_hz: 2.0
     joint_state_timeout_s: 0.5

@@ -1,7 +1,9 @@
 """inference_node: RGB-D + instruction + joint states -> the PA-BiCoop keyframe of both arms.
 
 Parameters: cell, checkpoint (default: the shipped models/pa_bicoop_cpu.pt), device (cpu, cuda),
-threads (torch intra-op threads; 0 keeps torch's default), trigger ("arrived": one keyframe each
+threads (torch intra-op threads, default 1: the node shares its CPU with the camera driver, the
+trajectory node and the driver, and torch's default of one spinning thread per core made each
+prediction 7-23x slower in `make demo` on 2 cores; 0 keeps torch's default), trigger ("arrived": one keyframe each
 time trajectory_node reports idle, arrived, aborted or refused, closed-loop keyframe stepping, from
 the first frames taken at or after the status's stamp_ns, every trigger answered in order even
 when predictions take longer than the triggers' spacing, as in a replayed bag on a loaded machine;
@@ -61,7 +63,7 @@ class InferenceNode(Node):
         cell = load_cell(declare_cell_parameter(self))
         checkpoint = parameter("checkpoint", "", "policy; empty: the shipped one") or str(default_checkpoint_file())
         device = parameter("device", "cpu", "torch device of the policy", choices=("cpu", "cuda"))
-        threads = parameter("threads", 0, "torch intra-op threads; 0: torch's default", minimum=0, maximum=256)
+        threads = parameter("threads", 1, "torch intra-op threads; 0: torch's default (one per core)", minimum=0, maximum=256)
         self.trigger = parameter("trigger", "arrived", "arrived: a keyframe after each arrival; rate: at rate_hz",
                                  choices=TRIGGERS)
         unknown_instruction = parameter("unknown_instruction", "warn", "an instruction the checkpoint was not "
