@@ -8,7 +8,6 @@ views: [top, front, side]
 image_size: 96
 image_channels: 9
 patch_size: 12
-patch_embedding: linear       # one strided convolution; conv_stem: 3x3 convolutions first (model/encoder.py)
 width: 96
 heads: 4
 mlp_ratio: 2

@@ -5,7 +5,6 @@ views: [top, front, back, left, right]
 image_size: 220
 image_channels: 9
 patch_size: 11
-patch_embedding: linear       # one strided convolution; conv_stem: 3x3 convolutions first (model/encoder.py)
 width: 512
 heads: 8
 mlp_ratio: 4

@@ -17,14 +17,13 @@ VIEW_NAMES = ("top", "front", "side", "back", "left", "right")
 DECODER_MODES = ("primary_auxiliary", "primary_primary")
 AUXILIARY_FRAMES = ("primary", "base")  # C_pc (the paper) or C_bc
 ROLE_MODES = ("learned", "fixed_left", "fixed_right")
-PATCH_EMBEDDINGS = ("linear", "conv_stem")  # how the encoder turns a view into patch tokens (model/encoder.py)
 PRIMARY_TOKENS = ("argmax", "soft")  # the auxiliary decoder reads the primary's argmax (the paper) or expectations
 
 
 _LOSS_KEYS = ("heatmap_sigma_px", "lambda_auxiliary", "lambda_role", "kappa", "auxiliary_point_unit_px")
 _ABLATION_KEYS = ("decoders", "auxiliary_frame", "role", "primary_token")
 # What a config written before a key existed was trained with: checkpoints keep loading unchanged.
-_LEGACY_DEFAULTS = {"auxiliary_point_unit_px": 1.0, "primary_token": "soft", "patch_embedding": "linear"}
+_LEGACY_DEFAULTS = {"auxiliary_point_unit_px": 1.0, "primary_token": "soft"}
 
 
 @dataclass(frozen=True)
@@ -42,7 +41,6 @@ class ModelConfig:
     image_size: int  # S: every virtual view is S x S pixels
     image_channels: int  # C of the renderer's images
     patch_size: int
-    patch_embedding: str  # PATCH_EMBEDDINGS
     width: int  # token width of the encoder and every decoder
     heads: int
     mlp_ratio: int  # hidden width of each transformer MLP = mlp_ratio * width
@@ -118,9 +116,6 @@ def read_model_config(root: ConfigNode, defaults: dict[str, Any] | None = None) 
     patch_size = root.integer("patch_size", minimum=1)
     if image_size % patch_size:
         raise root.error("patch_size", f"{patch_size} does not divide image_size {image_size}")
-    patch_embedding = root.choice("patch_embedding", PATCH_EMBEDDINGS, **_default(defaults, "patch_embedding"))
-    if patch_embedding == "conv_stem" and patch_size % 4:
-        raise root.error("patch_size", f"the conv_stem halves each view twice: {patch_size} is not a multiple of 4")
     width = root.integer("width", minimum=4)
     heads = root.integer("heads", minimum=1)
     if width % heads:
@@ -163,7 +158,6 @@ def read_model_config(root: ConfigNode, defaults: dict[str, Any] | None = None) 
         image_size=image_size,
         image_channels=root.integer("image_channels", minimum=1),
         patch_size=patch_size,
-        patch_embedding=patch_embedding,
         width=width,
         heads=heads,
         mlp_ratio=root.integer("mlp_ratio", minimum=1),

@@ -1,14 +1,8 @@
 """The shared RVT-style encoder: virtual views, proprioception, language -> image/language tokens.
 
-Each view's C-channel image is cut into patches; every patch token gets a
+Each view's C-channel image is cut into patches (a strided convolution); every patch token gets a
 learned per-view position and the proprioception embedding (both arms, 12 joint positions, left
-arm first in ARM_JOINTS order). Patches come from one strided convolution (`linear`, ViT and
-RVT) or from a small convolutional stem (`conv_stem`: 3x3 convolutions at full, half and quarter
-resolution, then a strided one to the patch grid). Early convolutions are known to make vision
-transformers train faster and more stably (Xiao et al. 2021), which is what a 2-core CPU budget
-needs; the stem's full-resolution features also go to the primary decoder's pixel stage
-(`EncodedTokens.pixel_features`), so the heatmap sees local evidence that the patch tokens blur.
-Within-view self-attention layers run on each view's patches
+arm first in ARM_JOINTS order). Within-view self-attention layers run on each view's patches
 alone, then joint layers run over the patches of all views together with the language tokens.
 
 Proprioception is normalised as ``(q - centre) / half_range`` with buffers set from joint limits
@@ -30,31 +24,12 @@ from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.text_encoder import build_text_encoder
 
 PROPRIOCEPTION_SIZE = 12  # two arms x ARM_JOINTS
-STEM_PIXEL_CHANNELS = 16  # the conv stem's full-resolution features (then 32 at half, 64 at quarter resolution)
-
-
-class ConvStem(nn.Module):
-    """(N, C, S, S) views -> their full-resolution features and (N, width, S / patch, S / patch) patches."""
-
-    def __init__(self, channels: int, width: int, patch_size: int) -> None:
-        super().__init__()
-        self.full = nn.Sequential(nn.Conv2d(channels, STEM_PIXEL_CHANNELS, 3, padding=1), nn.GELU())
-        self.reduce = nn.Sequential(
-            nn.Conv2d(STEM_PIXEL_CHANNELS, 32, 3, stride=2, padding=1), nn.GELU(),
-            nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.GELU(),
-            nn.Conv2d(64, width, kernel_size=patch_size // 4, stride=patch_size // 4),
-        )
-
-    def forward(self, views: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        full = self.full(views)
-        return full, self.reduce(full)
 
 
 class EncodedTokens(NamedTuple):
     image: torch.Tensor  # (B, V, P, D), P = (S / patch)^2 patches in row-major order
     language: torch.Tensor  # (B, L, D)
     language_padding: torch.Tensor  # (B, L) bool, True at padding tokens
-    pixel_features: torch.Tensor | None = None  # (B, V, STEM_PIXEL_CHANNELS, S, S): the conv stem's first stage
 
     def image_and_language(self) -> tuple[torch.Tensor, torch.Tensor]:
         """All views' image tokens, then the language tokens (B, V P + L, D); the padding mask."""
@@ -77,12 +52,9 @@ class SharedEncoder(nn.Module):
         self.config = config
         width = config.width
         patches = config.patches_per_side**2
-        if config.patch_embedding == "conv_stem":
-            self.patch_embedding = ConvStem(config.image_channels, width, config.patch_size)
-        else:
-            self.patch_embedding = nn.Conv2d(
-                config.image_channels, width, kernel_size=config.patch_size, stride=config.patch_size
-            )
+        self.patch_embedding = nn.Conv2d(
+            config.image_channels, width, kernel_size=config.patch_size, stride=config.patch_size
+        )
         self.view_positions = nn.Parameter(torch.randn(config.view_count, patches, width) * 0.02)
         self.proprioception_embedding = FeedForward(PROPRIOCEPTION_SIZE, width, width)
         self.text_encoder = build_text_encoder(
@@ -136,12 +108,7 @@ class SharedEncoder(nn.Module):
                 f"proprioception must have shape ({batch}, {PROPRIOCEPTION_SIZE}), "
                 f"got {tuple(proprioception.shape)}"
             )
-        pixel_features = None
-        if isinstance(self.patch_embedding, ConvStem):
-            pixel_features, patches = self.patch_embedding(images.flatten(0, 1))
-            pixel_features = pixel_features.reshape(batch, config.view_count, *pixel_features.shape[1:])
-        else:
-            patches = self.patch_embedding(images.flatten(0, 1))  # (B V, D, h, w)
+        patches = self.patch_embedding(images.flatten(0, 1))  # (B V, D, h, w)
         tokens = patches.flatten(2).transpose(1, 2)
         tokens = tokens.reshape(batch, config.view_count, -1, config.width)
         joints = (proprioception - self.proprioception_centre) / self.proprioception_half_range
@@ -165,5 +132,4 @@ class SharedEncoder(nn.Module):
             image=joint[:, :image_count].reshape(batch, config.view_count, -1, config.width),
             language=joint[:, image_count:],
             language_padding=token_padding,
-            pixel_features=pixel_features,
         )

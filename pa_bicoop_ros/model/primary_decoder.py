@@ -11,8 +11,7 @@ Sub-patch precision: upsampling is linear, so convs after it alone give a piecew
 whose peak can only sit on the patch grid (8 px apart in `tiny`). As in RVT's decoder, the second
 conv therefore also sees the full-resolution view image (whose channels include each pixel's
 normalised coordinates) and is followed by a nonlinearity, and only then projected to logits:
-the peak can land on any pixel. With the encoder's conv stem, that conv also sees the stem's
-full-resolution features.
+the peak can land on any pixel.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from torch.nn import functional
 
 from pa_bicoop_ros.model.blocks import FeedForward, SelfAttentionBlock
 from pa_bicoop_ros.model.config import ModelConfig
-from pa_bicoop_ros.model.encoder import STEM_PIXEL_CHANNELS, EncodedTokens
+from pa_bicoop_ros.model.encoder import EncodedTokens
 from pa_bicoop_ros.model.outputs import PrimaryPrediction
 
 
@@ -39,9 +38,8 @@ class PrimaryDecoder(nn.Module):
         )
         self.norm = nn.LayerNorm(width)
         self.patch_conv = nn.Conv2d(width, channels, kernel_size=3, padding=1)
-        stem = STEM_PIXEL_CHANNELS if config.patch_embedding == "conv_stem" else 0
         self.pixel_conv = nn.Conv2d(
-            channels + config.image_channels + stem, channels, kernel_size=3, padding=1
+            channels + config.image_channels, channels, kernel_size=3, padding=1
         )
         self.heatmap_projection = nn.Conv2d(channels, 1, kernel_size=1)
         joint_features = 2 * channels * config.view_count
@@ -64,10 +62,7 @@ class PrimaryDecoder(nn.Module):
         features = functional.interpolate(
             features, size=(size, size), mode="bilinear", align_corners=False
         )
-        pixels = [images.flatten(0, 1)]
-        if tokens.pixel_features is not None:
-            pixels.append(tokens.pixel_features.flatten(0, 1))
-        features = torch.cat([features, *pixels], dim=1)
+        features = torch.cat([features, images.flatten(0, 1)], dim=1)
         features = functional.gelu(self.pixel_conv(features))
         heatmap_logits = self.heatmap_projection(features).reshape(batch, views, size * size)
 

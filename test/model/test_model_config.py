@@ -21,9 +21,9 @@ def test_shipped_configs_load_and_round_trip_through_a_dict(name):
 
 def test_a_config_saved_before_the_token_switch_and_point_unit_keeps_what_it_was_trained_with(tmp_path):
     data = load_model_config("cpu").to_dict()
-    del data["ablation"]["primary_token"], data["loss"]["auxiliary_point_unit_px"], data["patch_embedding"]
+    del data["ablation"]["primary_token"], data["loss"]["auxiliary_point_unit_px"]
     old = model_config_from_dict(data)  # a checkpoint of before #15
-    assert (old.primary_token, old.auxiliary_point_unit_px, old.patch_embedding) == ("soft", 1.0, "linear")
+    assert (old.primary_token, old.auxiliary_point_unit_px) == ("soft", 1.0)
     # A model YAML must say so: a missing switch is an error, never a silent choice.
     path = _write_variant(tmp_path, lambda d: d["ablation"].pop("primary_token"))
     with pytest.raises(ConfigError, match="primary_token"):
@@ -54,8 +54,6 @@ def _write_variant(tmp_path: Path, change) -> Path:
         (lambda d: d["ablation"].update(role="random"), "ablation.role", "expected one of"),
         (lambda d: d["ablation"].update(decoders="primary_primary"), "ablation.auxiliary_frame", "set it to base"),
         (lambda d: d.update(patch_size=5), "patch_size", "does not divide"),
-        (lambda d: d.update(patch_embedding="conv_stem", image_size=36, patch_size=6), "patch_size", "not a multiple of 4"),
-        (lambda d: d.update(patch_embedding="resnet"), "patch_embedding", "expected one of"),
         (lambda d: d.update(rotation_resolution_deg=7), "rotation_resolution_deg", "does not divide 360"),
         (lambda d: d.update(views=["top", "below"]), "views", "expected distinct names"),
         (lambda d: d["loss"].update(lamda_role=1.0), "loss", "unknown key(s): lamda_role"),

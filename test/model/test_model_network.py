@@ -180,21 +180,3 @@ def test_mismatched_renderer_and_inputs_are_refused(tiny_config):
         network(images[:, :2], proprioception, ids, padding)
     with pytest.raises(ValueError, match="proprioception must have shape"):
         network(images, proprioception[:, :6], ids, padding)
-
-
-def test_the_conv_stem_feeds_the_patch_grid_and_the_heatmap_pixels(tiny_config):
-    config = replace(tiny_config, patch_embedding="conv_stem")
-    network = _network(config)
-    inputs = _inputs(network, batch=2)
-    tokens = network.encoder(*inputs)
-    assert tokens.image.shape == (2, config.view_count, config.patches_per_side**2, config.width)
-    assert tokens.pixel_features.shape[:2] == (2, config.view_count)
-    assert tokens.pixel_features.shape[-2:] == (config.image_size, config.image_size)
-    output = network(*inputs)
-    assert output.primary.heatmap_logits.shape == (2, config.view_count, config.image_size, config.image_size)
-    # The heatmap loss reaches the stem's first stage both ways: through the tokens and the pixel skip.
-    output.primary.heatmap_logits.square().mean().backward()
-    first = network.encoder.patch_embedding.full[0].weight
-    assert first.grad is not None and float(first.grad.abs().sum()) > 0
-    # The linear embedding has no pixel features.
-    assert _network(tiny_config).encoder(*inputs).pixel_features is None

@@ -5,7 +5,6 @@ views: [top, front, side]
 image_size: 64
 image_channels: 9            # the renderer's channels: rgb 3, depth 1, xyz 3, pixel coordinates 2
 patch_size: 8
-patch_embedding: linear
 width: 32
 heads: 2
 mlp_ratio: 2
