@@ -5,7 +5,7 @@ str, int, float, bool, None only)::
 
     format            "pa_bicoop_checkpoint"
     format_version    CHECKPOINT_FORMAT_VERSION
-    model_config      ModelConfig.to_dict(): the model YAML's layout, rebuilt and validated on load
+    model_config      ModelConfig.model_dump(): the model YAML's layout, validated by the schema on load
     weights           the network's state dict (its proprioception normalisation buffers included)
     scene             workspace_min / workspace_max (3 floats each, metres, cell frame), the
                       camera names and the cell name the model was trained with
@@ -33,7 +33,7 @@ import torch
 
 from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.errors import InputError
-from pa_bicoop_ros.model.config import ModelConfig, model_config_from_dict
+from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.network import PABiCoopNetwork
 from pa_bicoop_ros.perception.virtual_views import VirtualViews
 
@@ -108,7 +108,7 @@ def save_checkpoint(
     content = {
         "format": CHECKPOINT_FORMAT,
         "format_version": CHECKPOINT_FORMAT_VERSION,
-        "model_config": config.to_dict(),
+        "model_config": config.model_dump(mode="json"),
         "weights": {name: tensor.detach().cpu() for name, tensor in network.state_dict().items()},
         "scene": {
             "workspace_min": list(scene.workspace_min),
@@ -158,7 +158,7 @@ def load_checkpoint(path: str | Path, expected_cell: CellConfig | None = None) -
     if not isinstance(content["model_config"], dict):
         raise fail("model_config must be a mapping")
     try:
-        config = model_config_from_dict(content["model_config"], source=f"{path} model_config")
+        config = ModelConfig.from_checkpoint(content["model_config"], source=f"{path} model_config")
     except InputError as error:
         raise fail(f"its model config does not validate: {error}") from None
 

@@ -89,7 +89,7 @@ def _auxiliary_pose(
     config: ModelConfig,
 ) -> _BatchPose:
     pixels = prediction.points * config.image_size
-    if config.auxiliary_frame == "primary":
+    if config.ablation.auxiliary_frame == "primary":
         pixels = points_from_offsets(projection.points_to_pixels(primary.position), pixels)
         euler = auxiliary_euler_to_base(primary.euler_deg, prediction.euler_deg)
     else:
@@ -125,7 +125,7 @@ def decode_keyframes(
         roles = role_probabilities.argmax(-1)
         confidence = role_probabilities.gather(1, roles[:, None])[:, 0]
     else:
-        roles = torch.full((batch,), fixed_role_class(config.role), dtype=torch.long)
+        roles = torch.full((batch,), fixed_role_class(config.ablation.role), dtype=torch.long)
         confidence = torch.ones(batch)
     primary, auxiliary = (
         _BatchPose(*(tensor.detach().float().cpu() for tensor in vars(pose).values()))

@@ -90,8 +90,8 @@ def pabicoop_loss(
 ) -> LossBreakdown:
     primary_parts = primary_terms(output.primary, targets.primary)
     if isinstance(output.auxiliary, AuxiliaryPrediction):
-        auxiliary_parts = auxiliary_terms(output.auxiliary, targets, config.kappa, config.image_size,
-                                          config.auxiliary_point_unit_px)
+        auxiliary_parts = auxiliary_terms(output.auxiliary, targets, config.loss.kappa, config.image_size,
+                                          config.loss.auxiliary_point_unit_px)
     else:
         auxiliary_parts = primary_terms(output.auxiliary, targets.auxiliary)
     primary, auxiliary = sum(primary_parts.values()), sum(auxiliary_parts.values())
@@ -99,6 +99,6 @@ def pabicoop_loss(
         role = functional.cross_entropy(output.role_logits, targets.primary_arm)
     else:
         role = torch.zeros((), device=primary.device)
-    total = primary + config.lambda_auxiliary * auxiliary + config.lambda_role * role
+    total = primary + config.loss.lambda_auxiliary * auxiliary + config.loss.lambda_role * role
     terms = {**{f"primary_{k}": v for k, v in primary_parts.items()}, **{f"auxiliary_{k}": v for k, v in auxiliary_parts.items()}}
     return LossBreakdown(total=total, primary=primary, auxiliary=auxiliary, role=role, terms=terms)

@@ -44,13 +44,13 @@ class PABiCoopNetwork(nn.Module):
         self.projection = projection
         self.encoder = SharedEncoder(config, joint_lower, joint_upper)
         self.primary_decoder = PrimaryDecoder(config)
-        if config.decoders == "primary_auxiliary":
+        if config.ablation.decoders == "primary_auxiliary":
             self.auxiliary_decoder = AuxiliaryDecoder(config)
         else:
             self.second_primary_decoder = PrimaryDecoder(config)
-            if config.role == "learned":
+            if config.ablation.role == "learned":
                 self.role_tokens = nn.ModuleList(PrimaryActionToken(config) for _ in range(2))
-        if config.role == "learned":
+        if config.ablation.role == "learned":
             self.role_module = RoleModule(config)
 
     def tokenize(
@@ -73,11 +73,11 @@ class PABiCoopNetwork(nn.Module):
         token ids / padding (B, L) from tokenize()."""
         tokens = self.encoder(images, proprioception, token_ids, token_padding)
         primary = self.primary_decoder(tokens, images)
-        if self.config.decoders == "primary_auxiliary":
+        if self.config.ablation.decoders == "primary_auxiliary":
             auxiliary, action_tokens = self.auxiliary_decoder(tokens, primary, self.projection)
         else:
             auxiliary = self.second_primary_decoder(tokens, images)
-            if self.config.role == "learned":
+            if self.config.ablation.role == "learned":
                 action_tokens = torch.cat(
                     [
                         self.role_tokens[0](primary, self.projection),
@@ -86,6 +86,6 @@ class PABiCoopNetwork(nn.Module):
                     dim=1,
                 )
         role_logits = None
-        if self.config.role == "learned":
+        if self.config.ablation.role == "learned":
             role_logits = self.role_module(tokens, action_tokens)
         return NetworkOutput(primary=primary, auxiliary=auxiliary, role_logits=role_logits)

@@ -81,9 +81,9 @@ class LossTargets:
 
 def role_classes(labels: KeyframeLabels, config: ModelConfig) -> torch.Tensor:
     """(B,) the primary arm per sample: the label when the role is learned, else the fixed arm."""
-    if config.role == "learned":
+    if config.ablation.role == "learned":
         return labels.primary_arm.long()
-    return torch.full_like(labels.primary_arm, fixed_role_class(config.role), dtype=torch.long)
+    return torch.full_like(labels.primary_arm, fixed_role_class(config.ablation.role), dtype=torch.long)
 
 
 def build_targets(
@@ -99,7 +99,7 @@ def build_targets(
         euler = quaternion_to_euler(labels.quaternions[rows, arm].float())
         return ArmTargets(
             pixels=pixels,
-            heatmaps=projection.gaussian_heatmaps(pixels, config.heatmap_sigma_px),
+            heatmaps=projection.gaussian_heatmaps(pixels, config.loss.heatmap_sigma_px),
             euler_deg=euler,
             rotation_bins=euler_to_bins(euler, config.rotation_resolution_deg),
             gripper=labels.gripper_closed[rows, arm].long(),
@@ -108,7 +108,7 @@ def build_targets(
 
     primary = arm_targets(primary_arm)
     auxiliary = arm_targets(1 - primary_arm)
-    if config.auxiliary_frame == "primary":
+    if config.ablation.auxiliary_frame == "primary":
         points = offsets_from_points(primary.pixels, auxiliary.pixels)
         euler = auxiliary_euler_to_primary(primary.euler_deg, auxiliary.euler_deg)
     else:

@@ -13,17 +13,34 @@ from __future__ import annotations
 
 import re
 import zlib
-from typing import Any
+from typing import Annotated, Any
 
 import torch
+from pydantic import Field, field_validator
 from torch import nn
 
+from pa_bicoop_ros.configuration import ConfigSchema, Integer, Name, key_error
 from pa_bicoop_ros.model.blocks import SelfAttentionBlock
-from pa_bicoop_ros.model.config import TextEncoderConfig
 
 PADDING_ID = 0
 START_ID = 1
 _WORD = re.compile(r"[a-z0-9]+")
+
+
+class TextEncoderConfig(ConfigSchema):
+    """The model config's `text_encoder:` section."""
+
+    name: Name  # a key of TEXT_ENCODERS
+    vocabulary_size: Annotated[Integer, Field(ge=16)]
+    max_tokens: Annotated[Integer, Field(ge=1)]
+    layers: Annotated[Integer, Field(ge=0)]
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, name: str) -> str:
+        if name not in TEXT_ENCODERS:
+            raise key_error(f"unknown text encoder {name!r}; known: {', '.join(TEXT_ENCODERS)}")
+        return name
 
 
 class HashingTextEncoder(nn.Module):

@@ -24,22 +24,25 @@ low-dimensional state). Keep the ranges small for that reason too.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field, StrictBool
 
 from pa_bicoop_ros.cell.config import WorkspaceBounds
+from pa_bicoop_ros.configuration import ConfigSchema, Integer, NonNegative, vector
 from pa_bicoop_ros.data.dataset import KeyframeSample
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix
 from pa_bicoop_ros.geometry.se3 import apply, compose, make_transform
 
 
-@dataclass(frozen=True)
-class AugmentationSettings:
-    enabled: bool = True
-    translation_m: tuple[float, float, float] = (0.03, 0.03, 0.03)
-    yaw_deg: float = 15.0
-    tries: int = 10
+class AugmentationSettings(ConfigSchema):
+    """The training config's `augmentation:` section."""
+
+    enabled: StrictBool
+    translation_m: vector(3, NonNegative)  # the range r_k of each axis, metres
+    yaw_deg: Annotated[NonNegative, Field(le=180)]
+    tries: Annotated[Integer, Field(ge=1)]
 
 
 def workspace_motion(yaw_deg: float, translation: np.ndarray, workspace: WorkspaceBounds) -> np.ndarray:

@@ -9,7 +9,6 @@ run folder. Figures after WARMUP_STEPS: samples/s = batch size / median step tim
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import resource
 import tempfile
 from pathlib import Path
@@ -35,9 +34,9 @@ def train_benchmark(args: argparse.Namespace) -> dict[str, float | int | str]:
     device = getattr(args, "device", None) or "cpu"
     config = load_training_config(name)
     steps = WARMUP_STEPS + MEASURED_STEPS
-    config = dataclasses.replace(
-        config, iterations=steps, num_workers=0, validation_fraction=0.0,
-        log_interval=steps, checkpoint_interval=steps, warmup_iterations=1,
+    config = config.changed(
+        iterations=steps, num_workers=0, validation=dict(fraction=0.0),
+        log_interval=steps, checkpoint_interval=steps, schedule=dict(warmup_iterations=1),
     )
     cell = load_cell()
     samples = synthetic_samples(cell, episodes=4, keyframes=max(1, config.batch_size // 2), points=POINTS_PER_CLOUD)

@@ -1,4 +1,4 @@
-"""The training configuration (config/train/NAME.yaml), validated on load; unknown keys are refused.
+"""The training configuration (config/train/NAME.yaml): `TrainingConfig`, its schema; unknown keys are refused.
 
 Layout (every key required unless marked optional):
 
@@ -15,57 +15,109 @@ Layout (every key required unless marked optional):
     loss: {lambda_auxiliary, lambda_role}                                   optional overrides
     augmentation: {enabled, translation_m: [x, y, z], yaw_deg, tries}       training.augmentation
     validation: {fraction, interval, batch_size}
+
+Once validated, `model` is the model config itself, with the loss overrides applied.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pa_bicoop_ros.configuration import ConfigNode
-from pa_bicoop_ros.model.config import ModelConfig, load_model_config, model_config_from_dict
+from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_validator
+
+from pa_bicoop_ros.configuration import ConfigSchema, Integer, Number, NonNegative, Positive, key_error, load_config
+from pa_bicoop_ros.configuration import vector
+from pa_bicoop_ros.model.config import ModelConfig, load_model_config
 from pa_bicoop_ros.resources import shipped_config_path
 from pa_bicoop_ros.training.augmentation import AugmentationSettings
 
 SHIPPED_MODELS = ("tiny", "cpu", "paper")
 
-
-@dataclass(frozen=True)
-class OptimizerSettings:
-    lr: float
-    weight_decay: float
-    betas: tuple[float, float]
-    eps: float
-    max_trust_norm: float
+Count = Annotated[Integer, Field(ge=0)]
+AtLeastOne = Annotated[Integer, Field(ge=1)]
+Fraction = Annotated[Number, Field(ge=0, le=1)]
 
 
-@dataclass(frozen=True)
-class TrainingConfig:
-    source: str  # the YAML file (for messages), not part of the recipe
-    model: str  # as written in the YAML
-    model_config: ModelConfig  # with the loss overrides applied
-    batch_size: int
-    iterations: int
-    seed: int
-    num_workers: int
-    log_interval: int
-    checkpoint_interval: int
+class OptimizerSettings(ConfigSchema):
+    lr: Positive
+    weight_decay: NonNegative
+    betas: vector(2, Annotated[Number, Field(ge=0, lt=1)])
+    eps: Positive
+    max_trust_norm: Positive
+
+
+class ScheduleSettings(ConfigSchema):
+    warmup_iterations: Count
+    final_lr_fraction: Fraction
+
+
+class LossOverrides(ConfigSchema):
+    """Loss weights that replace the model config's (None: keep the model's)."""
+
+    lambda_auxiliary: NonNegative | None = None
+    lambda_role: NonNegative | None = None
+
+
+class ValidationSettings(ConfigSchema):
+    fraction: Annotated[Number, Field(ge=0, le=0.9)]  # of the episodes, held out whole
+    interval: AtLeastOne
+    batch_size: AtLeastOne
+
+
+class TrainingConfig(ConfigSchema):
+    model: ModelConfig
+    batch_size: AtLeastOne
+    iterations: AtLeastOne
+    seed: Count
+    num_workers: Count
+    log_interval: AtLeastOne
+    checkpoint_interval: AtLeastOne
     optimizer: OptimizerSettings
-    warmup_iterations: int
-    final_lr_fraction: float
+    schedule: ScheduleSettings
+    loss: LossOverrides = LossOverrides()
     augmentation: AugmentationSettings
-    validation_fraction: float
-    validation_interval: int
-    validation_batch_size: int
+    validation: ValidationSettings
+    _source: str = PrivateAttr("")  # the YAML file (for messages), not part of the recipe
+
+    @field_validator("model", mode="before")
+    @classmethod
+    def _load_model(cls, model: Any, info: ValidationInfo) -> Any:
+        """A model name or YAML path is read here; a mapping is a model config already (a recipe)."""
+        if not isinstance(model, str):
+            return model
+        if model in SHIPPED_MODELS:
+            return load_model_config(model)
+        path = Path(model)
+        if path.suffix not in (".yaml", ".yml"):
+            raise key_error(f"expected one of {', '.join(SHIPPED_MODELS)} or a .yaml path, got {model!r}")
+        folder = (info.context or {}).get("folder", Path("."))
+        return load_model_config(path if path.is_absolute() else folder / path)
+
+    @model_validator(mode="after")
+    def _apply_loss_overrides(self, info: ValidationInfo) -> TrainingConfig:
+        self._source = (info.context or {}).get("source", "")
+        if self.schedule.warmup_iterations > self.iterations:
+            raise key_error(f"{self.schedule.warmup_iterations} exceeds iterations {self.iterations}",
+                            "schedule.warmup_iterations")
+        overrides = self.loss.model_dump(exclude_none=True)
+        if overrides:  # set once, while validating: the config is immutable from here on
+            object.__setattr__(self, "model", self.model.changed(self._source, loss=overrides))
+        return self
+
+    @property
+    def source(self) -> str:
+        return self._source
+
+    def changed(self, source: str | None = None, **changes: Any) -> TrainingConfig:
+        """As ConfigSchema.changed; `source` names the change in messages, the copy keeps this file."""
+        copy = super().changed(source or self.source, **changes)
+        copy._source = self.source
+        return copy
 
     def recipe(self) -> dict[str, Any]:
         """Everything that shapes the training run, as plain data: a resume must match it exactly."""
-        data = dataclasses.asdict(self)
-        data.pop("source")
-        data["model_config"] = self.model_config.to_dict()
-        return _plain(data)
+        return self.model_dump(mode="json")
 
 
 def with_ablation(config: TrainingConfig, overrides: dict[str, str]) -> TrainingConfig:
@@ -73,108 +125,10 @@ def with_ablation(config: TrainingConfig, overrides: dict[str, str]) -> Training
     role), validated as a model YAML would be: an ablation run differs from the full one in nothing else."""
     if not overrides:
         return config
-    data = config.model_config.to_dict()
-    data["ablation"] = {**data["ablation"], **overrides}
-    model_config = model_config_from_dict(data, f"{config.source} with ablation {overrides}")
-    return dataclasses.replace(config, model_config=model_config)
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(key): _plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
-    return value
+    return config.changed(f"{config.source} with ablation {overrides}", model={"ablation": overrides})
 
 
 def load_training_config(name_or_file: str | Path) -> TrainingConfig:
     """A shipped training config by name (config/train/NAME.yaml) or any training YAML by path."""
     path = shipped_config_path("train", name_or_file)
-    return read_training_config(ConfigNode.from_file(path), path.parent)
-
-
-def _model_config(root: ConfigNode, folder: Path) -> tuple[str, ModelConfig]:
-    model = root.string("model")
-    if model in SHIPPED_MODELS:
-        return model, load_model_config(model)
-    path = Path(model)
-    if path.suffix not in (".yaml", ".yml"):
-        raise root.error("model", f"expected one of {', '.join(SHIPPED_MODELS)} or a .yaml path, got {model!r}")
-    return model, load_model_config(path if path.is_absolute() else folder / path)
-
-
-def read_training_config(root: ConfigNode, folder: Path) -> TrainingConfig:
-    model, model_config = _model_config(root, folder)
-    iterations = root.integer("iterations", minimum=1)
-
-    optimizer_node = root.child("optimizer")
-    betas = optimizer_node.vector("betas", 2)
-    if not all(0.0 <= beta < 1.0 for beta in betas):
-        raise optimizer_node.error("betas", f"each must lie in [0, 1), got {betas.tolist()}")
-    optimizer = OptimizerSettings(
-        lr=optimizer_node.number("lr", positive=True),
-        weight_decay=optimizer_node.number("weight_decay", minimum=0.0),
-        betas=(float(betas[0]), float(betas[1])),
-        eps=optimizer_node.number("eps", positive=True),
-        max_trust_norm=optimizer_node.number("max_trust_norm", positive=True),
-    )
-    optimizer_node.finish()
-
-    schedule = root.child("schedule")
-    warmup = schedule.integer("warmup_iterations", minimum=0)
-    if warmup > iterations:
-        raise schedule.error("warmup_iterations", f"{warmup} exceeds iterations {iterations}")
-    final_fraction = schedule.number("final_lr_fraction", minimum=0.0, maximum=1.0)
-    schedule.finish()
-
-    if root.has("loss"):
-        loss = root.child("loss")
-        overrides = {
-            key: loss.number(key, minimum=0.0)
-            for key in ("lambda_auxiliary", "lambda_role")
-            if loss.has(key)
-        }
-        loss.finish()
-        model_config = dataclasses.replace(model_config, **overrides)
-
-    augmentation_node = root.child("augmentation")
-    translation = augmentation_node.vector("translation_m", 3)
-    if (translation < 0).any():
-        raise augmentation_node.error("translation_m", f"ranges must be >= 0, got {translation.tolist()}")
-    enabled = augmentation_node.raw("enabled")
-    if not isinstance(enabled, bool):
-        raise augmentation_node.error("enabled", f"expected true or false, got {enabled!r}")
-    augmentation = AugmentationSettings(
-        enabled=enabled,
-        translation_m=tuple(float(value) for value in translation),
-        yaw_deg=augmentation_node.number("yaw_deg", minimum=0.0, maximum=180.0),
-        tries=augmentation_node.integer("tries", minimum=1),
-    )
-    augmentation_node.finish()
-
-    validation = root.child("validation")
-    fraction = validation.number("fraction", minimum=0.0, maximum=0.9)
-    validation_interval = validation.integer("interval", minimum=1)
-    validation_batch = validation.integer("batch_size", minimum=1)
-    validation.finish()
-
-    config = TrainingConfig(
-        source=root.source,
-        model=model,
-        model_config=model_config,
-        batch_size=root.integer("batch_size", minimum=1),
-        iterations=iterations,
-        seed=root.integer("seed", minimum=0),
-        num_workers=root.integer("num_workers", minimum=0),
-        log_interval=root.integer("log_interval", minimum=1),
-        checkpoint_interval=root.integer("checkpoint_interval", minimum=1),
-        optimizer=optimizer,
-        warmup_iterations=warmup,
-        final_lr_fraction=final_fraction,
-        augmentation=augmentation,
-        validation_fraction=fraction,
-        validation_interval=validation_interval,
-        validation_batch_size=validation_batch,
-    )
-    root.finish()
-    return config
+    return load_config(TrainingConfig, path, {"folder": path.parent, "source": str(path)})

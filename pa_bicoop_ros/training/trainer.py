@@ -138,7 +138,7 @@ def train(
 class _Trainer:
     def __init__(self, config, samples, cell, out, cameras, context: ProcessContext, data_source: str) -> None:
         self.config = config
-        self.model_config = config.model_config
+        self.model_config = config.model
         self.samples = samples
         self.cell = cell
         self.out = out
@@ -147,7 +147,7 @@ class _Trainer:
         self.scene = SceneSpec.from_cell(cell, cameras)
         self.renderer: VirtualViews = self.scene.renderer(self.model_config)
         labels = [(sample.episode, sample.task) for sample in samples]  # one pass: each sample is read
-        self.split = split_by_episode([episode for episode, _ in labels], config.validation_fraction, config.seed,
+        self.split = split_by_episode([episode for episode, _ in labels], config.validation.fraction, config.seed,
                                       [task for _, task in labels])
         self.provenance = training_provenance(samples, data_source)
         self.log_path = out / LOG_NAME
@@ -169,7 +169,7 @@ class _Trainer:
             lr=settings.lr, betas=settings.betas, eps=settings.eps, max_trust_norm=settings.max_trust_norm,
         )
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
-            self.optimizer, WarmupCosine(config.iterations, config.warmup_iterations, config.final_lr_fraction)
+            self.optimizer, WarmupCosine(config.iterations, config.schedule.warmup_iterations, config.schedule.final_lr_fraction)
         )
         self.amp_dtype = None
         if device.type == "cuda":
@@ -268,9 +268,9 @@ class _Trainer:
                     "kind": "train", "iteration": done, "loss": parts.pop("total"), **parts, "lr": lr,
                     "samples_per_s": (done - start) * config.batch_size * self.context.world_size / elapsed,
                 })
-            if main and not self.split.validation and (done % config.validation_interval == 0 or done == stop):
+            if main and not self.split.validation and (done % config.validation.interval == 0 or done == stop):
                 self._fit_only(done)
-            if self.split.validation and (done % config.validation_interval == 0 or done == stop):
+            if self.split.validation and (done % config.validation.interval == 0 or done == stop):
                 validation = self._validate(done) if main else None
                 if main and (best is None or validation["loss"] < best):
                     best = validation["loss"]
@@ -330,7 +330,7 @@ class _Trainer:
         """(mean loss, ValidationMetrics.summary()) of the samples at `indices`, as they are."""
         metrics = ValidationMetrics()
         total = 0.0
-        size = self.config.validation_batch_size
+        size = self.config.validation.batch_size
         for first in range(0, len(indices), size):
             batch = collate_samples([self.samples[i] for i in indices[first : first + size]]).to(self.context.device)
             images, proprioception, token_ids, padding = network_inputs(batch, self.renderer, self.network.tokenize)

@@ -31,11 +31,6 @@ FLOORS: tuple[tuple[str, ...], ...] = (
     ("cli",),
 )
 FLOOR = {unit: level for level, units in enumerate(FLOORS) for unit in units}
-# The one circle left, inside model/ (config <-> text_encoder, dodged with an import inside a
-# function): the configuration part of issue #18 (model/, another session's) removes it; then this
-# test fails until the entry goes.
-KNOWN_CYCLES = [["pa_bicoop_ros.model.config", "pa_bicoop_ros.model.text_encoder"]]
-
 
 def module_name(path: Path) -> str:
     parts = path.relative_to(ROOT.parent).with_suffix("").parts
@@ -124,7 +119,7 @@ def test_the_cycle_finder_finds_a_cycle():
 
 
 def test_no_modules_import_each_other_in_a_circle():
-    assert strongly_connected(GRAPH) == KNOWN_CYCLES
+    assert strongly_connected(GRAPH) == []
 
 
 @pytest.mark.parametrize("source, expected", [

@@ -44,7 +44,7 @@ def _primary_from(targets: ArmTargets) -> PrimaryPrediction:
 
 def perfect_output(targets: LossTargets, config: ModelConfig) -> NetworkOutput:
     """The raw output that matches the targets: what a perfectly trained network would give."""
-    if config.decoders == "primary_primary":
+    if config.ablation.decoders == "primary_primary":
         auxiliary = _primary_from(targets.auxiliary)
     else:
         auxiliary = AuxiliaryPrediction(
@@ -53,7 +53,7 @@ def perfect_output(targets: LossTargets, config: ModelConfig) -> NetworkOutput:
             gripper_logits=_logits(targets.auxiliary.gripper, 2),
             collision_logits=_logits(targets.auxiliary.collision, 2),
         )
-    role = _logits(targets.primary_arm, 2) if config.role == "learned" else None
+    role = _logits(targets.primary_arm, 2) if config.ablation.role == "learned" else None
     return NetworkOutput(_primary_from(targets.primary), auxiliary, role)
 
 

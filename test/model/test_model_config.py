@@ -6,24 +6,24 @@ import pytest
 import yaml
 
 from pa_bicoop_ros.configuration import ConfigError
-from pa_bicoop_ros.model.config import load_model_config, model_config_file, model_config_from_dict
+from pa_bicoop_ros.model.config import ModelConfig, load_model_config, model_config_file
 
 
 @pytest.mark.parametrize("name", ["tiny", "cpu", "paper"])
-def test_shipped_configs_load_and_round_trip_through_a_dict(name):
+def test_shipped_configs_load_and_round_trip_through_their_dump(name):
     config = load_model_config(name)
     assert config.rotation_bins == 72
-    assert config.kappa == pytest.approx(1 / 360)
-    assert (config.decoders, config.auxiliary_frame, config.role) == ("primary_auxiliary", "primary", "learned")
-    assert config.primary_token == "argmax"  # the paper
-    assert model_config_from_dict(config.to_dict()) == config
+    assert config.loss.kappa == pytest.approx(1 / 360)
+    assert (config.ablation.decoders, config.ablation.auxiliary_frame, config.ablation.role) == ("primary_auxiliary", "primary", "learned")
+    assert config.ablation.primary_token == "argmax"  # the paper
+    assert ModelConfig.from_checkpoint(config.model_dump(mode="json")) == config
 
 
 def test_a_config_saved_before_the_token_switch_and_point_unit_keeps_what_it_was_trained_with(tmp_path):
-    data = load_model_config("cpu").to_dict()
+    data = load_model_config("cpu").model_dump(mode="json")
     del data["ablation"]["primary_token"], data["loss"]["auxiliary_point_unit_px"]
-    old = model_config_from_dict(data)  # a checkpoint of before #15
-    assert (old.primary_token, old.auxiliary_point_unit_px) == ("soft", 1.0)
+    old = ModelConfig.from_checkpoint(data)  # a checkpoint of before #15
+    assert (old.ablation.primary_token, old.loss.auxiliary_point_unit_px) == ("soft", 1.0)
     # A model YAML must say so: a missing switch is an error, never a silent choice.
     path = _write_variant(tmp_path, lambda d: d["ablation"].pop("primary_token"))
     with pytest.raises(ConfigError, match="primary_token"):

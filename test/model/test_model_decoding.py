@@ -1,7 +1,5 @@
 """Decoding: outputs that equal the targets decode back to the ground-truth keyframe of each arm."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 import torch
@@ -41,7 +39,7 @@ def _rotation_error_deg(quaternion: np.ndarray, euler: torch.Tensor) -> float:
     "decoders, frame", [("primary_auxiliary", "primary"), ("primary_auxiliary", "base"), ("primary_primary", "base")]
 )
 def test_perfect_outputs_decode_to_the_ground_truth_of_each_physical_arm(tiny_config, decoders, frame):
-    config = replace(tiny_config, decoders=decoders, auxiliary_frame=frame)
+    config = tiny_config.changed(ablation=dict(decoders=decoders, auxiliary_frame=frame))
     views = make_views(config)
     labels = _labels()
     output = perfect_output(build_targets(labels, views, config), config)

@@ -1,7 +1,6 @@
 """Loss values and targets: circular MSE, Gaussian heatmap targets, role mapping, loss parts."""
 
 import math
-from dataclasses import replace
 
 import pytest
 import torch
@@ -96,7 +95,7 @@ def test_targets_map_physical_arms_to_roles_and_to_the_primary_frame(tiny_config
 def test_fixed_role_maps_by_the_configured_arm_and_base_frame_keeps_absolute_targets(tiny_config):
     labels = _labels()
     views = make_views(tiny_config)
-    config = replace(tiny_config, role="fixed_right", auxiliary_frame="base")
+    config = tiny_config.changed(ablation=dict(role="fixed_right", auxiliary_frame="base"))
     targets = build_targets(labels, views, config)
     assert targets.primary_arm.tolist() == [1, 1]
     assert targets.primary.gripper.tolist() == [0, 1]  # the right arm's labels
@@ -124,14 +123,14 @@ def test_total_is_primary_plus_weighted_auxiliary_and_role_with_both_primary_los
     views = make_views(tiny_config)
     labels = _labels()
     for config in (
-        replace(tiny_config, lambda_auxiliary=0.5, lambda_role=2.0),
-        replace(tiny_config, decoders="primary_primary", auxiliary_frame="base", lambda_auxiliary=0.5),
-        replace(tiny_config, role="fixed_left"),
+        tiny_config.changed(loss=dict(lambda_auxiliary=0.5, lambda_role=2.0)),
+        tiny_config.changed(ablation=dict(decoders="primary_primary", auxiliary_frame="base"), loss=dict(lambda_auxiliary=0.5)),
+        tiny_config.changed(ablation=dict(role="fixed_left")),
     ):
         targets = build_targets(labels, views, config)
         output = perfect_output(targets, config)
         output.primary.rotation_logits = torch.zeros_like(output.primary.rotation_logits)  # 3 ln 72
-        if config.decoders == "primary_primary":
+        if config.ablation.decoders == "primary_primary":
             output.auxiliary.gripper_logits = torch.zeros(2, 2)  # ln 2
         else:
             output.auxiliary.euler_deg = output.auxiliary.euler_deg + 36.0  # 36^2 / 360 = 3.6
@@ -140,20 +139,20 @@ def test_total_is_primary_plus_weighted_auxiliary_and_role_with_both_primary_los
         parts = pabicoop_loss(output, targets, config)
         # The perfect heatmap logits still pay the target's entropy: compare against it.
         assert float(parts.primary) == pytest.approx(_entropy(targets.primary.heatmaps) + 3 * math.log(72), abs=1e-3)
-        if config.decoders == "primary_primary":
+        if config.ablation.decoders == "primary_primary":
             expected_auxiliary = _entropy(targets.auxiliary.heatmaps) + math.log(2)
         else:
-            expected_auxiliary = config.kappa * 36.0**2
+            expected_auxiliary = config.loss.kappa * 36.0**2
         assert float(parts.auxiliary) == pytest.approx(expected_auxiliary, abs=1e-3)
-        expected_role = math.log(2) if config.role == "learned" else 0.0
+        expected_role = math.log(2) if config.ablation.role == "learned" else 0.0
         assert float(parts.role) == pytest.approx(expected_role, abs=1e-5)
-        expected_total = float(parts.primary) + config.lambda_auxiliary * expected_auxiliary
-        assert float(parts.total) == pytest.approx(expected_total + config.lambda_role * expected_role, abs=1e-3)
+        expected_total = float(parts.primary) + config.loss.lambda_auxiliary * expected_auxiliary
+        assert float(parts.total) == pytest.approx(expected_total + config.loss.lambda_role * expected_role, abs=1e-3)
         # The logged terms are the parts the two losses sum, kappa applied.
         terms = {name: float(value) for name, value in parts.terms.items()}
         assert sum(v for k, v in terms.items() if k.startswith("primary_")) == pytest.approx(float(parts.primary), abs=1e-4)
         assert sum(v for k, v in terms.items() if k.startswith("auxiliary_")) == pytest.approx(float(parts.auxiliary), abs=1e-4)
         assert terms["primary_rotation"] == pytest.approx(3 * math.log(72), abs=1e-4)
-        if config.decoders == "primary_auxiliary":
-            assert terms["auxiliary_rotation"] == pytest.approx(config.kappa * 36.0**2, abs=1e-4)
+        if config.ablation.decoders == "primary_auxiliary":
+            assert terms["auxiliary_rotation"] == pytest.approx(config.loss.kappa * 36.0**2, abs=1e-4)
         assert parts.as_floats()["term_primary_rotation"] == pytest.approx(terms["primary_rotation"])

@@ -1,7 +1,5 @@
 """The assembled network: shapes, the ablation switches, gradient paths, input checks."""
 
-from dataclasses import replace
-
 import pytest
 import torch
 from model_support import make_views, synthetic_images
@@ -37,7 +35,7 @@ def _module_names(network):
 
 @pytest.mark.parametrize("views", [("top", "front", "side"), ("top", "front", "back", "left", "right")])
 def test_output_shapes_for_three_and_five_views(tiny_config, views):
-    config = replace(tiny_config, views=views)
+    config = tiny_config.changed(views=views)
     network = _network(config)
     output = network(*_inputs(network, batch=2))
     count = len(views)
@@ -55,7 +53,7 @@ def test_output_shapes_for_three_and_five_views(tiny_config, views):
 
 def test_primary_primary_has_two_primary_decoders_and_no_auxiliary_decoder(tiny_config):
     paper = _network(tiny_config)
-    ablated = _network(replace(tiny_config, decoders="primary_primary", auxiliary_frame="base"))
+    ablated = _network(tiny_config.changed(ablation=dict(decoders="primary_primary", auxiliary_frame="base")))
     assert "auxiliary_decoder" in _module_names(paper)
     assert "second_primary_decoder" not in _module_names(paper)
     assert "auxiliary_decoder" not in _module_names(ablated)
@@ -69,7 +67,7 @@ def test_primary_primary_has_two_primary_decoders_and_no_auxiliary_decoder(tiny_
 
 @pytest.mark.parametrize("role, side", [("fixed_left", "left"), ("fixed_right", "right")])
 def test_fixed_roles_have_no_role_module_and_always_the_configured_primary(tiny_config, role, side):
-    config = replace(tiny_config, role=role)
+    config = tiny_config.changed(ablation=dict(role=role))
     network = _network(config)
     assert "role_module" not in _module_names(network)
     output = network(*_inputs(network))
@@ -84,7 +82,7 @@ def test_fixed_roles_have_no_role_module_and_always_the_configured_primary(tiny_
 
 def test_auxiliary_frame_base_skips_the_transform_on_identical_weights(tiny_config):
     network = _network(tiny_config)
-    base_config = replace(tiny_config, auxiliary_frame="base")
+    base_config = tiny_config.changed(ablation=dict(auxiliary_frame="base"))
     base = PABiCoopNetwork(base_config, network.projection)
     base.load_state_dict(network.state_dict())  # same parameter set, different computation
     inputs = _inputs(network)
@@ -117,21 +115,21 @@ def _auxiliary_loss_gradients(config):
         primary_arm=torch.tensor([0, 1]),
     )
     targets = build_targets(labels, network.projection, config)
-    auxiliary_loss(output.auxiliary, targets, config.kappa, config.image_size).backward()
+    auxiliary_loss(output.auxiliary, targets, config.loss.kappa, config.image_size).backward()
     encoder = sum(float(p.grad.abs().sum()) for p in network.encoder.parameters() if p.grad is not None)
     return output.primary.heatmap_logits.grad, network.primary_decoder.heatmap_projection.weight.grad, encoder
 
 
 def test_the_auxiliary_loss_trains_the_encoder_but_not_the_primary_heads(tiny_config):
     # The paper's argmax token: the auxiliary decoder reads the primary prediction, detached.
-    assert tiny_config.primary_token == "argmax"
+    assert tiny_config.ablation.primary_token == "argmax"
     heatmap, projection, encoder = _auxiliary_loss_gradients(tiny_config)
     assert heatmap is None and projection is None
     assert encoder > 0
 
 
 def test_the_soft_token_ablation_lets_the_auxiliary_loss_reach_the_primary_heatmaps(tiny_config):
-    heatmap, projection, _ = _auxiliary_loss_gradients(replace(tiny_config, primary_token="soft"))
+    heatmap, projection, _ = _auxiliary_loss_gradients(tiny_config.changed(ablation=dict(primary_token="soft")))
     assert heatmap is not None and float(heatmap.abs().sum()) > 0
     assert projection.abs().sum() > 0
 
@@ -173,7 +171,7 @@ def test_proprioception_is_normalised_by_the_joint_limits_when_given(tiny_config
 
 def test_mismatched_renderer_and_inputs_are_refused(tiny_config):
     with pytest.raises(ValueError, match="expects"):
-        PABiCoopNetwork(tiny_config, make_views(replace(tiny_config, image_size=64)))
+        PABiCoopNetwork(tiny_config, make_views(tiny_config.changed(image_size=64)))
     network = _network(tiny_config)
     images, proprioception, ids, padding = _inputs(network)
     with pytest.raises(ValueError, match="images must have shape"):

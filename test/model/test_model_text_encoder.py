@@ -4,7 +4,7 @@ import zlib
 
 import torch
 
-from pa_bicoop_ros.model.config import TextEncoderConfig
+from pa_bicoop_ros.model.text_encoder import TextEncoderConfig
 from pa_bicoop_ros.model.text_encoder import PADDING_ID, START_ID, build_text_encoder
 
 CONFIG = TextEncoderConfig(name="hashing", vocabulary_size=1000, max_tokens=5, layers=1)

@@ -79,6 +79,6 @@ def test_a_motion_that_would_push_a_target_out_is_redrawn_or_dropped(cell, sampl
     for _ in range(20):
         motion = sample_motion(SETTINGS, cell.workspace, targets, generator)
         assert cell.workspace.contains(apply(motion, targets)).all()
-    off = dataclasses.replace(SETTINGS, enabled=False)
+    off = SETTINGS.changed(enabled=False)
     unchanged = augment_sample(samples[0], off, cell.workspace, generator)
     np.testing.assert_array_equal(unchanged.tool_poses, samples[0].tool_poses)

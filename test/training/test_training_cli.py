@@ -90,9 +90,9 @@ def test_a_bad_training_config_names_file_and_key(dataset, tmp_path, capsys, cha
 
 def test_loss_weight_overrides_reach_the_model_config(tmp_path):
     config = load_training_config(write_config(tmp_path, loss={"lambda_role": 0.25}))
-    assert config.model_config.lambda_role == 0.25
-    assert config.model_config.lambda_auxiliary == SHIPPED.model_config.lambda_auxiliary
-    assert config.recipe()["model_config"]["loss"]["lambda_role"] == 0.25
+    assert config.model.loss.lambda_role == 0.25
+    assert config.model.loss.lambda_auxiliary == SHIPPED.model.loss.lambda_auxiliary
+    assert config.recipe()["model"]["loss"]["lambda_role"] == 0.25
 
 
 def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, capsys):
@@ -101,13 +101,13 @@ def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, 
     arguments = ["train", "--config", config, "--data", str(dataset), "--out", str(run), "--no-progress"]
     assert main(arguments + ["--ablation", "decoders=primary_primary", "--ablation", "auxiliary_frame=base"]) == 0
     recipe = json.loads((run / "run.json").read_text())["recipe"]
-    assert recipe["model_config"]["ablation"] == {"decoders": "primary_primary", "auxiliary_frame": "base",
+    assert recipe["model"]["ablation"] == {"decoders": "primary_primary", "auxiliary_frame": "base",
                                                   "role": "learned", "primary_token": "argmax"}
     full = load_training_config(config).recipe()
-    full["model_config"].pop("ablation")
-    recipe["model_config"].pop("ablation")
+    full["model"].pop("ablation")
+    recipe["model"].pop("ablation")
     assert recipe == full
-    assert load_checkpoint(run / "checkpoints" / "last.pt", load_cell()).config.decoders == "primary_primary"
+    assert load_checkpoint(run / "checkpoints" / "last.pt", load_cell()).config.ablation.decoders == "primary_primary"
     capsys.readouterr()
     # A switch the model would misread is refused like a bad YAML value, naming it.
     assert main(arguments[:-3] + ["--out", str(tmp_path / "bad"), "--ablation", "decoders=primary_primary"]) == 2

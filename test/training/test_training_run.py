@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import cv2
@@ -21,9 +20,9 @@ from pa_bicoop_ros.training.trainer import train
 def quick():
     """tiny, batch 2, 6 iterations, augmentation on, validation of 1 of 4 episodes every 3 iterations."""
     config = load_training_config("tiny")
-    return dataclasses.replace(
-        config, batch_size=2, iterations=6, log_interval=1, checkpoint_interval=3, warmup_iterations=2,
-        validation_fraction=0.25, validation_interval=3, validation_batch_size=4,
+    return config.changed(
+        batch_size=2, iterations=6, log_interval=1, checkpoint_interval=3, schedule=dict(warmup_iterations=2),
+        validation=dict(fraction=0.25, interval=3, batch_size=4),
     )
 
 
@@ -34,10 +33,9 @@ def read_log(run):
 def test_a_short_run_on_a_tiny_dataset_lowers_the_loss(cell, tmp_path):
     samples = synthetic_samples(cell, episodes=1, keyframes=2, points=512, seed=1)
     config = load_training_config("tiny")
-    config = dataclasses.replace(
-        config, batch_size=2, iterations=20, warmup_iterations=3, validation_fraction=0.0,
-        augmentation=dataclasses.replace(config.augmentation, enabled=False),
-        optimizer=dataclasses.replace(config.optimizer, lr=3e-3), checkpoint_interval=100,
+    config = config.changed(
+        batch_size=2, iterations=20, schedule=dict(warmup_iterations=3), validation=dict(fraction=0.0),
+        augmentation=dict(enabled=False), optimizer=dict(lr=3e-3), checkpoint_interval=100,
     )
     result = train(config, samples, cell, tmp_path / "run", show_progress=False)
     assert len(result.losses) == 20
@@ -96,7 +94,7 @@ def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quic
 
 def test_a_resume_with_another_recipe_is_refused(cell, samples, quick, tmp_path):
     train(quick, samples, cell, tmp_path / "run", stop_after=1, show_progress=False)
-    changed = dataclasses.replace(quick, batch_size=3)
+    changed = quick.changed(batch_size=3)
     with pytest.raises(InputError, match="batch_size"):
         train(changed, samples, cell, tmp_path / "run", resume=True, show_progress=False)
     with pytest.raises(InputError, match="nothing to resume"):
@@ -138,7 +136,7 @@ def test_ranks_read_disjoint_shards_of_every_epoch():
 
 
 def test_dataloader_workers_build_the_same_batches(cell, samples, quick, tmp_path):
-    short = dataclasses.replace(quick, iterations=3, validation_fraction=0.0)
+    short = quick.changed(iterations=3, validation=dict(fraction=0.0))
     in_process = train(short, samples, cell, tmp_path / "zero", show_progress=False)
-    with_workers = train(dataclasses.replace(short, num_workers=2), samples, cell, tmp_path / "two", show_progress=False)
+    with_workers = train(short.changed(num_workers=2), samples, cell, tmp_path / "two", show_progress=False)
     assert with_workers.losses == in_process.losses
