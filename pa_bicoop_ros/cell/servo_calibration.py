@@ -7,9 +7,10 @@ linkage ratio (1 for the arm joints).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+from pydantic import field_validator
+
+from pa_bicoop_ros.configuration import ConfigSchema, Integer, Number, Positive, key_error
 
 # What each servo can physically reach (docs/dofbot-arm.md): servos 1-4 and the gripper 0..180
 # degrees, the wrist-roll servo 0..270.
@@ -23,17 +24,19 @@ SERVO_RANGE_DEG: dict[str, tuple[float, float]] = {
 }
 
 
-@dataclass(frozen=True)
-class ServoCalibration:
-    sign: int
-    zero_deg: float
-    gain: float = 1.0
+class ServoCalibration(ConfigSchema):
+    """One joint's entry of an arm's `servo_calibration:` in the cell file."""
 
-    def __post_init__(self) -> None:
-        if self.sign not in (-1, 1):
-            raise ValueError(f"sign must be +1 or -1, got {self.sign}")
-        if not self.gain > 0:
-            raise ValueError(f"gain must be positive, got {self.gain}")
+    sign: Integer
+    zero_deg: Number
+    gain: Positive = 1.0
+
+    @field_validator("sign")
+    @classmethod
+    def _unit_sign(cls, sign: int) -> int:
+        if sign not in (-1, 1):
+            raise key_error(f"must be 1 or -1, got {sign}")
+        return sign
 
     def joint_to_servo_deg(self, joint_rad):
         return self.zero_deg + self.sign * self.gain * np.degrees(joint_rad)

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from enum import Enum
 from typing import NamedTuple
 
@@ -53,7 +53,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from pa_bicoop_ros.cell.cell_file import SafetyLimits
 from pa_bicoop_ros.cell.config import ARM_JOINTS, ARM_SIDES, CellConfig
+from pa_bicoop_ros.configuration import Positive, validated
 from pa_bicoop_ros.control.trajectory import CellJointLimits
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix
 from pa_bicoop_ros.geometry.se3 import apply, compose, make_transform
@@ -63,50 +65,19 @@ from pa_bicoop_ros.kinematics.cell_urdf import read_arm_urdf
 CELL_JOINTS = 2 * len(ARM_JOINTS)
 # The table top is the cell frame's z = 0 plane (config/cell.yaml).
 TABLE_HEIGHT_M = 0.0
-# The safety parameters that may be 0 (a margin or tolerance); all others must be positive.
-_MAY_BE_ZERO = ("limit_tolerance_rad", "dynamics_margin", "min_arm_distance_m", "tool_floor_margin_m")
 
 
-@dataclass(frozen=True)
-class SafetyParameters:
+class SafetyParameters(SafetyLimits):
     """The limits one safety layer applies: the cell file's `safety:` section (`from_cell`, the one
     source of their values, config/cell.yaml says what each means) and the node's control period."""
 
-    max_step_rad: tuple[float, ...]  # per control period, per ARM_JOINTS entry, the same for both arms
-    limit_tolerance_rad: float
-    dynamics_margin: float
-    min_arm_distance_m: float
-    tool_floor_margin_m: float
-    gripper_radius_m: float
-    joint_state_timeout_s: float
-    # The command watchdog, and the gap G beyond which a command is judged as a motion from rest
-    # (one value for trajectory_node and the driver, so both see the same stream the same way).
-    command_timeout_s: float
-    control_period_s: float = 0.02  # one check per cycle; the first step after a hold is judged over it
-
-    def __post_init__(self) -> None:
-        for field in fields(self):
-            value = getattr(self, field.name)
-            may_be_zero = field.name in _MAY_BE_ZERO
-            for v in value if isinstance(value, tuple) else (value,):
-                number = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
-                if not number or v < 0 or (v == 0 and not may_be_zero):
-                    kind = "non-negative" if may_be_zero else "positive"
-                    raise ValueError(
-                        f"safety parameter {field.name} must be finite and {kind}, got {value!r}"
-                    )
-        if len(self.max_step_rad) != len(ARM_JOINTS):
-            raise ValueError(
-                f"safety parameter max_step_rad needs {len(ARM_JOINTS)} values ({', '.join(ARM_JOINTS)}), "
-                f"got {len(self.max_step_rad)}"
-            )
+    control_period_s: Positive = 0.02  # one check per cycle; the first step after a hold is judged over it
 
     @classmethod
-    def from_cell(cls, cell: CellConfig, **overrides) -> "SafetyParameters":
+    def from_cell(cls, cell: CellConfig, **overrides) -> SafetyParameters:
         """The cell file's `safety:` section, with e.g. a node's control_period_s or a test's changes."""
-        section = {field.name: getattr(cell.safety, field.name) for field in fields(cls) if hasattr(cell.safety, field.name)}
-        return cls(**{**section, **overrides})
-
+        section = cell.safety.model_dump(include=set(SafetyLimits.model_fields))
+        return validated(cls, {**section, **overrides}, f"{cell.source} safety parameters")
 
 
 class VerdictKind(Enum):

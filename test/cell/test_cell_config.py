@@ -101,7 +101,7 @@ def _delete(path: str):
         (_set("safety.gripper_radius_m", 0.0), "safety.gripper_radius_m", "must be positive"),
         (_set("safety.min_arm_distance_m", -0.01), "safety.min_arm_distance_m", "must be >= 0"),
         (_set("safety.max_step_rad", [0.05] * 5), "safety.max_step_rad", "list of 6 numbers"),
-        (_set("safety.max_step_rad", [0.05] * 5 + [0.0]), "safety.max_step_rad", "every step must be positive"),
+        (_set("safety.max_step_rad", [0.05] * 5 + [0.0]), "safety.max_step_rad.5", "must be positive, got 0"),
         (_set("safety.workspace.max", [0.48, 0.36, 0.7]), "safety.workspace", "must lie inside the scene box"),
         (_set("safety.workspace.min", [-0.2, -0.36, 0.0]), "safety.workspace", "must lie inside the scene box"),
         (_set("safety.step_rad", 0.1), "safety", "unknown key(s): step_rad"),

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.control.safety import (
     JointCommand,
     SafetyLayer,
@@ -332,15 +333,18 @@ def test_every_refusal_and_hold_carries_a_reason(layer):
 @pytest.mark.parametrize(
     "parameters, message",
     [
-        (dict(control_period_s=0.0), "control_period_s must be finite and positive"),
-        (dict(min_arm_distance_m=-0.01), "min_arm_distance_m must be finite and non-negative"),
-        (dict(command_timeout_s=float("nan")), "command_timeout_s must be finite"),
-        (dict(max_step_rad=(0.1,) * 5), "max_step_rad needs 6 values"),
+        (dict(control_period_s=0.0), "control_period_s: must be positive"),
+        (dict(min_arm_distance_m=-0.01), "min_arm_distance_m: must be >= 0"),
+        (dict(command_timeout_s=float("nan")), "command_timeout_s: expected a finite number"),
+        (dict(max_step_rad=(0.1,) * 5), "max_step_rad: expected a list of 6 numbers"),
+        (dict(max_step_rad=(0.1,) * 5 + (-0.1,)), r"max_step_rad\.5: must be positive"),
+        (dict(gripper_radius="0.02"), "unknown key"),
     ],
 )
 def test_bad_parameters_are_refused(cell, parameters, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ConfigError, match=message) as caught:
         SafetyParameters.from_cell(cell, **parameters)
+    assert str(cell.source) in str(caught.value)
 
 
 def test_capsules_come_from_the_urdf_collision_cylinders(kinematics):

@@ -204,7 +204,7 @@ def test_targets_below_the_table_or_outside_the_workspace_are_named(cell):
 def test_a_prediction_outside_the_safety_workspace_is_not_published(cell, policy):
     # A cell whose safety box ends before x = 0.3 m: the fitted policy's targets (x < 0.1 m) fall outside it.
     narrow_box = WorkspaceBounds(np.array([0.3, -0.36, 0.0]), cell.safety.workspace.maximum)
-    narrow = dataclasses.replace(cell, safety=dataclasses.replace(cell.safety, workspace=narrow_box))
+    narrow = dataclasses.replace(cell, safety=cell.safety.model_copy(update={"workspace": narrow_box}))
     engine = ready_engine(cell, policy, InferenceEngine(policy, narrow))
     outcome = engine.infer(10.1, None)
     assert outcome.keyframe is None and outcome.rejected is not None
