@@ -105,6 +105,16 @@ def _delete(path: str):
         (_set("safety.workspace.max", [0.48, 0.36, 0.7]), "safety.workspace", "must lie inside the scene box"),
         (_set("safety.workspace.min", [-0.2, -0.36, 0.0]), "safety.workspace", "must lie inside the scene box"),
         (_set("safety.step_rad", 0.1), "safety", "unknown key(s): step_rad"),
+        (_set("arms.left.geometry", {"tool_offset": 0.1}), "arms.left.geometry", "unknown key(s): tool_offset"),
+        (_set("arms.left.geometry", {"tool_offset_m": -0.1}), "arms.left.geometry.tool_offset_m", "must be positive"),
+        (_set("arms.left.prefix", 5), "arms.left.prefix", "expected a non-empty string, got int 5"),
+        (_set("cameras.front.topics.color", ""), "cameras.front.topics.color", "non-empty string"),
+        (_set("arms.left.servo_calibration.arm_joint1.sign", True), "arms.left.servo_calibration.arm_joint1.sign",
+         "expected an integer"),
+        (_set("safety.command_timeout_s", "0.2"), "safety.command_timeout_s", "expected a finite number, got str"),
+        (_set("cameras.front.height", 0), "cameras.front.height", "must be >= 1, got 0"),
+        (_set("cameras", {}), "cameras", "at least one camera"),
+        (_set("cameras.front", [1, 2]), "cameras.front", "expected a mapping, got a list of 2"),
     ],
 )
 def test_malformed_cell_is_refused_naming_file_and_key(tmp_path, edit, key, message):

@@ -59,6 +59,13 @@ def _write_variant(tmp_path: Path, change) -> Path:
         (lambda d: d["loss"].update(lamda_role=1.0), "loss", "unknown key(s): lamda_role"),
         (lambda d: d["text_encoder"].update(name="clip"), "text_encoder.name", "unknown text encoder"),
         (lambda d: d.pop("width"), "width", "required key is missing"),
+        (lambda d: d.update(layers=3), "", "unknown key(s): layers"),
+        (lambda d: d.update(image_size=2), "image_size", "must be >= 4, got 2"),
+        (lambda d: d.update(width="wide"), "width", "expected an integer, got str 'wide'"),
+        (lambda d: d["text_encoder"].update(layers=True), "text_encoder.layers", "expected an integer"),
+        (lambda d: d["loss"].update(kappa="0.1"), "loss.kappa", "expected a finite number, got str '0.1'"),
+        (lambda d: d["loss"].update(lambda_role=-0.5), "loss.lambda_role", "must be >= 0, got -0.5"),
+        (lambda d: d["ablation"].update(role=1), "ablation.role", "expected one of"),
     ],
 )
 def test_a_bad_key_is_refused_by_name(tmp_path, change, key, message):
