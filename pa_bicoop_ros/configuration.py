@@ -12,6 +12,7 @@ raise `key_error`, which names the key they blame.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Iterator, Sequence, TypeVar
 
@@ -107,7 +108,7 @@ def config_error(error: ValidationError, source: str) -> ConfigError:
     """Pydantic's first error in the project's words; unknown keys of one section are named together."""
     errors = error.errors(include_url=False)
     first = errors[0]
-    location = [str(part) for part in first["loc"]]
+    location = [str(part) for part in first["loc"] if part != "[key]"]  # a mapping's bad key: named as the key
     if first["type"] == "extra_forbidden":
         parent = first["loc"][:-1]
         unknown = sorted(str(e["loc"][-1]) for e in errors if e["type"] == "extra_forbidden" and e["loc"][:-1] == parent)
@@ -134,7 +135,8 @@ def _message(kind: str, value: Any, context: dict[str, Any], fallback: str) -> s
     if kind in ("string_type", "string_too_short"):
         return f"expected a non-empty string, got {_describe(value)}"
     if kind == "literal_error":
-        return f"expected one of {context['expected']}, got {value!r}"
+        options = re.findall(r"'([^']*)'", context["expected"]) or [context["expected"]]
+        return f"expected one of {', '.join(options)}, got {value!r}"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
         return f"expected a mapping, got {_describe(value)}"
     if kind in ("tuple_type", "list_type"):

@@ -14,41 +14,41 @@ from __future__ import annotations
 
 import struct
 import zlib
-from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Annotated
 
 import cv2
 import numpy as np
 import yaml
+from pydantic import Field, model_validator
 
-from pa_bicoop_ros.configuration import ConfigError, ConfigNode
+from pa_bicoop_ros.configuration import ConfigSchema, Integer, Name, Positive, key_error, load_config
 
 _MM = 1000.0
 PRINT_DPI = 300
 _MM_PER_INCH = 25.4
 
 
-@dataclass(frozen=True)
-class BoardSpec:
+class BoardSpec(ConfigSchema):
     """A ChArUco board: squares along x and y, square and marker side in metres, ArUco dictionary."""
 
-    squares_x: int = 7
-    squares_y: int = 5
-    square_m: float = 0.035
-    marker_m: float = 0.026
-    dictionary: str = "DICT_4X4_50"
+    squares_x: Annotated[Integer, Field(ge=2)] = 7
+    squares_y: Annotated[Integer, Field(ge=2)] = 5
+    square_m: Positive = 0.035
+    marker_m: Positive = 0.026
+    dictionary: Name = "DICT_4X4_50"
 
-    def __post_init__(self) -> None:
-        if self.squares_x < 2 or self.squares_y < 2:
-            raise ValueError(f"a ChArUco board needs at least 2x2 squares, got {self.squares_x}x{self.squares_y}")
-        if not 0 < self.marker_m < self.square_m:
-            raise ValueError(f"markers ({self.marker_m} m) must be smaller than the squares ({self.square_m} m)")
+    @model_validator(mode="after")
+    def _printable(self) -> BoardSpec:
+        if not self.marker_m < self.square_m:
+            raise key_error(f"markers ({self.marker_m} m) must be smaller than the squares ({self.square_m} m)")
         if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):
-            raise ValueError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_4X4_50, DICT_5X5_100)")
+            raise key_error(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_4X4_50, DICT_5X5_100)")
         markers = (self.squares_x * self.squares_y) // 2
         capacity = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)).bytesList.shape[0]
         if markers > capacity:
-            raise ValueError(f"a {self.squares_x}x{self.squares_y} board has {markers} markers, {self.dictionary} only {capacity}")
+            raise key_error(f"a {self.squares_x}x{self.squares_y} board has {markers} markers, {self.dictionary} only {capacity}")
+        return self
 
     @property
     def size_m(self) -> tuple[float, float]:
@@ -76,7 +76,7 @@ class BoardSpec:
         return self.opencv_board().generateImage(size, marginSize=0, borderBits=1)
 
     def save(self, path: Path) -> None:
-        data = asdict(self)
+        data = self.model_dump()
         path.write_text(
             f"# {self.describe()}: the calibration board `pa-bicoop calibrate camera --board` reads.\n"
             + yaml.safe_dump(data, sort_keys=False)
@@ -85,19 +85,7 @@ class BoardSpec:
 
 def load_board_spec(path: str | Path) -> BoardSpec:
     """A spec file as `save` writes it; a ConfigError naming the file for a bad one."""
-    node = ConfigNode.from_file(path)
-    values = dict(
-        squares_x=node.integer("squares_x", minimum=2),
-        squares_y=node.integer("squares_y", minimum=2),
-        square_m=node.number("square_m", positive=True),
-        marker_m=node.number("marker_m", positive=True),
-        dictionary=node.string("dictionary", BoardSpec.dictionary),
-    )
-    node.finish()
-    try:
-        return BoardSpec(**values)
-    except ValueError as error:
-        raise ConfigError(node.source, "", str(error)) from None
+    return load_config(BoardSpec, path)
 
 
 def square_pixels(spec: BoardSpec, dpi: int) -> int:

@@ -25,6 +25,7 @@ from pa_bicoop_ros.calibration.recorded_frames import RecordedFrames, read_recor
 from pa_bicoop_ros.cell import CellConfig, load_cell
 from pa_bicoop_ros.cli.calibrate_arm import add_arm_action
 from pa_bicoop_ros.cli.cell import add_camera_source_arguments, add_cell_argument, format_pose
+from pa_bicoop_ros.configuration import validated
 from pa_bicoop_ros.errors import InputError
 
 BAG_FRAMES = 30
@@ -68,10 +69,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_board(args: argparse.Namespace) -> int:
-    try:
-        spec = BoardSpec(args.squares[0], args.squares[1], args.square_mm / 1000, args.marker_mm / 1000, args.dictionary)
-    except ValueError as error:
-        raise InputError(f"calibrate board: {error}") from None
+    spec = validated(BoardSpec, dict(squares_x=args.squares[0], squares_y=args.squares[1], square_m=args.square_mm / 1000,
+                                     marker_m=args.marker_mm / 1000, dictionary=args.dictionary), "calibrate board")
     spec_path = write_printable_board(spec, args.out, args.dpi)
     width, height = spec.size_m
     print(f"wrote {args.out} ({spec.describe()}; the board {width * 1000:g} x {height * 1000:g} mm at {args.dpi} dpi)")

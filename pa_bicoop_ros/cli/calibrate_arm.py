@@ -22,7 +22,7 @@ import numpy as np
 from pa_bicoop_ros.cell import ARM_SIDES, load_cell
 from pa_bicoop_ros.cell.arm_geometry_update import update_arm_geometry
 from pa_bicoop_ros.cli.cell import add_cell_argument, format_pose
-from pa_bicoop_ros.configuration import ConfigNode
+from pa_bicoop_ros.configuration import ConfigSchema, load_config, vector
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.hardware import BackendPackageMissing, DofbotArm, I2CBus, SerialBus, ServoBusError
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
@@ -44,13 +44,14 @@ def add_arm_action(actions: argparse._SubParsersAction) -> None:
     arm.set_defaults(handler=run_calibrate_arm)
 
 
+class TouchPoints(ConfigSchema):
+    """The --points file: named points in the cell frame, metres."""
+
+    points: dict[str, vector(3)]
+
+
 def read_points(file: str | Path) -> dict[str, np.ndarray]:
-    root = ConfigNode.from_file(file)
-    node = root.child("points")
-    points = {name: node.vector(name, 3) for name in node.keys()}
-    node.finish()
-    root.finish()
-    return points
+    return {name: np.array(point) for name, point in load_config(TouchPoints, file).points.items()}
 
 
 def touch_points(arm: DofbotArm, points: dict[str, np.ndarray], wait: Callable[[str], None]) -> list[Touch]:

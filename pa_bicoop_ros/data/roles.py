@@ -26,11 +26,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+from pydantic import StrictInt, ValidationInfo, field_validator
 
 from pa_bicoop_ros.cell.config import ARM_SIDES
-from pa_bicoop_ros.configuration import ConfigNode
+from pa_bicoop_ros.configuration import ConfigSchema, key_error, load_config
 
 ROLE_SOURCES = ("gripper", "motion", "previous", "default", "override")
 
@@ -66,20 +68,25 @@ def roles_override_path(bag_path: Path) -> Path:
     return bag_path.with_name(bag_path.name + ".roles.yaml")
 
 
+class RolesOverride(ConfigSchema):
+    """An override file: keyframe index -> the primary arm."""
+
+    primary: dict[StrictInt, Literal[ARM_SIDES]]
+
+    @field_validator("primary")
+    @classmethod
+    def _existing_keyframes(cls, primary: dict[int, str], info: ValidationInfo) -> dict[int, str]:
+        count = info.context["keyframe_count"]
+        for index in primary:
+            if not 0 <= index < count:
+                raise key_error(f"no such keyframe: the episode has keyframes 0..{count - 1}", str(index))
+        return primary
+
+
 def read_roles_override(path: Path, keyframe_count: int) -> dict[int, int]:
     """{keyframe index: role class} from an override file; ConfigError naming file and key if malformed."""
-    root = ConfigNode.from_file(path)
-    primary = root.child("primary")
-    overrides = {}
-    for key in list(primary.keys()):
-        if isinstance(key, bool) or not isinstance(key, int):
-            raise primary.error(str(key), f"keys are keyframe indices (integers), got {key!r}")
-        if not 0 <= key < keyframe_count:
-            raise primary.error(str(key), f"no such keyframe: the episode has keyframes 0..{keyframe_count - 1}")
-        overrides[key] = ARM_SIDES.index(primary.choice(key, ARM_SIDES))
-    primary.finish()
-    root.finish()
-    return overrides
+    override = load_config(RolesOverride, path, {"keyframe_count": keyframe_count})
+    return {index: ARM_SIDES.index(side) for index, side in override.primary.items()}
 
 
 def label_roles(

@@ -22,7 +22,7 @@ def test_the_printed_board_is_detectable_at_its_size_and_its_spec_reads_back(tmp
     assert main(["calibrate", "board", "--out", str(out), "--squares", "5", "3", "--square-mm", "40", "--marker-mm", "30", "--dpi", "150"]) == 0
     assert "board 200 x 120 mm at 150 dpi" in capsys.readouterr().out
     spec = load_board_spec(tmp_path / "board.yaml")
-    assert spec == BoardSpec(5, 3, 0.040, 0.030, "DICT_4X4_50")
+    assert spec == BoardSpec(squares_x=5, squares_y=3, square_m=0.040, marker_m=0.030, dictionary="DICT_4X4_50")
     png = out.read_bytes()
     at = png.index(b"pHYs")
     x_per_m, y_per_m, unit = struct.unpack(">IIB", png[at + 4 : at + 13])

@@ -86,7 +86,7 @@ def test_the_override_file_wins(tmp_path):
 @pytest.mark.parametrize(
     "text, key, message",
     [
-        ("primary:\n  one: left\n", "primary.one", "integers"),
+        ("primary:\n  one: left\n", "primary.one", "expected an integer, got str 'one'"),
         ("primary:\n  1: middle\n", "primary.1", "left, right"),
         ("primary:\n  7: left\n", "primary.7", "keyframes 0..2"),
         ("primary:\n  0: left\nprimry: {}\n", "", "unknown key(s): primry"),
