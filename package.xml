@@ -32,7 +32,8 @@
   <exec_depend>python3-serial</exec_depend>
   <!-- No rosdep key; installed with pip into the venv (README, requirements.lock for the versions):
        pip: torch (torch), pinocchio (pin), ruckig (ruckig), rosbags (rosbags), mujoco (mujoco), lz4 (lz4), backports (backports-zstd),
-       smbus2 (smbus2, for backend:=i2c only), pyarrow (pyarrow) and av (av), for dataset export-lerobot only. -->
+       smbus2 (smbus2, for backend:=i2c only), pyarrow (pyarrow) and av (av), for dataset export-lerobot only,
+       pydantic (pydantic) and pydantic_core (pydantic-core), version 2, for the configuration schemas; Ubuntu's python3-pydantic is 1.x. -->
 
   <test_depend>python3-pytest</test_depend>
 

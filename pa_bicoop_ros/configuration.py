@@ -5,26 +5,23 @@ derived from `ConfigSchema`: unknown keys are refused (a misspelt limit must nev
 ignored on a robot), ranges are declared on the fields, and `validated` turns pydantic's
 ValidationError into one `ConfigError` "file: key: what is wrong". Checks that relate several keys
 raise `key_error`, which names the key they blame.
-
-`ConfigNode` is the older reader, kept for the small files that still check keys by hand.
 """
 
 from __future__ import annotations
 
-import math
+import functools
 import re
 from pathlib import Path
-from typing import Annotated, Any, Iterator, Sequence, TypeVar
+from typing import Annotated, Any, TypeVar
 
-import numpy as np
 import yaml
-from pydantic import AllowInfNan, BaseModel, BeforeValidator, ConfigDict, Field, Strict, StrictInt, ValidationError
+from pydantic import AllowInfNan, BaseModel, BeforeValidator, ConfigDict, Field, Strict, StrictInt, TypeAdapter
+from pydantic import ValidationError
 from pydantic_core import PydanticCustomError
 
 from pa_bicoop_ros.errors import InputError
 
-_MISSING = object()
-Schema = TypeVar("Schema", bound="ConfigSchema")
+Schema = TypeVar("Schema")
 
 # Field types. Numbers are strict: YAML's "0.5" (a string) or `true` is not a number.
 Number = Annotated[float, Strict(), AllowInfNan(False)]
@@ -64,9 +61,7 @@ def vector(length: int, item: Any = Number) -> Any:
 
     def check_length(value: Any) -> Any:
         if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise PydanticCustomError(
-                "config", "{message}", {"message": f"expected a list of {length} numbers, got {_describe(value)}"}
-            )
+            raise key_error(f"expected a list of {length} numbers, got {_describe(value)}")
         return value
 
     return Annotated[tuple[item, ...], BeforeValidator(check_length)]
@@ -97,11 +92,17 @@ def load_config(schema: type[Schema], file: str | Path, context: dict[str, Any] 
 
 
 def validated(schema: type[Schema], data: Any, source: str, context: dict[str, Any] | None = None) -> Schema:
-    """`data` validated by `schema`; the first problem as a ConfigError naming `source` and the key."""
+    """`data` validated by `schema` (a ConfigSchema, or a dataclass whose `__pydantic_config__` forbids
+    extra keys); the first problem as a ConfigError naming `source` and the key."""
     try:
-        return schema.model_validate(data, context=context)
+        return _adapter(schema).validate_python(data, context=context)
     except ValidationError as error:
         raise config_error(error, source) from None
+
+
+@functools.cache
+def _adapter(schema: type) -> TypeAdapter:
+    return TypeAdapter(schema)
 
 
 def config_error(error: ValidationError, source: str) -> ConfigError:
@@ -137,7 +138,7 @@ def _message(kind: str, value: Any, context: dict[str, Any], fallback: str) -> s
     if kind == "literal_error":
         options = re.findall(r"'([^']*)'", context["expected"]) or [context["expected"]]
         return f"expected one of {', '.join(options)}, got {value!r}"
-    if kind in ("model_type", "model_attributes_type", "dict_type"):
+    if kind in ("model_type", "model_attributes_type", "dict_type", "dataclass_type"):
         return f"expected a mapping, got {_describe(value)}"
     if kind in ("tuple_type", "list_type"):
         return f"expected a list, got {_describe(value)}"
@@ -158,110 +159,6 @@ def _merged(data: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     for key, value in changes.items():
         merged[key] = _merged(data[key], value) if isinstance(value, dict) and isinstance(data.get(key), dict) else value
     return merged
-
-
-class ConfigNode:
-    """One YAML mapping, its file and its key path inside that file."""
-
-    def __init__(self, data: Any, source: str, path: str = "") -> None:
-        if not isinstance(data, dict):
-            raise ConfigError(source, path, f"expected a mapping, got {_describe(data)}")
-        self._data = data
-        self.source = source
-        self.path = path
-        self._read: set[str] = set()
-
-    @classmethod
-    def from_file(cls, file: str | Path) -> "ConfigNode":
-        return cls(read_yaml(file), str(file))
-
-    def key_path(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def error(self, key: str, message: str) -> ConfigError:
-        return ConfigError(self.source, self.key_path(key), message)
-
-    def keys(self) -> Iterator[str]:
-        return iter(self._data)
-
-    def has(self, key: str) -> bool:
-        return key in self._data
-
-    def raw(self, key: str, default: Any = _MISSING) -> Any:
-        if key not in self._data:
-            if default is _MISSING:
-                raise self.error(key, "required key is missing")
-            return default
-        self._read.add(key)
-        return self._data[key]
-
-    def child(self, key: str) -> "ConfigNode":
-        return ConfigNode(self.raw(key), self.source, self.key_path(key))
-
-    def children(self) -> Iterator[tuple[str, "ConfigNode"]]:
-        """Every entry of this mapping as a child node, in file order."""
-        for key in list(self._data):
-            yield str(key), self.child(key)
-
-    def string(self, key: str, default: Any = _MISSING) -> str:
-        value = self.raw(key, default)
-        if not isinstance(value, str) or not value:
-            raise self.error(key, f"expected a non-empty string, got {_describe(value)}")
-        return value
-
-    def choice(self, key: str, options: Sequence[str], default: Any = _MISSING) -> str:
-        value = self.string(key, default)
-        if value not in options:
-            raise self.error(key, f"expected one of {', '.join(options)}, got {value!r}")
-        return value
-
-    def number(
-        self,
-        key: str,
-        default: Any = _MISSING,
-        *,
-        minimum: float | None = None,
-        maximum: float | None = None,
-        positive: bool = False,
-    ) -> float:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"expected a finite number, got {_describe(value)}")
-        value = float(value)
-        if positive and value <= 0:
-            raise self.error(key, f"must be positive, got {value:g}")
-        if minimum is not None and value < minimum:
-            raise self.error(key, f"must be >= {minimum:g}, got {value:g}")
-        if maximum is not None and value > maximum:
-            raise self.error(key, f"must be <= {maximum:g}, got {value:g}")
-        return value
-
-    def integer(self, key: str, default: Any = _MISSING, *, minimum: int | None = None) -> int:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"expected an integer, got {_describe(value)}")
-        if minimum is not None and value < minimum:
-            raise self.error(key, f"must be >= {minimum}, got {value}")
-        return value
-
-    def vector(self, key: str, length: int, default: Any = _MISSING) -> np.ndarray:
-        value = self.raw(key, default)
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.error(key, f"expected a list of {length} numbers, got {_describe(value)}")
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-            raise self.error(key, f"expected a list of {length} numbers, got {value!r}")
-        array = np.asarray(value, dtype=np.float64)
-        if not np.all(np.isfinite(array)):
-            raise self.error(key, f"values must be finite, got {value!r}")
-        return array
-
-    def finish(self) -> None:
-        """Refuse keys that were never read: they are typos or settings this version ignores."""
-        unknown = [str(k) for k in self._data if k not in self._read]
-        if unknown:
-            raise ConfigError(
-                self.source, self.path, f"unknown key(s): {', '.join(sorted(unknown))}"
-            )
 
 
 def _describe(value: Any) -> str:

@@ -66,7 +66,7 @@ class ObservationTopics:
         return topics
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return asdict(self) | {"cameras": {name: topics.model_dump() for name, topics in self.cameras.items()}}
 
 
 @dataclass(frozen=True)

@@ -18,14 +18,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import yaml
+from pydantic import ConfigDict
 
-from pa_bicoop_ros.configuration import ConfigNode
+from pa_bicoop_ros.configuration import load_config
 
 _EPISODE_NAME = re.compile(r"^episode_(\d{4,})$")
 
 
 @dataclass
 class EpisodeMetadata:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
     task: str = ""
     instruction: str = ""
     seed: int | None = None
@@ -54,25 +57,7 @@ class EpisodeMetadata:
 
     @classmethod
     def read(cls, path: Path) -> "EpisodeMetadata":
-        node = ConfigNode.from_file(path)
-        seed = node.raw("seed", None)
-        success = node.raw("success", None)
-        counts = node.raw("message_counts", {})
-        metadata = cls(
-            task=str(node.raw("task", "")),
-            instruction=str(node.raw("instruction", "")),
-            seed=None if seed is None else node.integer("seed"),
-            success=None if success is None else bool(success),
-            notes=str(node.raw("notes", "")),
-            start_time_ns=node.integer("start_time_ns", 0),
-            end_time_ns=node.integer("end_time_ns", 0),
-            message_counts={str(k): int(v) for k, v in dict(counts).items()},
-            recovered=bool(node.raw("recovered", False)),
-            depth_conversion=str(node.raw("depth_conversion", "")),
-            converted_depth={str(k): int(v) for k, v in dict(node.raw("converted_depth", {})).items()},
-        )
-        node.finish()
-        return metadata
+        return load_config(cls, path)
 
 
 def _text(value: bool | int | None) -> str:

@@ -17,8 +17,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import yaml
+from pydantic import ConfigDict
 
-from pa_bicoop_ros.configuration import ConfigNode
+from pa_bicoop_ros.configuration import load_config
 from pa_bicoop_ros.errors import InputError
 
 PROFILE_FILE = "session.yaml"
@@ -27,6 +28,8 @@ RATE_TOLERANCE = 0.2  # relative
 
 @dataclass(frozen=True)
 class CameraProfile:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
     width: int
     height: int
     rate_hz: float
@@ -37,6 +40,8 @@ class CameraProfile:
 
 @dataclass
 class SessionProfile:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
     topics: list[str]  # name:pkg/msg/Type, sorted
     cameras: dict[str, CameraProfile]
     cell_file: str
@@ -73,20 +78,7 @@ class SessionProfile:
 
     @classmethod
     def read(cls, directory: Path) -> "SessionProfile":
-        node = ConfigNode.from_file(directory / PROFILE_FILE)
-        cameras = {}
-        cameras_node = node.child("cameras")
-        for name in cameras_node.keys():
-            camera = cameras_node.child(name)
-            cameras[name] = CameraProfile(camera.integer("width"), camera.integer("height"), camera.number("rate_hz"))
-            camera.finish()
-        cameras_node.finish()
-        profile = cls(topics=[str(t) for t in node.raw("topics", [])], cameras=cameras,
-                      cell_file=node.string("cell_file"), cell_sha256=node.string("cell_sha256"),
-                      max_rates=[str(r) for r in node.raw("max_rates", [])],
-                      depth_millimetres=bool(node.raw("depth_millimetres", False)))
-        node.finish()
-        return profile
+        return load_config(cls, directory / PROFILE_FILE)
 
 
 def file_sha256(path: Path) -> str:
