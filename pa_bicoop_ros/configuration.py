@@ -22,6 +22,7 @@ from pydantic_core import PydanticCustomError
 from pa_bicoop_ros.errors import InputError
 
 Schema = TypeVar("Schema")
+_UNKNOWN_KEY = ("extra_forbidden", "unexpected_keyword_argument")  # of a model, of a dataclass
 
 # Field types. Numbers are strict: YAML's "0.5" (a string) or `true` is not a number.
 Number = Annotated[float, Strict(), AllowInfNan(False)]
@@ -110,9 +111,9 @@ def config_error(error: ValidationError, source: str) -> ConfigError:
     errors = error.errors(include_url=False)
     first = errors[0]
     location = [str(part) for part in first["loc"] if part != "[key]"]  # a mapping's bad key: named as the key
-    if first["type"] == "extra_forbidden":
+    if first["type"] in _UNKNOWN_KEY:
         parent = first["loc"][:-1]
-        unknown = sorted(str(e["loc"][-1]) for e in errors if e["type"] == "extra_forbidden" and e["loc"][:-1] == parent)
+        unknown = sorted(str(e["loc"][-1]) for e in errors if e["type"] in _UNKNOWN_KEY and e["loc"][:-1] == parent)
         return ConfigError(source, ".".join(location[:-1]), f"unknown key(s): {', '.join(unknown)}")
     context = first.get("ctx", {})
     if first["type"] == "config" and context.get("key"):

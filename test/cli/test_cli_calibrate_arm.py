@@ -7,7 +7,7 @@ import pytest
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cell.arm_geometry_update import CellFileEditError, update_arm_geometry
-from pa_bicoop_ros.cli.calibrate_arm import touch_points, write_fit
+from pa_bicoop_ros.cli.calibrate_arm import read_points, touch_points, write_fit
 from pa_bicoop_ros.cli.cell import summarise_cell
 from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.geometry.se3 import make_transform
@@ -116,3 +116,21 @@ def test_a_cell_file_not_in_block_style_is_refused():
         update_arm_geometry(inline, "left", np.eye(4), 0.15)
     with pytest.raises(CellFileEditError, match="no 'right:' entry"):
         update_arm_geometry(inline, "right", np.eye(4), 0.15)
+
+
+def test_the_points_file_is_read_and_a_bad_one_named_by_key(tmp_path):
+    path = tmp_path / "points.yaml"
+    path.write_text("points:\n  corner: [0.2, 0.1, 0.0]\n  centre: [0.25, 0, 0.01]\n")
+    points = read_points(path)
+    assert list(points) == ["corner", "centre"]
+    np.testing.assert_allclose(points["centre"], [0.25, 0.0, 0.01])
+    for text, key, message in [
+        ("points:\n  corner: [0.2, 0.1]\n", "points.corner", "expected a list of 3 numbers, got a list of 2"),
+        ("points:\n  corner: [0.2, x, 0]\n", "points.corner.1", "expected a finite number, got str 'x'"),
+        ("points: {}\nunits: mm\n", "", "unknown key(s): units"),
+    ]:
+        path.write_text(text)
+        with pytest.raises(ConfigError) as caught:
+            read_points(path)
+        assert (caught.value.source, caught.value.key) == (str(path), key)
+        assert message in str(caught.value)

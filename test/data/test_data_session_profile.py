@@ -5,6 +5,8 @@ from dataclasses import replace
 
 import pytest
 
+from pa_bicoop_ros.configuration import ConfigError
+from pa_bicoop_ros.data.episodes import EpisodeMetadata
 from pa_bicoop_ros.data.session_profile import PROFILE_FILE, CameraProfile, SessionProfile, check_folder
 from pa_bicoop_ros.errors import InputError
 
@@ -42,3 +44,24 @@ def test_a_folder_is_checked_against_its_profile(tmp_path):
     (folder / PROFILE_FILE).unlink()
     with pytest.raises(InputError, match="recorded outside a session"):
         check_folder(folder, BEFORE, has_episodes=True)
+
+
+def test_a_damaged_profile_or_episode_file_is_refused_naming_file_and_key(tmp_path):
+    folder = tmp_path / "demos"
+    folder.mkdir()
+    BEFORE.write(folder)
+    path = folder / PROFILE_FILE
+    text = path.read_text()
+    path.write_text(text + "colour: true\n")
+    with pytest.raises(ConfigError, match=f"{path}: unknown key\\(s\\): colour"):
+        SessionProfile.read(folder)
+    path.write_text(text.replace("width: 640", "width: wide"))
+    with pytest.raises(ConfigError) as caught:
+        SessionProfile.read(folder)
+    assert caught.value.key == "cameras.front.width"
+    episode = tmp_path / "episode_0000.yaml"
+    EpisodeMetadata(task="lift", seed=3).write(episode)
+    assert EpisodeMetadata.read(episode).seed == 3
+    episode.write_text(episode.read_text() + "sucess: true\n")
+    with pytest.raises(ConfigError, match=f"{episode}: unknown key\\(s\\): sucess"):
+        EpisodeMetadata.read(episode)
