@@ -158,7 +158,8 @@ def _message(kind: str, value: Any, context: dict[str, Any], fallback: str) -> s
 def _merged(data: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     merged = dict(data)
     for key, value in changes.items():
-        merged[key] = _merged(data[key], value) if isinstance(value, dict) and isinstance(data.get(key), dict) else value
+        section = isinstance(value, dict) and isinstance(data.get(key), dict)
+        merged[key] = _merged(data[key], value) if section else value
     return merged
 
 

@@ -47,7 +47,8 @@ class BoardSpec(ConfigSchema):
         markers = (self.squares_x * self.squares_y) // 2
         capacity = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)).bytesList.shape[0]
         if markers > capacity:
-            raise key_error(f"a {self.squares_x}x{self.squares_y} board has {markers} markers, {self.dictionary} only {capacity}")
+            raise key_error(
+                f"a {self.squares_x}x{self.squares_y} board has {markers} markers, {self.dictionary} only {capacity}")
         return self
 
     @property

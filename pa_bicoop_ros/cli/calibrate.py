@@ -69,8 +69,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_board(args: argparse.Namespace) -> int:
-    spec = validated(BoardSpec, dict(squares_x=args.squares[0], squares_y=args.squares[1], square_m=args.square_mm / 1000,
-                                     marker_m=args.marker_mm / 1000, dictionary=args.dictionary), "calibrate board")
+    values = dict(squares_x=args.squares[0], squares_y=args.squares[1], square_m=args.square_mm / 1000,
+                  marker_m=args.marker_mm / 1000, dictionary=args.dictionary)
+    spec = validated(BoardSpec, values, "calibrate board")
     spec_path = write_printable_board(spec, args.out, args.dpi)
     width, height = spec.size_m
     print(f"wrote {args.out} ({spec.describe()}; the board {width * 1000:g} x {height * 1000:g} mm at {args.dpi} dpi)")

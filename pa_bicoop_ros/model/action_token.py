@@ -38,7 +38,8 @@ class PrimaryActionToken(nn.Module):
 
     def forward(self, primary: PrimaryPrediction, projection: ViewProjection) -> torch.Tensor:
         """-> (B, 1, D)."""
-        features = self._soft(primary, projection) if self.config.ablation.primary_token == "soft" else self._argmax(primary)
+        soft = self.config.ablation.primary_token == "soft"
+        features = self._soft(primary, projection) if soft else self._argmax(primary)
         return self.mlp(features)[:, None, :]
 
     @torch.no_grad()

@@ -169,7 +169,8 @@ class _Trainer:
             lr=settings.lr, betas=settings.betas, eps=settings.eps, max_trust_norm=settings.max_trust_norm,
         )
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
-            self.optimizer, WarmupCosine(config.iterations, config.schedule.warmup_iterations, config.schedule.final_lr_fraction)
+            self.optimizer,
+            WarmupCosine(config.iterations, config.schedule.warmup_iterations, config.schedule.final_lr_fraction),
         )
         self.amp_dtype = None
         if device.type == "cuda":

@@ -14,7 +14,8 @@ def test_shipped_configs_load_and_round_trip_through_their_dump(name):
     config = load_model_config(name)
     assert config.rotation_bins == 72
     assert config.loss.kappa == pytest.approx(1 / 360)
-    assert (config.ablation.decoders, config.ablation.auxiliary_frame, config.ablation.role) == ("primary_auxiliary", "primary", "learned")
+    ablation = config.ablation
+    assert (ablation.decoders, ablation.auxiliary_frame, ablation.role) == ("primary_auxiliary", "primary", "learned")
     assert config.ablation.primary_token == "argmax"  # the paper
     assert ModelConfig.from_checkpoint(config.model_dump(mode="json")) == config
 

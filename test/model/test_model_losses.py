@@ -124,7 +124,8 @@ def test_total_is_primary_plus_weighted_auxiliary_and_role_with_both_primary_los
     labels = _labels()
     for config in (
         tiny_config.changed(loss=dict(lambda_auxiliary=0.5, lambda_role=2.0)),
-        tiny_config.changed(ablation=dict(decoders="primary_primary", auxiliary_frame="base"), loss=dict(lambda_auxiliary=0.5)),
+        tiny_config.changed(ablation=dict(decoders="primary_primary", auxiliary_frame="base"),
+                            loss=dict(lambda_auxiliary=0.5)),
         tiny_config.changed(ablation=dict(role="fixed_left")),
     ):
         targets = build_targets(labels, views, config)
