@@ -49,7 +49,7 @@ class ConfigSchema(BaseModel):
 
     def changed(self: Schema, source: str = "a changed configuration", **changes: Any) -> Schema:
         """A copy with some keys changed (a mapping changes a section key by key), validated anew."""
-        return validated(type(self), _merged(self.model_dump(), changes), source)
+        return validated(type(self), merged(self.model_dump(), changes), source)
 
 
 def key_error(message: str, key: str | None = None) -> PydanticCustomError:
@@ -155,12 +155,13 @@ def _message(kind: str, value: Any, context: dict[str, Any], fallback: str) -> s
     return fallback
 
 
-def _merged(data: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
-    merged = dict(data)
+def merged(data: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """`data` with `changes` laid over it, a section (a mapping in both) key by key."""
+    result = dict(data)
     for key, value in changes.items():
         section = isinstance(value, dict) and isinstance(data.get(key), dict)
-        merged[key] = _merged(data[key], value) if section else value
-    return merged
+        result[key] = merged(data[key], value) if section else value
+    return result
 
 
 def _describe(value: Any) -> str:

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from pa_bicoop_ros.configuration import ConfigSchema, Integer, Name, NonNegative, Positive, key_error, load_config
-from pa_bicoop_ros.configuration import validated
+from pa_bicoop_ros.configuration import merged, validated
 from pa_bicoop_ros.model.text_encoder import TextEncoderConfig
 from pa_bicoop_ros.resources import shipped_config_path
 
@@ -23,7 +23,8 @@ AUXILIARY_FRAMES = ("primary", "base")  # C_pc (the paper) or C_bc
 ROLE_MODES = ("learned", "fixed_left", "fixed_right")
 PRIMARY_TOKENS = ("argmax", "soft")  # the auxiliary decoder reads the primary's argmax (the paper) or expectations
 
-# What a config written before a key existed was trained with: checkpoints keep loading unchanged.
+# What a config written before a key existed was trained with, in the file's layout: checkpoints keep
+# loading unchanged. A key added to ModelConfig gets its entry here (a YAML must still name it).
 _LEGACY_DEFAULTS = {"loss": {"auxiliary_point_unit_px": 1.0}, "ablation": {"primary_token": "soft"}}
 
 Count = Annotated[Integer, Field(ge=0)]
@@ -108,12 +109,7 @@ class ModelConfig(ConfigSchema):
     def from_checkpoint(cls, data: Any, source: str = "checkpoint") -> ModelConfig:
         """A config as a checkpoint stored it (`model_dump`); one written before a key existed gets the
         value it was trained with (_LEGACY_DEFAULTS)."""
-        if isinstance(data, dict):
-            data = {**data, **{
-                section: {**defaults, **data[section]}
-                for section, defaults in _LEGACY_DEFAULTS.items() if isinstance(data.get(section), dict)
-            }}
-        return validated(cls, data, source)
+        return validated(cls, merged(_LEGACY_DEFAULTS, data) if isinstance(data, dict) else data, source)
 
 
 def model_config_file(name: str) -> Path:
