@@ -6,24 +6,25 @@ import pytest
 import yaml
 
 from pa_bicoop_ros.configuration import ConfigError
-from pa_bicoop_ros.model.config import load_model_config, model_config_file, model_config_from_dict
+from pa_bicoop_ros.model.config import ModelConfig, load_model_config, model_config_file
 
 
 @pytest.mark.parametrize("name", ["tiny", "cpu", "paper"])
-def test_shipped_configs_load_and_round_trip_through_a_dict(name):
+def test_shipped_configs_load_and_round_trip_through_their_dump(name):
     config = load_model_config(name)
     assert config.rotation_bins == 72
-    assert config.kappa == pytest.approx(1 / 360)
-    assert (config.decoders, config.auxiliary_frame, config.role) == ("primary_auxiliary", "primary", "learned")
-    assert config.primary_token == "argmax"  # the paper
-    assert model_config_from_dict(config.to_dict()) == config
+    assert config.loss.kappa == pytest.approx(1 / 360)
+    ablation = config.ablation
+    assert (ablation.decoders, ablation.auxiliary_frame, ablation.role) == ("primary_auxiliary", "primary", "learned")
+    assert config.ablation.primary_token == "argmax"  # the paper
+    assert ModelConfig.from_checkpoint(config.model_dump(mode="json")) == config
 
 
 def test_a_config_saved_before_the_token_switch_and_point_unit_keeps_what_it_was_trained_with(tmp_path):
-    data = load_model_config("cpu").to_dict()
+    data = load_model_config("cpu").model_dump(mode="json")
     del data["ablation"]["primary_token"], data["loss"]["auxiliary_point_unit_px"]
-    old = model_config_from_dict(data)  # a checkpoint of before #15
-    assert (old.primary_token, old.auxiliary_point_unit_px) == ("soft", 1.0)
+    old = ModelConfig.from_checkpoint(data)  # a checkpoint of before #15
+    assert (old.ablation.primary_token, old.loss.auxiliary_point_unit_px) == ("soft", 1.0)
     # A model YAML must say so: a missing switch is an error, never a silent choice.
     path = _write_variant(tmp_path, lambda d: d["ablation"].pop("primary_token"))
     with pytest.raises(ConfigError, match="primary_token"):
@@ -59,6 +60,13 @@ def _write_variant(tmp_path: Path, change) -> Path:
         (lambda d: d["loss"].update(lamda_role=1.0), "loss", "unknown key(s): lamda_role"),
         (lambda d: d["text_encoder"].update(name="clip"), "text_encoder.name", "unknown text encoder"),
         (lambda d: d.pop("width"), "width", "required key is missing"),
+        (lambda d: d.update(layers=3), "", "unknown key(s): layers"),
+        (lambda d: d.update(image_size=2), "image_size", "must be >= 4, got 2"),
+        (lambda d: d.update(width="wide"), "width", "expected an integer, got str 'wide'"),
+        (lambda d: d["text_encoder"].update(layers=True), "text_encoder.layers", "expected an integer"),
+        (lambda d: d["loss"].update(kappa="0.1"), "loss.kappa", "expected a finite number, got str '0.1'"),
+        (lambda d: d["loss"].update(lambda_role=-0.5), "loss.lambda_role", "must be >= 0, got -0.5"),
+        (lambda d: d["ablation"].update(role=1), "ablation.role", "expected one of"),
     ],
 )
 def test_a_bad_key_is_refused_by_name(tmp_path, change, key, message):
