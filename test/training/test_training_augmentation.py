@@ -12,7 +12,7 @@ from pa_bicoop_ros.geometry.rotations import circular_distance_deg, matrix_to_eu
 from pa_bicoop_ros.geometry.se3 import apply, invert, relative
 from pa_bicoop_ros.training.augmentation import AugmentationSettings, augment_sample, sample_motion
 
-SETTINGS = AugmentationSettings(enabled=True, translation_m=(0.03, 0.03, 0.03), yaw_deg=15.0, tries=10)
+SETTINGS = AugmentationSettings(enabled=True, translation_m=(0.03, 0.03, 0.03), yaw_deg=15.0, tries=10, mirror_probability=0.0)
 
 
 def with_target_points(sample):
@@ -73,7 +73,7 @@ def test_a_motion_that_would_push_a_target_out_is_redrawn_or_dropped(cell, sampl
     targets = np.stack([edge, edge])
     generator = np.random.default_rng(0)
     # Every draw of a 10 m translation leaves the box: no augmentation at all.
-    far = AugmentationSettings(enabled=True, translation_m=(10.0, 10.0, 10.0), yaw_deg=0.0, tries=5)
+    far = SETTINGS.changed(translation_m=(10.0, 10.0, 10.0), yaw_deg=0.0, tries=5)
     np.testing.assert_array_equal(sample_motion(far, cell.workspace, targets, generator), np.eye(4))
     # Near the edge, the accepted draws keep the targets inside.
     for _ in range(20):
