@@ -44,7 +44,8 @@ class ValidationMetrics:
         grippers = labels.gripper_closed.detach().cpu().numpy().astype(bool)
         primary = labels.primary_arm.detach().cpu().numpy()
         for row, keyframe in enumerate(keyframes):
-            self.add_sample(keyframe, keyframe.primary_arm, positions[row], quaternions[row], grippers[row], int(primary[row]))
+            self.add_sample(keyframe, keyframe.primary_arm, positions[row], quaternions[row], grippers[row],
+                            int(primary[row]))
 
     def add_sample(
         self,

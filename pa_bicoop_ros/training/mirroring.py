@@ -62,9 +62,11 @@ class CellMirror:
         for name, camera in cell.cameras.items():
             y = float(camera.pose_in_cell[1, 3])
             if abs(y) > _CAMERA_TOLERANCE_M:
-                raise CellNotSymmetric(f"mirror augmentation: camera {name!r} is at y = {y:.3f} m, off the mirror plane y = 0")
+                raise CellNotSymmetric(
+                    f"mirror augmentation: camera {name!r} is at y = {y:.3f} m, off the mirror plane y = 0")
         generator = np.random.default_rng(0)
-        configurations = generator.uniform(cell.lower_limits, cell.upper_limits, (_CHECK_CONFIGURATIONS, len(ARM_JOINTS)))
+        shape = (_CHECK_CONFIGURATIONS, len(ARM_JOINTS))
+        configurations = generator.uniform(cell.lower_limits, cell.upper_limits, shape)
         expected = [MIRROR @ kinematics.tool_pose("left", q) @ MIRROR for q in configurations]
         for signs in itertools.product((1.0, -1.0), repeat=len(ARM_JOINTS)):
             signs = np.array(signs)
@@ -87,7 +89,7 @@ class CellMirror:
         points[:, 1] = -points[:, 1]
         joints = len(ARM_JOINTS)
         left, right = sample.proprioception[:joints], sample.proprioception[joints:]
-        proprioception = np.concatenate([self.joint_signs * right, self.joint_signs * left]).astype(sample.proprioception.dtype)
+        proprioception = np.concatenate([self.joint_signs * right, self.joint_signs * left])
         tool_poses = np.stack([self._reachable_roll(side, MIRROR @ pose @ MIRROR)
                                for side, pose in zip(ARM_SIDES, sample.tool_poses[::-1])])
         primary = 1 - sample.primary
@@ -95,7 +97,7 @@ class CellMirror:
         return dataclasses.replace(
             sample,
             points=points,
-            proprioception=proprioception,
+            proprioception=proprioception.astype(sample.proprioception.dtype),
             instruction=mirrored_instruction(sample.instruction),
             tool_poses=tool_poses,
             gripper_closed=sample.gripper_closed[::-1].copy(),

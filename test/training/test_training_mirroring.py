@@ -56,6 +56,11 @@ def reachable_sample(cell, kinematics, seed: int, roll: float | None = None) -> 
     )
 
 
+def same_grasp(pose, expected):
+    """The same tool pose, or the two-finger grasp turned by pi about its approach axis."""
+    return np.allclose(pose, expected) or np.allclose(pose, expected @ HALF_TURN)
+
+
 def test_the_shipped_cell_mirrors_the_base_yaw_and_the_wrist_roll(mirror):
     assert mirror.joint_signs.tolist() == [-1, 1, 1, 1, -1, 1]
 
@@ -69,11 +74,11 @@ def test_a_mirrored_sample_is_a_demonstration_of_the_mirrored_cell(cell, kinemat
     # The mirrored joints put each arm where the other arm's tool was, reflected.
     left, right = mirrored.proprioception[:6].astype(float), mirrored.proprioception[6:].astype(float)
     was_left, was_right = sample.proprioception[:6].astype(float), sample.proprioception[6:].astype(float)
-    assert np.allclose(kinematics.tool_pose("left", left), MIRROR @ kinematics.tool_pose("right", was_right) @ MIRROR, atol=1e-5)
-    assert np.allclose(kinematics.tool_pose("right", right), MIRROR @ kinematics.tool_pose("left", was_left) @ MIRROR, atol=1e-5)
-    for side, (new, old) in enumerate(((0, 1), (1, 0))):
-        reflected = MIRROR @ sample.tool_poses[old] @ MIRROR
-        assert np.allclose(mirrored.tool_poses[new], reflected) or np.allclose(mirrored.tool_poses[new], reflected @ HALF_TURN)
+    for side, q, other, q_other in (("left", left, "right", was_right), ("right", right, "left", was_left)):
+        reflected = MIRROR @ kinematics.tool_pose(other, q_other) @ MIRROR
+        assert np.allclose(kinematics.tool_pose(side, q), reflected, atol=1e-5)
+    for new, old in ((0, 1), (1, 0)):
+        assert same_grasp(mirrored.tool_poses[new], MIRROR @ sample.tool_poses[old] @ MIRROR)
     assert mirrored.gripper_closed.tolist() == [False, True] and mirrored.ignore_collisions.tolist() == [True, False]
     assert mirrored.primary == 1 - sample.primary
     assert mirrored.instruction == "the right arm picks the cube up, the left arm holds the Left bin"
@@ -84,7 +89,7 @@ def test_a_mirrored_sample_is_a_demonstration_of_the_mirrored_cell(cell, kinemat
     assert np.allclose(twice.points, sample.points) and np.allclose(twice.proprioception, sample.proprioception)
     assert twice.instruction == sample.instruction and twice.primary == sample.primary
     for arm in range(2):
-        assert np.allclose(twice.tool_poses[arm], sample.tool_poses[arm]) or np.allclose(twice.tool_poses[arm], sample.tool_poses[arm] @ HALF_TURN)
+        assert same_grasp(twice.tool_poses[arm], sample.tool_poses[arm])
 
 
 def test_a_wrist_roll_out_of_the_mirrored_range_becomes_the_same_grasp_turned_by_pi(cell, kinematics, mirror):
@@ -106,13 +111,15 @@ def test_an_asymmetric_cell_is_refused_naming_why(cell):
 
 
 def test_the_instruction_swaps_whole_words_only():
-    assert mirrored_instruction("Left arm lifts; the right one waits upright") == "Right arm lifts; the left one waits upright"
+    swapped = mirrored_instruction("Left arm lifts; the right one waits upright")
+    assert swapped == "Right arm lifts; the left one waits upright"
     assert mirrored_instruction("lift the tray with both arms") == "lift the tray with both arms"
 
 
 def test_augmentation_mirrors_with_its_probability_and_draws_nothing_at_zero(cell, kinematics, mirror):
     sample = reachable_sample(cell, kinematics, 3)
-    settings = AugmentationSettings(enabled=True, translation_m=(0.0, 0.0, 0.0), yaw_deg=0.0, tries=1, mirror_probability=1.0)
+    settings = AugmentationSettings(enabled=True, translation_m=(0.0, 0.0, 0.0), yaw_deg=0.0, tries=1,
+                                    mirror_probability=1.0)
     always = augment_sample(sample, settings, cell.workspace, np.random.default_rng(0), mirror)
     assert always.primary == 1 - sample.primary
     # At probability 0 nothing is drawn for the mirror: the generator moves exactly as the motion's
