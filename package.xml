@@ -30,8 +30,11 @@
   <exec_depend>python3-opencv</exec_depend>
   <!-- serial: pyserial, for backend:=serial. -->
   <exec_depend>python3-serial</exec_depend>
+  <!-- pa-bicoop train: the progress bar and curves.png. -->
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- No rosdep key; installed with pip into the venv (README, requirements.lock for the versions):
-       pip: torch (torch), pinocchio (pin), ruckig (ruckig), rosbags (rosbags), mujoco (mujoco), lz4 (lz4), backports (backports-zstd),
+       pip: torch (torch; and tensorboard, which its torch.utils.tensorboard needs for the run's event files), pinocchio (pin), ruckig (ruckig), rosbags (rosbags), mujoco (mujoco), lz4 (lz4), backports (backports-zstd),
        smbus2 (smbus2, for backend:=i2c only), pyarrow (pyarrow) and av (av), for dataset export-lerobot only. -->
 
   <test_depend>python3-pytest</test_depend>

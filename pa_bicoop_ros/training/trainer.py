@@ -11,6 +11,8 @@ RUN folder::
                            holds the fit_... errors on a tenth of the training samples)
     curves.png             training and validation loss and the open-loop errors (training.curves),
                            redrawn at each validation
+    tensorboard/           the same entries as log.jsonl, as TensorBoard event files
+                           (training.tensorboard_events)
     checkpoints/last.pt    every checkpoint_interval iterations and at the end, with training state
     checkpoints/best.pt    the weights of the lowest validation loss so far (no training state)
 
@@ -36,6 +38,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
+from tqdm import tqdm
 
 from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.data.dataset import KeyframeSample
@@ -60,12 +63,13 @@ from pa_bicoop_ros.training.distributed import (
 )
 from pa_bicoop_ros.training.lamb import Lamb, lamb_parameter_groups
 from pa_bicoop_ros.training.metrics import ValidationMetrics
-from pa_bicoop_ros.training.progress import ProgressBar
 from pa_bicoop_ros.training.rng_state import capture_rng_states, restore_rng_states
 from pa_bicoop_ros.training.schedule import WarmupCosine
+from pa_bicoop_ros.training.tensorboard_events import TensorBoardEvents
 
 LOG_NAME = "log.jsonl"
 CURVES_NAME = "curves.png"
+TENSORBOARD_NAME = "tensorboard"
 RUN_NAME = "run.json"
 _AUGMENTATION_STREAM = 0xA06  # keeps the augmentation generator apart from other seeded streams
 
@@ -248,7 +252,11 @@ class _Trainer:
             generator=torch.Generator().manual_seed(config.seed),
         )
         main = self.context.is_main
-        progress = ProgressBar(config.iterations, start) if show_progress and main else None
+        self.events = TensorBoardEvents(self.out / TENSORBOARD_NAME, start) if main else None
+        # On stderr; rate and ETA over this call's iterations (a resumed run starts at `start`).
+        progress = None
+        if show_progress and main:
+            progress = tqdm(total=config.iterations, initial=start, unit="it", mininterval=0.25)
         losses: list[float] = []
         step_seconds: list[float] = []
         validation: dict[str, float] | None = None
@@ -279,11 +287,13 @@ class _Trainer:
                 if main:
                     self._save_last(done, best)
             if progress is not None:
-                progress.update(done, f"loss {losses[-1]:.4g}")
+                progress.set_postfix_str(f"loss {losses[-1]:.4g}", refresh=False)
+                progress.update()
             step_started = time.perf_counter()
         if progress is not None:
-            progress.update(stop, f"loss {losses[-1]:.4g}" if losses else "", force=True)
             progress.close()
+        if main:
+            self.events.close()
         barrier(self.context)
         return TrainingResult(max(stop, start), losses, step_seconds, validation, best, self.context.rank)
 
@@ -361,6 +371,7 @@ class _Trainer:
         if self.context.is_main:
             with open(self.log_path, "a") as file:
                 file.write(json.dumps(entry) + "\n")
+            self.events.add(entry)
 
 
 def fit_subset(train: Sequence[int], count: int) -> list[int]:

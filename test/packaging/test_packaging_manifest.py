@@ -9,7 +9,8 @@ from pathlib import Path
 
 CHECKOUT = Path(__file__).resolve().parents[2]
 # Python modules whose rosdep key is not their own name (ROS packages' keys are their names).
-ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "cv2": "python3-opencv", "serial": "python3-serial"}
+ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "cv2": "python3-opencv", "serial": "python3-serial",
+               "tqdm": "python3-tqdm", "matplotlib": "python3-matplotlib"}
 
 
 def imported_modules() -> set[str]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -15,6 +16,8 @@ from pa_bicoop_ros.training.config import load_training_config
 from pa_bicoop_ros.training.data_order import BatchOrder, split_by_episode
 from pa_bicoop_ros.training.synthetic_samples import synthetic_samples
 from pa_bicoop_ros.training.trainer import train
+
+TIMING = ("samples_per_s",)  # differs from run to run
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +32,25 @@ def quick():
 
 def read_log(run):
     return [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+
+
+def read_events(run) -> dict[str, list[tuple[int, float]]]:
+    """The scalars TensorBoard shows for the run, read by TensorBoard's own reader: {tag: [(step, value)]}."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run / "tensorboard"))
+    events.Reload()
+    return {tag: [(event.step, event.value) for event in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
+
+
+def log_as_scalars(log) -> dict[str, list[tuple[int, float]]]:
+    """What read_events should give for `log`: every number of every entry, as float32."""
+    scalars = {}
+    for entry in log:
+        for key, value in entry.items():
+            if key not in ("kind", "iteration"):
+                scalars.setdefault(f"{entry['kind']}/{key}", []).append((entry["iteration"], float(np.float32(value))))
+    return scalars
 
 
 def test_a_short_run_on_a_tiny_dataset_lowers_the_loss(cell, tmp_path):
@@ -51,14 +73,24 @@ def test_a_short_run_on_a_tiny_dataset_lowers_the_loss(cell, tmp_path):
 def test_a_resumed_run_continues_exactly_where_it_stopped(cell, samples, quick, tmp_path):
     whole = train(quick, samples, cell, tmp_path / "whole", show_progress=False)
     first = train(quick, samples, cell, tmp_path / "split", stop_after=3, show_progress=False)
-    assert load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt").training["iteration"] == 3
+    last = tmp_path / "split" / "checkpoints" / "last.pt"
+    assert load_checkpoint(last).training["iteration"] == 3
+    shutil.copy(last, tmp_path / "at_3.pt")
     rest = train(quick, samples, cell, tmp_path / "split", resume=True, show_progress=False)
     assert len(first.losses) == 3 and len(rest.losses) == 3
     assert first.losses + rest.losses == whole.losses  # bit for bit
     assert rest.validation == whole.validation
-    strip = lambda log: [{k: v for k, v in e.items() if k != "samples_per_s"} for e in log]  # noqa: E731
+    strip = lambda log: [{k: v for k, v in e.items() if k not in TIMING} for e in log]  # noqa: E731
     assert strip(read_log(tmp_path / "split")) == strip(read_log(tmp_path / "whole"))
     assert rest.iteration == 6 and rest.best_validation_loss == whole.best_validation_loss
+    # As after a crash: the run went on past its last checkpoint (iterations 4-6 logged), and resumes
+    # from it. The log and TensorBoard both drop what came after it; the run ends as the whole one.
+    shutil.copy(tmp_path / "at_3.pt", last)
+    again = train(quick, samples, cell, tmp_path / "split", resume=True, show_progress=False)
+    assert again.losses == rest.losses
+    assert strip(read_log(tmp_path / "split")) == strip(read_log(tmp_path / "whole"))
+    events = {tag: values for tag, values in read_events(tmp_path / "split").items() if not tag.endswith(TIMING)}
+    assert events == {tag: values for tag, values in read_events(tmp_path / "whole").items() if not tag.endswith(TIMING)}
 
 
 def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quick, tmp_path):
@@ -83,6 +115,8 @@ def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quic
     # Two panels: the losses, and the errors per role; each has drawn lines in its role's colour.
     assert image.shape == (840, 960, 3) and (image[:420] != 255).any()
     assert (np.abs(image[420:].astype(int) - (40, 150, 40)).sum(-1) < 30).any()
+    # TensorBoard reads the same numbers from RUN/tensorboard.
+    assert read_events(run) == log_as_scalars(log)
     last = load_checkpoint(run / "checkpoints" / "last.pt", expected_cell=cell)
     assert last.training["iteration"] == 6
     # inference_node checks instructions against these
