@@ -4,7 +4,12 @@ import os
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # One domain per test run (CI sets its own); 1..101 keeps FastDDS's ports in the usual range.
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 101 + 1))
+# Under pytest-xdist (`make test` runs two workers) the controller picks the run's domain D before
+# it starts the workers, which inherit it; worker gwN then takes D + N, so that no two workers'
+# nodes see each other.
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
+if os.environ.get("PYTEST_XDIST_WORKER", "").startswith("gw"):
+    os.environ["ROS_DOMAIN_ID"] = str(int(os.environ["ROS_DOMAIN_ID"]) + int(os.environ["PYTEST_XDIST_WORKER"][2:]))
 # Every participant of the run, this process's and the nodes', on the package's FastDDS profile
 # (shared memory + loopback UDP). FastDDS reads it once per process, at the first participant: a
 # benchmark that set it later got the default transports here, and lost camera frames depending
@@ -97,10 +102,12 @@ def start_node(tmp_path):
     group = ProcessGroup()
     logs = []
 
-    def start(name: str, **parameters) -> subprocess.Popen:
+    def start(name: str, node_name: str | None = None, **parameters) -> subprocess.Popen:
+        """node_name: the node's name, where two of one kind run side by side (default: its own)."""
         arguments = [arg for key, value in parameters.items() for arg in ("-p", f"{key}:={value}")]
+        arguments += ["-r", f"__node:={node_name}"] if node_name else []
         command = [sys.executable, "-m", f"pa_bicoop_ros.nodes.{name}", "--ros-args", *arguments]
-        logs.append(tmp_path / f"{name}.log")
+        logs.append(tmp_path / f"{node_name or name}.log")
         return group.start(command, stdout=open(logs[-1], "w"), stderr=subprocess.STDOUT)
 
     yield start

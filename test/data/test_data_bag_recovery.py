@@ -28,25 +28,34 @@ def read_all(bag):
 
 
 def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp_path):
+    """KILLS recordings side by side (one process each), each killed at a random moment of its own."""
     rng = random.Random(os.getpid())
-    for attempt in range(KILLS):
-        out = tmp_path / f"run{attempt}"
-        driver = subprocess.Popen([sys.executable, str(DRIVER), str(out)], stdout=subprocess.PIPE, text=True)
-        try:
+    drivers = [subprocess.Popen([sys.executable, str(DRIVER), str(tmp_path / f"run{attempt}")], stdout=subprocess.PIPE,
+                                text=True) for attempt in range(KILLS)]
+    try:
+        episodes, kill_at = [], []
+        for driver in drivers:
             first = driver.stdout.readline()
             assert first.startswith("started"), first
-            episode = Path(first.split()[1])
-            time.sleep(rng.uniform(1.1, 2.0))
-            killed_ns = time.time_ns()
-            driver.send_signal(signal.SIGKILL)
-        finally:
+            episodes.append(Path(first.split()[1]))
+            kill_at.append(time.monotonic() + rng.uniform(1.1, 2.0))
+        killed_ns = [0] * KILLS
+        for attempt in sorted(range(KILLS), key=kill_at.__getitem__):
+            time.sleep(max(0.0, kill_at[attempt] - time.monotonic()))
+            killed_ns[attempt] = time.time_ns()
+            drivers[attempt].send_signal(signal.SIGKILL)
+    finally:
+        for driver in drivers:
             driver.kill()
-            # What follows the last newline is a line the kill cut off: not acknowledged.
-            acknowledged = [line.split() for line in driver.communicate()[0].split("\n")[:-1]]
+    for attempt, (driver, episode) in enumerate(zip(drivers, episodes)):
+        out = tmp_path / f"run{attempt}"
+        # What follows the last newline is a line the kill cut off: not acknowledged.
+        acknowledged = [line.split() for line in driver.communicate()[0].split("\n")[:-1]]
         assert unfinished_bags(out) == [episode]
         report = recover_bag(episode)
         recorded = set(read_all(episode))
-        must_have = {(topic, int(stamp)) for topic, stamp in acknowledged if int(stamp) < killed_ns - 1_000_000_000}
+        must_have = {(topic, int(stamp)) for topic, stamp in acknowledged
+                     if int(stamp) < killed_ns[attempt] - 1_000_000_000}
         assert {topic for topic, _ in must_have} == {"/camera/color/image_raw", "/joint_states"}
         missing = must_have - recorded
         assert not missing, f"kill {attempt}: {len(missing)} messages older than 1 s lost ({report.summary()})"

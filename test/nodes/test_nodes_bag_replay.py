@@ -82,7 +82,8 @@ def read_recording(bag: Path, color_topic: str = "/camera/color/image_raw") -> R
 class Outputs(Observed):
     """Everything the nodes publish that the assertions look at."""
 
-    def __init__(self, node, keyframe_topic: str = "/pa_bicoop/keyframe") -> None:
+    def __init__(self, node, keyframe_topic: str = "/pa_bicoop/keyframe",
+                 inference_status_topic: str = "/pa_bicoop/inference_status") -> None:
         super().__init__()
         self.keyframes: list[BimanualKeyframe] = []
         self.statuses: list[tuple[str, str]] = []
@@ -91,7 +92,7 @@ class Outputs(Observed):
         self.inference_ready = False
         node.create_subscription(JointTrajectory, keyframe_topic, self._keyframe, RELIABLE)
         node.create_subscription(DiagnosticStatus, STATUS, self._status, LATCHED)
-        node.create_subscription(DiagnosticStatus, "/pa_bicoop/inference_status", self._inference, LATCHED)
+        node.create_subscription(DiagnosticStatus, inference_status_topic, self._inference, LATCHED)
         node.create_subscription(DiagnosticStatus, "/pa_bicoop/driver_status", self._driver, RELIABLE)
         for side in ("left", "right"):
             node.create_subscription(JointTrajectory, f"/replay_check/{side}_trajectory",
@@ -123,9 +124,9 @@ class Outputs(Observed):
 
 
 
-def start_inference(start_node, keyframe_topic: str = "/pa_bicoop/keyframe"):
-    return start_node("inference_node", checkpoint=str(CHECKPOINT), threads=1, keyframe_topic=keyframe_topic,
-                      joint_states_topic="/replay/joint_states", trajectory_status_topic="/replay/trajectory_status")
+def start_inference(start_node, **options):
+    return start_node("inference_node", checkpoint=str(CHECKPOINT), threads=1, joint_states_topic="/replay/joint_states",
+                      trajectory_status_topic="/replay/trajectory_status", **options)
 
 
 def replay(start_cli, recording: Recording) -> None:
@@ -223,19 +224,21 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
 
 
 def test_replay_gives_the_same_keyframes_every_run(ros_node, start_node, start_cli):
+    """Two inference_node processes, each started afresh, answer one replay of the bag side by side
+    (each on a keyframe topic of its own): the keyframes are a function of the replayed bag alone.
+    (That the player replays a bag the same every time: test/data/test_data_record_replay_ros.py.)"""
     recording = read_recording(REPLAY / "lift_tray" / "episode_0000")
     runs = []
     for run in range(2):
-        topic = f"/replay_run_{run}/keyframe"
-        outputs = Outputs(ros_node, topic)
-        process = start_inference(start_node, topic)
+        topics = {"keyframe_topic": f"/replay_run_{run}/keyframe", "diagnostics_topic": f"/replay_run_{run}/status"}
+        runs.append(Outputs(ros_node, topics["keyframe_topic"], topics["diagnostics_topic"]))
+        start_inference(start_node, node_name=f"inference_node_{run}", **topics)
+    for outputs in runs:
         outputs.wait(lambda o: o.inference_ready, 60, "inference_node")
-        replay(start_cli, recording)
+    replay(start_cli, recording)
+    for outputs in runs:
         wait_for_keyframes(outputs, len(recording.trigger_stamps_ns))
-        process.terminate()
-        process.wait(timeout=10)
-        runs.append(outputs.keyframes)
-    first, second = runs
+    first, second = (outputs.keyframes for outputs in runs)
     assert len(first) == len(second) == len(recording.trigger_stamps_ns)
     for a, b in zip(first, second):
         assert a.stamp_ns == b.stamp_ns and a.primary_arm == b.primary_arm
