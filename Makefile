@@ -11,14 +11,22 @@ PIP_VERSION := 26.3
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: test test-quick demo lock clean
+.PHONY: test test-quick lint demo lock clean
 
-test: $(STAMP)
-	$(PY) -m pytest
+# `make test JOBS=2`: the tests on two pytest-xdist workers, each in a DDS domain of its own
+# (test/conftest.py); on a machine already busy with other work it gains nothing (docs/testing.md).
+PYTEST_JOBS := $(if $(JOBS),-n $(JOBS))
+
+test: lint
+	$(PY) -m pytest $(PYTEST_JOBS)
 
 # Every test but the slowest (marked `slow` in test/conftest.py): the quick loop while editing.
-test-quick: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+test-quick: lint
+	$(PY) -m pytest -m "not slow" $(PYTEST_JOBS)
+
+# pycodestyle and pyflakes through ruff (ruff.toml), as flake8 would; no reformatting.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
 
 demo: $(STAMP)
 	$(VENV)/bin/pa-bicoop demo

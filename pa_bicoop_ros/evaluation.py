@@ -138,7 +138,8 @@ def evaluate(
         model = compile_cell_model(render_cell, task)
         sim = CellSimulation(render_cell, model, task.graspables)
         renderers = [CameraRenderer(model, camera) for camera in cameras] if renders else []
-        replay = mean_keyframes(expert_keyframes(task, sim, cell, kinematics, spec.train_seeds)) if spec.kind == "mean-keyframes" else []
+        replay = mean_keyframes(expert_keyframes(task, sim, cell, kinematics,
+                                                 spec.train_seeds)) if spec.kind == "mean-keyframes" else []
         score = TaskScore(name)
         try:
             for seed in range(seed_base, seed_base + episodes):
@@ -147,7 +148,8 @@ def evaluate(
 
                 def make_policy(sim_: CellSimulation, instruction: str) -> KeyframePolicy:
                     if spec.kind == "expert":
-                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise, np.random.default_rng([seed, NOISE_STREAM])))
+                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise,
+                                                np.random.default_rng([seed, NOISE_STREAM])))
                     elif spec.kind == "mean-keyframes":
                         made.append(MeanKeyframes(replay))
                     else:
@@ -170,7 +172,8 @@ def evaluate(
     return scores
 
 
-def evaluation_report(scores: dict[str, TaskScore], policy: dict, seed_base: int, project_near_misses: bool = True) -> dict:
+def evaluation_report(scores: dict[str, TaskScore], policy: dict, seed_base: int,
+                      project_near_misses: bool = True) -> dict:
     """The JSON report; `policy` names what ran (PolicySpec.describe, plus the checkpoint's path)."""
     tasks = {name: score.summary() for name, score in scores.items()}
     rates = [summary["success_rate"] for summary in tasks.values()]

@@ -107,7 +107,8 @@ class Policy:
             seed=self.seed,
         )
         if len(cloud[0]) == 0:
-            raise ObservationError("no depth reading inside the workspace: check the cameras, their depth and extrinsics")
+            raise ObservationError("no depth reading inside the workspace: check the cameras, their depth "
+                                   "and extrinsics")
         points, colors, valid = batch_point_clouds([cloud], self.device)
         checkpoint_1 = time.perf_counter()
         images = self.views.render(points, colors, valid)

@@ -126,15 +126,18 @@ def start_node(tmp_path):
 # every test; `make test-quick` (pytest -m "not slow") leaves these out for a quick loop.
 SLOW_TESTS: dict[str, tuple[str, ...]] = {
     "test/cli/test_cli.py": ("test_demo_runs_a_closed_loop_episode_and_reports_it",),
-    "test/data/test_data_bag_recovery.py": ("test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second",),
+    "test/data/test_data_bag_recovery.py": ("test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second",
+                                            ),
     "test/data/test_data_record_replay_ros.py": ("test_record_replay_record_gives_identical_streams",),
     "test/inference/test_inference_node_benchmark.py": ("test_every_frame_gets_its_keyframe_through_real_dds",),
     "test/model/test_model_overfit.py": ("test_tiny_model_overfits_four_keyframes",),
     "test/nodes/test_nodes_bag_replay.py": ("test_replayed_demonstration_through_inference_trajectory_and_driver",
                                             "test_replay_gives_the_same_keyframes_every_run"),
     "test/nodes/test_nodes_foreign_bag_replay.py": ("test_a_foreign_bag_replays_into_inference_node_on_the_bags_time",),
-    "test/packaging/test_packaging_install.py": ("test_every_node_starts_from_the_install_with_its_parameter_file_and_overrides",
-                                                 "test_the_cli_finds_the_installed_cell_and_training_configs"),
+    "test/packaging/test_packaging_install.py": (
+        "test_every_node_starts_from_the_install_with_its_parameter_file_and_overrides",
+        "test_the_cli_finds_the_installed_cell_and_training_configs",
+    ),
     "test/sim/test_sim_record.py": ("test_sim_record_writes_one_bag_per_episode",),
     "test/training/test_training_cli.py": ("test_torchrun_runs_two_gloo_processes_as_one_ddp_run",),
     "test/training/test_training_run.py": ("test_a_short_run_on_a_tiny_dataset_lowers_the_loss",
@@ -152,6 +155,7 @@ def pytest_collection_modifyitems(config, items):
             modules[path] = item.module
             if getattr(item, "originalname", item.name) in SLOW_TESTS[path]:
                 item.add_marker(pytest.mark.slow)
-    missing = [f"{path}::{name}" for path, module in modules.items() for name in SLOW_TESTS[path] if not hasattr(module, name)]
+    missing = [f"{path}::{name}" for path,
+               module in modules.items() for name in SLOW_TESTS[path] if not hasattr(module, name)]
     if missing:
         raise pytest.UsageError(f"test/conftest.py SLOW_TESTS names tests that do not exist: {', '.join(missing)}")

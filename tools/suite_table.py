@@ -83,7 +83,8 @@ def main() -> None:
             score = variant["tasks"][task]
             low, high = score["ci95"]
             cells.append(f"{100 * score['success_rate']:.0f} % ({100 * low:.0f}-{100 * high:.0f})")
-        lines.append(f"| {variant['description']} | " + " | ".join(cells) + f" | {100 * variant['average_success']:.1f} % |")
+        average = f"{100 * variant['average_success']:.1f} %"
+        lines.append(f"| {variant['description']} | " + " | ".join(cells) + f" | {average} |")
     for name in missing:
         lines.append(f"| {VARIANTS[name]} | " + " | ".join("not run" for _ in tasks) + " | not run |")
     results["not_run"] = missing

@@ -78,7 +78,8 @@ def main() -> int:
     parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=list(TASKS))
     parser.add_argument("--seed-base", type=int, default=100_000, help="first evaluation seed of every cell")
     parser.add_argument("--expert-episodes", type=int, default=50)
-    parser.add_argument("--train-seeds", type=seed_list, default=tuple(range(20)), help="mean-keyframes' seeds (default 0-19)")
+    parser.add_argument("--train-seeds", type=seed_list, default=tuple(range(20)),
+                        help="mean-keyframes' seeds (default 0-19)")
     parser.add_argument("--mean-episodes", type=int, default=25)
     parser.add_argument("--noise", type=noise_levels, default=FULL_NOISE, help="CM:DEG,... (default 0.5:2,1:3,2:5,3:8)")
     parser.add_argument("--noise-episodes", type=int, default=20)
@@ -87,7 +88,8 @@ def main() -> int:
     args = parser.parse_args()
 
     cell = load_cell(args.cell)
-    settings = {"seed_base": args.seed_base, "expert_episodes": args.expert_episodes, "train_seeds": list(args.train_seeds),
+    settings = {"seed_base": args.seed_base, "expert_episodes": args.expert_episodes,
+                "train_seeds": list(args.train_seeds),
                 "mean_episodes": args.mean_episodes, "noise": [list(level) for level in args.noise],
                 "noise_episodes": args.noise_episodes}
     results: dict[str, dict] = {}
@@ -99,7 +101,8 @@ def main() -> int:
             args.out.write_text(markdown(results, settings))
 
     for task in args.tasks:
-        row = results[task] = {"regions": {name: region.describe() for name, region in make_task(task).regions().items()}, "noise": {}}
+        row = results[task] = {"regions": {name: region.describe() for name,
+                                           region in make_task(task).regions().items()}, "noise": {}}
         if args.expert_episodes:
             row["expert"] = measure(cell, task, PolicySpec("expert"), args.expert_episodes, args.seed_base)
             save()

@@ -48,7 +48,8 @@ class BoardSpec:
         markers = (self.squares_x * self.squares_y) // 2
         capacity = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)).bytesList.shape[0]
         if markers > capacity:
-            raise ValueError(f"a {self.squares_x}x{self.squares_y} board has {markers} markers, {self.dictionary} only {capacity}")
+            raise ValueError(f"a {self.squares_x}x{self.squares_y} board has {markers} markers, {self.dictionary} "
+                             f"only {capacity}")
 
     @property
     def size_m(self) -> tuple[float, float]:
@@ -121,7 +122,8 @@ def printable_image(spec: BoardSpec, dpi: int = PRINT_DPI) -> np.ndarray:
     scale = 1.1 * dpi / PRINT_DPI
     for row, line in enumerate(lines):
         baseline = margin + board.shape[0] + round((4 + 4.5 * row) * pixels_per_mm)
-        cv2.putText(page, line, (margin, baseline), cv2.FONT_HERSHEY_SIMPLEX, scale, 0, max(1, round(2 * scale)), cv2.LINE_AA)
+        cv2.putText(page, line, (margin, baseline), cv2.FONT_HERSHEY_SIMPLEX, scale, 0, max(1, round(2 * scale)),
+                    cv2.LINE_AA)
     return page
 
 

@@ -65,7 +65,8 @@ def check_table_plane(
     cloud = depth_to_points(np.where(mask, depth_m, 0.0), intrinsics, T_cell_camera)
     points = cloud.points
     if len(points) < MIN_PIXELS:
-        return TablePlaneCheck(None, None, len(points), f"only {len(points)} depth pixels on the board (need {MIN_PIXELS}): not checked")
+        return TablePlaneCheck(None, None, len(points),
+                               f"only {len(points)} depth pixels on the board (need {MIN_PIXELS}): not checked")
     # z = a x + b y + c, least squares, then once more without the outliers (a cable, a hand).
     design = np.column_stack([points[:, 0], points[:, 1], np.ones(len(points))])
     keep = np.ones(len(points), dtype=bool)
@@ -92,7 +93,8 @@ def check_table_plane(
     return TablePlaneCheck(offset_mm, tilt_deg, int(keep.sum()), problem)
 
 
-def _board_mask(intrinsics: PinholeIntrinsics, T_cell_camera: np.ndarray, board: BoardSpec, T_cell_board: np.ndarray) -> np.ndarray:
+def _board_mask(intrinsics: PinholeIntrinsics, T_cell_camera: np.ndarray, board: BoardSpec,
+                T_cell_board: np.ndarray) -> np.ndarray:
     width, height = board.size_m
     half = _BOARD_INSET * np.array([width, height]) / 2
     corners = np.array([[-half[0], -half[1], 0], [half[0], -half[1], 0], [half[0], half[1], 0], [-half[0], half[1], 0]])

@@ -146,7 +146,8 @@ def calibrate_camera(
     )
 
 
-def _solve_planar_pnp(object_points: np.ndarray, image_points: np.ndarray, camera_matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _solve_planar_pnp(object_points: np.ndarray, image_points: np.ndarray,
+                      camera_matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """T_camera_opencv-board and each corner's reprojection error (px)."""
     ok, rvec, tvec = cv2.solvePnP(object_points, image_points, camera_matrix, None, flags=cv2.SOLVEPNP_IPPE)
     if not ok:

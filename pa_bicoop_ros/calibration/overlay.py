@@ -49,7 +49,8 @@ class CellOverlay:
         """The image with the workspace box, then each arm's links, painted over it."""
         k = self.camera.intrinsics
         if rgb.shape[:2] != (k.height, k.width):
-            raise ValueError(f"the image is {rgb.shape[1]}x{rgb.shape[0]}, camera {self.camera.name} {k.width}x{k.height}")
+            raise ValueError(f"the image is {rgb.shape[1]}x{rgb.shape[0]}, camera {self.camera.name} "
+                             f"{k.width}x{k.height}")
         image = rgb.copy()
         image[self.workspace_mask()] = WORKSPACE_COLOUR
         for side in ARM_SIDES:

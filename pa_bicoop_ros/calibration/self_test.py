@@ -38,7 +38,8 @@ class SelfTestResult:
     rotation_error_deg: float
 
 
-def perturbed_pose(T_cell_camera: np.ndarray, distance_m: float, angle_deg: float, rng: np.random.Generator) -> np.ndarray:
+def perturbed_pose(T_cell_camera: np.ndarray, distance_m: float, angle_deg: float,
+                   rng: np.random.Generator) -> np.ndarray:
     """The pose moved by `distance_m` along a random direction and turned `angle_deg` about a random axis."""
     direction, axis = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 3)))
     half = np.radians(angle_deg) / 2
@@ -49,7 +50,8 @@ def perturbed_pose(T_cell_camera: np.ndarray, distance_m: float, angle_deg: floa
 
 
 def render_board_frames(
-    cell: CellConfig, camera: CameraConfig, board: BoardSpec, T_cell_board: np.ndarray, frames: int, rng: np.random.Generator
+    cell: CellConfig, camera: CameraConfig, board: BoardSpec, T_cell_board: np.ndarray, frames: int,
+    rng: np.random.Generator
 ) -> tuple[list[CameraFrame], np.ndarray]:
     """`frames` noisy RGB-D frames of the camera (its pose: the true one) and the board pose as drawn."""
     scene_cell = with_cameras(cell, [camera])

@@ -92,7 +92,8 @@ def _find(lines: list[str], start: int, end: int, key: str, indent: int | None,
         if match:
             rest = match.group(2).split("#")[0].strip()
             if not value and rest:
-                raise CellFileEditError(f"'{key}:' is written inline ({rest}); write it as a block to let the fit edit it")
+                raise CellFileEditError(f"'{key}:' is written inline ({rest}); write it as a block to let "
+                                        "the fit edit it")
             return index
     if required:
         raise CellFileEditError(f"no '{key}:' entry where the fit must write")

@@ -32,34 +32,41 @@ SIMULATED_FRAMES = 3  # each rendering costs a second on a CPU; their noise alon
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("calibrate", help="calibrate the cell: its camera from a ChArUco board, an arm by touch")
+    parser = subparsers.add_parser("calibrate",
+                                   help="calibrate the cell: its camera from a ChArUco board, an arm by touch")
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     add_arm_action(actions)
 
     board = actions.add_parser("board", help="write a printable ChArUco board (PNG) and its spec (.yaml beside it)")
     board.add_argument("--out", type=Path, required=True, metavar="FILE", help="the PNG to write")
     default = BoardSpec()
-    board.add_argument("--squares", type=int, nargs=2, default=(default.squares_x, default.squares_y), metavar=("X", "Y"))
+    board.add_argument("--squares", type=int, nargs=2, default=(default.squares_x, default.squares_y),
+                       metavar=("X", "Y"))
     board.add_argument("--square-mm", type=float, default=default.square_m * 1000)
     board.add_argument("--marker-mm", type=float, default=default.marker_m * 1000)
-    board.add_argument("--dictionary", default=default.dictionary, help=f"ArUco dictionary (default {default.dictionary})")
+    board.add_argument("--dictionary", default=default.dictionary,
+                       help=f"ArUco dictionary (default {default.dictionary})")
     board.add_argument("--dpi", type=int, default=300)
     board.set_defaults(handler=run_board)
 
     camera = actions.add_parser("camera", help="the camera's pose in the cell from a board at a known pose")
     add_cell_argument(camera)
     source = add_camera_source_arguments(camera)
-    source.add_argument("--simulate", action="store_true", help="self-test: the board in the simulator, the camera moved")
+    source.add_argument("--simulate", action="store_true",
+                        help="self-test: the board in the simulator, the camera moved")
     camera.add_argument("--board", type=Path, metavar="SPEC", help="the board's spec file (default: the default board)")
     camera.add_argument(
-        "--board-pose", type=float, nargs=6, default=DEFAULT_BOARD_POSE, metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
+        "--board-pose", type=float, nargs=6, default=DEFAULT_BOARD_POSE,
+        metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
         help="the board frame in the cell, m and deg (default %(default)s: centred 18 cm in front of the arms' bases)",
     )
-    camera.add_argument("--frames", type=int, help=f"frames to use, spread over the bag (default {BAG_FRAMES}; simulator {SIMULATED_FRAMES})")
+    camera.add_argument("--frames", type=int,
+                        help=f"frames to use, spread over the bag (default {BAG_FRAMES}; simulator {SIMULATED_FRAMES})")
     camera.add_argument("--write", action="store_true", help="put the calibrated pose into the cell file")
     camera.add_argument("--json", action="store_true", help="print one JSON object")
     simulated = camera.add_argument_group("simulator self-test (--simulate)")
-    simulated.add_argument("--perturb-cm", type=float, default=2.0, help="camera moved this far from the cell file's pose")
+    simulated.add_argument("--perturb-cm", type=float, default=2.0,
+                           help="camera moved this far from the cell file's pose")
     simulated.add_argument("--perturb-deg", type=float, default=3.0, help="and turned this much")
     simulated.add_argument("--width", type=int, help="rendered image width (default: the camera's)")
     simulated.add_argument("--height", type=int, help="rendered image height (default: the camera's)")
@@ -69,7 +76,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run_board(args: argparse.Namespace) -> int:
     try:
-        spec = BoardSpec(args.squares[0], args.squares[1], args.square_mm / 1000, args.marker_mm / 1000, args.dictionary)
+        spec = BoardSpec(args.squares[0], args.squares[1], args.square_mm / 1000, args.marker_mm / 1000,
+                         args.dictionary)
     except ValueError as error:
         raise InputError(f"calibrate board: {error}") from None
     spec_path = write_printable_board(spec, args.out, args.dpi)
@@ -98,23 +106,28 @@ def run_camera(args: argparse.Namespace) -> int:
     recorded = camera_frames(args, cell, camera_name, args.frames or BAG_FRAMES)
     intrinsics = recorded.frames[0].intrinsics
     detector = BoardDetector(board)
-    calibration = calibrate_camera([detector.detect(f.rgb) for f in recorded.frames], detector, intrinsics, T_cell_board)
-    plane = check_table_plane(median_depth([f.depth_m for f in recorded.frames]), intrinsics, calibration.T_cell_camera, board, T_cell_board)
+    calibration = calibrate_camera([detector.detect(f.rgb) for f in recorded.frames], detector, intrinsics,
+                                   T_cell_board)
+    plane = check_table_plane(median_depth([f.depth_m for f in recorded.frames]), intrinsics, calibration.T_cell_camera,
+                              board, T_cell_board)
     previous = cell.cameras[camera_name].pose_in_cell
     written = None
     if args.write:
         written = write_camera_pose(cell.source, camera_name, calibration.T_cell_camera)
     if args.json:
         print(json.dumps(_report(calibration, plane) | _change(previous, calibration.T_cell_camera) | {
-            "camera": camera_name, "frames_available": recorded.aligned, "written": str(written[0]) if written else None,
+            "camera": camera_name, "frames_available": recorded.aligned,
+            "written": str(written[0]) if written else None,
         }))
     else:
         source = "live topics" if args.live else args.bag
-        print(f"camera {camera_name!r} from {len(recorded.frames)} of {recorded.aligned} frames of {source}, board {board.describe()}")
+        print(f"camera {camera_name!r} from {len(recorded.frames)} of {recorded.aligned} frames of {source}, board "
+              f"{board.describe()}")
         _print_calibration(calibration, plane, previous)
         if written:
             path, kept = written
-            how = "comments kept" if kept else "the cell file's layout defeats an edit in place: a new file, without its comments"
+            how = ("comments kept" if kept
+                   else "the cell file's layout defeats an edit in place: a new file, without its comments")
             print(f"  wrote the pose into {path} ({how})")
         else:
             print("  (--write puts this pose into the cell file)")
@@ -147,7 +160,8 @@ def _run_self_test(args, cell, camera_name, board, T_cell_board) -> int:
             "perturb_cm": args.perturb_cm, "perturb_deg": args.perturb_deg, "seed": args.seed,
         }))
     else:
-        print(f"simulated camera {camera_name!r} moved {args.perturb_cm:g} cm and turned {args.perturb_deg:g} deg from the cell file")
+        print(f"simulated camera {camera_name!r} moved {args.perturb_cm:g} cm and turned {args.perturb_deg:g} deg from "
+              "the cell file")
         _print_calibration(result.calibration, result.table_plane, cell.cameras[camera_name].pose_in_cell)
         print(f"  against the true pose: {result.translation_error_mm:.2f} mm, {result.rotation_error_deg:.3f} deg")
     return 0
@@ -179,4 +193,5 @@ def _print_calibration(calibration: CameraCalibration, plane: TablePlaneCheck, r
         print(f"  depth check: {plane.problem}")
     else:
         verdict = "agrees" if plane.agrees else "DISAGREES"
-        print(f"  depth check: the table plane in depth is {plane.offset_mm:+.1f} mm from z = 0, tilted {plane.tilt_deg:.2f} deg ({verdict}, {plane.pixels} pixels)")
+        print(f"  depth check: the table plane in depth is {plane.offset_mm:+.1f} mm from z = 0, tilted "
+              f"{plane.tilt_deg:.2f} deg ({verdict}, {plane.pixels} pixels)")

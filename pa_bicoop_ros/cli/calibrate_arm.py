@@ -1,4 +1,5 @@
-"""`pa-bicoop calibrate arm` (registered by cli/calibrate.py): measure one arm's tool offset and base pose by touching known points.
+"""`pa-bicoop calibrate arm` (registered by cli/calibrate.py): measure one arm's tool offset and base
+pose by touching known points.
 
     pa-bicoop calibrate arm --side left --points board.yaml --backend serial --bus /dev/ttyUSB0 \
         --cell my_cell.yaml [--out fitted_cell.yaml]
@@ -36,9 +37,11 @@ def add_arm_action(actions: argparse._SubParsersAction) -> None:
     """`calibrate arm`, beside the camera's actions."""
     arm = actions.add_parser("arm", help="fit an arm's tool offset and base pose to touched points (teach mode)")
     arm.add_argument("--side", choices=ARM_SIDES, required=True)
-    arm.add_argument("--points", required=True, metavar="FILE", help="YAML: points: {name: [x, y, z]} in the cell frame, m")
+    arm.add_argument("--points", required=True, metavar="FILE",
+                     help="YAML: points: {name: [x, y, z]} in the cell frame, m")
     arm.add_argument("--backend", choices=("i2c", "serial"), required=True)
-    arm.add_argument("--bus", required=True, help="the arm's I2C bus number (Raspberry Pi 1, Jetson Orin 7) or serial device")
+    arm.add_argument("--bus", required=True,
+                     help="the arm's I2C bus number (Raspberry Pi 1, Jetson Orin 7) or serial device")
     add_cell_argument(arm)
     arm.add_argument("--out", metavar="FILE", help="write the fitted cell file here (default: --cell, in place)")
     arm.set_defaults(handler=run_calibrate_arm)

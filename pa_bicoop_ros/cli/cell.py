@@ -25,7 +25,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     add_cell_argument(check)
     add_camera_source_arguments(check)
     check.add_argument("--out", type=Path, required=True, metavar="PNG", help="the image to write")
-    check.add_argument("--frame", type=int, help="with --bag: which aligned frame (default: the middle one; -1: the last)")
+    check.add_argument("--frame", type=int,
+                       help="with --bag: which aligned frame (default: the middle one; -1: the last)")
     check.set_defaults(handler=run_check)
 
 
@@ -39,10 +40,12 @@ LIVE_TIMEOUT_S = 15.0
 def add_camera_source_arguments(parser: argparse.ArgumentParser) -> argparse._MutuallyExclusiveGroup:
     """--camera, and where its frames come from: --bag or --live (with --timeout); the group, for more sources."""
     parser.add_argument("--camera", help="which camera of the cell (default: its first)")
-    parser.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S", help="with --live: give up after this long")
+    parser.add_argument("--timeout", type=float, default=LIVE_TIMEOUT_S, metavar="S",
+                        help="with --live: give up after this long")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--bag", type=Path, help="a bag of the camera's colour, depth, camera_info and /joint_states")
-    source.add_argument("--live", action="store_true", help="the next frames on the cell file's camera topics and /joint_states")
+    source.add_argument("--live", action="store_true",
+                        help="the next frames on the cell file's camera topics and /joint_states")
     return source
 
 
@@ -74,7 +77,8 @@ def run_check(args: argparse.Namespace) -> int:
     if not cv2.imwrite(str(args.out), image[..., ::-1]):
         raise InputError(f"cannot write {args.out}")
     q = ", ".join(f"{v:+.3f}" for v in recorded.joint_positions[0])
-    print(f"wrote {args.out}: camera {camera_name!r}, frame stamped {recorded.stamps_ns[0] / 1e9:.3f} s, joints [{q}] rad")
+    print(f"wrote {args.out}: camera {camera_name!r}, frame stamped {recorded.stamps_ns[0] / 1e9:.3f} s, "
+          f"joints [{q}] rad")
     print("  links: left arm cyan, right arm magenta; workspace box green. Where a link misses its arm, check the")
     print("  base pose, the servo calibration (zero, sign) and the camera pose (`pa-bicoop calibrate camera`).")
     return 0
@@ -100,7 +104,8 @@ def summarise_cell(cell: CellConfig, kinematics: CellKinematics) -> Iterator[str
         yield f"  {side} arm: joints {arm.joint_names[0]} .. {arm.joint_names[-1]}"
         yield f"    base       {format_pose(arm.base_pose)}"
         measured = [f"{label} {value:.4f} m" for label, value in
-                    (("shoulder height", arm.shoulder_height_m), ("tool offset", arm.tool_offset_m)) if value is not None]
+                    (("shoulder height", arm.shoulder_height_m),
+                     ("tool offset", arm.tool_offset_m)) if value is not None]
         if measured:
             yield f"    geometry   {', '.join(measured)} (measured; the rest as the URDF)"
         yield f"    home q     [{home}] rad -> servo [{servo}] deg"
@@ -115,7 +120,8 @@ def summarise_cell(cell: CellConfig, kinematics: CellKinematics) -> Iterator[str
         k = camera.intrinsics
         fov_x = 2 * np.degrees(np.arctan2(k.width / 2, k.fx))
         fov_y = 2 * np.degrees(np.arctan2(k.height / 2, k.fy))
-        yield f"  camera {camera.name!r}: {k.width}x{k.height}, fx {k.fx:g} fy {k.fy:g} cx {k.cx:g} cy {k.cy:g} (fov {fov_x:.1f} x {fov_y:.1f} deg)"
+        yield (f"  camera {camera.name!r}: {k.width}x{k.height}, fx {k.fx:g} fy {k.fy:g} cx {k.cx:g} cy {k.cy:g} "
+               f"(fov {fov_x:.1f} x {fov_y:.1f} deg)")
         yield f"    pose       {format_pose(camera.pose_in_cell)}"
         yield f"    depth      {camera.depth_range[0]:g}..{camera.depth_range[1]:g} m"
         yield f"    topics     {camera.topics.color}, {camera.topics.depth}, {camera.topics.camera_info}"

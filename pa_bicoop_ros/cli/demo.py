@@ -29,7 +29,8 @@ _WALL_TIME_FACTOR = 4.0  # a loaded CPU runs the simulated clock slower than rea
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="one closed-loop episode of the shipped policy in the simulated cell")
     add_cell_argument(parser)
-    parser.add_argument("--task", default="handover_item", choices=tuple(TASKS), help="task name (default: the role-switching handover)")
+    parser.add_argument("--task", default="handover_item", choices=tuple(TASKS),
+                        help="task name (default: the role-switching handover)")
     parser.add_argument("--seed", type=int, default=100_000, help="episode seed (default: an evaluation seed)")
     parser.add_argument("--checkpoint", help="policy checkpoint (default: the shipped models/pa_bicoop_cpu.pt)")
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="folder for the PNG strip and logs")
@@ -67,10 +68,12 @@ def run_demo(args: argparse.Namespace) -> int:
             return 1
         started = time.monotonic()
         session.reset_simulation()
-        session.wait_for(lambda: session.task_status.get("episode") == "1" and session.task_status.get("done") == "true",
+        session.wait_for(lambda: session.task_status.get("episode") == "1"
+                         and session.task_status.get("done") == "true",
                          task.time_limit_s * _WALL_TIME_FACTOR + 30.0, "the episode to end")
         with session.lock:
-            status, latencies, frames = dict(session.task_status), list(session.latencies_ms), list(session.keyframe_images)
+            status, latencies = dict(session.task_status), list(session.latencies_ms)
+            frames = list(session.keyframe_images)
     except SessionFailed as error:
         print(f"pa-bicoop demo: {error}", file=sys.stderr)
         return 1
@@ -83,7 +86,8 @@ def run_demo(args: argparse.Namespace) -> int:
           f"- {status['reason']}; {status['keyframes']} keyframes, {float(status['sim_time']):.1f} s simulated "
           f"in {time.monotonic() - started:.1f} s")
     if latencies:
-        print(f"inference latency per keyframe (cloud + render + network + decode): median {np.median(latencies):.1f} ms, "
+        print("inference latency per keyframe (cloud + render + network + decode): median "
+              f"{np.median(latencies):.1f} ms, "
               f"max {np.max(latencies):.1f} ms over {len(latencies)} keyframes")
     strip = write_strip(frames, args.out / f"demo_{args.task}_{args.seed}.png")
     if strip is not None:

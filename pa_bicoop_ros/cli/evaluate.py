@@ -23,17 +23,24 @@ from pa_bicoop_ros.sim.task_registry import TASKS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("eval", help="closed-loop success rates of a checkpoint or a reference policy in the simulated cell")
+    parser = subparsers.add_parser("eval",
+                                   help="closed-loop success rates of a checkpoint or a reference policy in the "
+                                        "simulated cell")
     add_cell_argument(parser)
     parser.add_argument("--policy", choices=("checkpoint", "expert", "mean-keyframes"), default="checkpoint",
-                        help="what runs: a checkpoint (default), the scripted expert, or the blind mean-keyframes replay")
+                        help="what runs: a checkpoint (default), the scripted expert, or the blind "
+                             "mean-keyframes replay")
     parser.add_argument("--checkpoint", help="the checkpoint (--policy checkpoint)")
     parser.add_argument("--train-seeds", type=seed_list, default=(), metavar="A-B|A,B,...",
                         help="--policy mean-keyframes: the seeds whose expert keyframes are averaged")
-    parser.add_argument("--noise-cm", type=float, default=0.0, help="--policy expert: median position error per arm (cm)")
-    parser.add_argument("--noise-deg", type=float, default=0.0, help="--policy expert: median rotation error per arm (deg)")
-    parser.add_argument("--no-projection", action="store_true", help="refuse near-miss targets instead of projecting them")
-    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), metavar="TASK", help="task names (default: every task: %(choices)s)")
+    parser.add_argument("--noise-cm", type=float, default=0.0,
+                        help="--policy expert: median position error per arm (cm)")
+    parser.add_argument("--noise-deg", type=float, default=0.0,
+                        help="--policy expert: median rotation error per arm (deg)")
+    parser.add_argument("--no-projection", action="store_true",
+                        help="refuse near-miss targets instead of projecting them")
+    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), metavar="TASK",
+                        help="task names (default: every task: %(choices)s)")
     parser.add_argument("--episodes", type=int, default=25, help="episodes per task (default 25)")
     parser.add_argument("--seed-base", type=int, default=100_000, help="seed of each task's first episode")
     parser.add_argument("--camera-width", type=int, default=640)
@@ -41,7 +48,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", action="store_true", help="only the JSON object on stdout")
     parser.add_argument("--failure-strips", type=Path, metavar="DIR",
-                        help="write a PNG strip of the camera (each keyframe, then the end) of every failed episode here")
+                        help="write a PNG strip of the camera (each keyframe, then the end) of every failed "
+                             "episode here")
     parser.set_defaults(handler=run_eval)
 
 

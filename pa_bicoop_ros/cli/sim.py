@@ -89,7 +89,8 @@ def run_expert(args: argparse.Namespace) -> int:
                 failures.append({"seed": seed, "failure": result.failure or "success condition not met"})
             if not args.json:
                 status = "success" if result.success else f"FAILED: {result.failure or 'success condition not met'}"
-                print(f"{name} seed {seed}: {status} ({len(result.keyframes)} keyframes, {result.duration_s:.1f} s simulated)")
+                print(f"{name} seed {seed}: {status} ({len(result.keyframes)} keyframes, {result.duration_s:.1f} "
+                      "s simulated)")
         summary = {
             "task": name,
             "episodes": args.episodes,

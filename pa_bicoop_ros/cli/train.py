@@ -19,9 +19,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Train PA-BiCoop (LAMB, warm-up + cosine schedule, SE(3) augmentation) on a dataset built "
         "by `pa-bicoop dataset build`. Writes RUN/log.jsonl, RUN/curves.png and RUN/checkpoints/{last,best}.pt.",
     )
-    parser.add_argument("--config", required=True, help="training config: a name under config/train (tiny, cpu, paper) or a YAML path")
+    parser.add_argument("--config", required=True,
+                        help="training config: a name under config/train (tiny, cpu, paper) or a YAML path")
     parser.add_argument("--data", required=True, metavar="DIR", help="the dataset folder")
-    parser.add_argument("--out", required=True, metavar="RUN", help="the run folder (new or empty, or the run to resume)")
+    parser.add_argument("--out", required=True, metavar="RUN",
+                        help="the run folder (new or empty, or the run to resume)")
     parser.add_argument("--resume", action="store_true", help="continue RUN from RUN/checkpoints/last.pt")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="training device (default cpu)")
     parser.add_argument("--cell", help="cell file (default: the shipped config/cell.yaml)")
@@ -29,7 +31,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="stop with a checkpoint once N iterations are done (resume later with --resume)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--ablation", action="append", default=[], metavar="KEY=VALUE",
-                        help="change one of the model's ablation switches (decoders, auxiliary_frame, role, primary_token), "
+                        help="change one of the model's ablation switches (decoders, auxiliary_frame, role, "
+                             "primary_token), "
                         "e.g. role=fixed_left; repeatable")
     parser.set_defaults(handler=run_train)
 
@@ -53,7 +56,8 @@ def run_train(args: argparse.Namespace) -> int:
     dataset = load_dataset(args.data)
     joint_order = dataset.manifest.get("joint_order")
     if joint_order != list(cell.joint_names):
-        raise InputError(f"{args.data}: built for joint order {joint_order}, cell {cell.name!r} has {list(cell.joint_names)}")
+        raise InputError(f"{args.data}: built for joint order {joint_order}, cell {cell.name!r} has "
+                         f"{list(cell.joint_names)}")
     if len(dataset) == 0:
         raise InputError(f"{args.data}: the dataset holds no samples")
     result = train(
@@ -70,7 +74,8 @@ def run_train(args: argparse.Namespace) -> int:
 
         def roles(prefix: str) -> str:  # medians per arm role
             return "; ".join(
-                f"{role} {figures[f'{prefix}{role}_translation_cm']:.2f} cm {figures[f'{prefix}{role}_rotation_deg']:.1f} deg "
+                f"{role} {figures[f'{prefix}{role}_translation_cm']:.2f} cm "
+                f"{figures[f'{prefix}{role}_rotation_deg']:.1f} deg "
                 f"gripper {figures[f'{prefix}{role}_gripper_accuracy']:.0%}" for role in ("primary", "auxiliary")
             )
 

@@ -25,11 +25,11 @@ arrived (the measured joints are within the goal tolerance of the goal, at most 
 the motion's planned end; a gripper closing, which may stop on an object, is exempt), aborted
 (the goal was not reached in time, the arms fell further behind their commands than the path
 tolerance, or the safety layer held the motion's commands for longer than the goal time because
-joint states were stale or missing: the joint and the error, or the hold), refused (a keyframe that cannot be planned safely, a
-command the safety layer refused, or a fault the driver reported; the reason), stopped (e-stop
-engaged, until released; then idle). After arrived or aborted the final setpoint keeps being
-commanded; after refused and stopped nothing is, and the next motion starts only after G, from
-rest.
+joint states were stale or missing: the joint and the error, or the hold), refused (a keyframe
+that cannot be planned safely, a command the safety layer refused, or a fault the driver reported;
+the reason), stopped (e-stop engaged, until released; then idle). After arrived or aborted the final
+setpoint keeps being commanded; after refused and stopped nothing is, and the next motion starts
+only after G, from rest.
 
 With a `TargetProjection`, a keyframe's near misses (a tool under the table margin, a pose just
 out of reach, a motion ending too close to the other arm) are first projected onto what can be
@@ -374,7 +374,8 @@ class KeyframeExecutor:
                 self._end_motion(ExecutorState.ARRIVED, "")
             elif now_s - end_s > tolerances.goal_time_s:
                 self._end_motion(ExecutorState.ABORTED, self._joint_error(
-                    error, "from its goal", tolerances.goal_rad, f" {tolerances.goal_time_s:g} s after the motion's end"))
+                    error, "from its goal", tolerances.goal_rad,
+                    f" {tolerances.goal_time_s:g} s after the motion's end"))
             return
         if tolerances.path_rad is not None and motion.start_s is not None and self._measured_stamp >= motion.start_s:
             # The command at the measured instant: the servos' lag, not the message delays, is compared.

@@ -37,8 +37,9 @@ driver that drains its queue before judging), else by its stamp; a joint state b
 
 `check_configuration` applies the rules that hold for one configuration on its own (values, limits,
 table, workspace, arm distance) without touching any state; `check_configurations` applies them
-to every sample of a planned motion at once (vectorised), before the motion starts. Capsules are checked at the sampled configurations, not
-swept between them; at the step limit a link moves at most a few millimetres per cycle.
+to every sample of a planned motion at once (vectorised), before the motion starts. Capsules are
+checked at the sampled configurations, not swept between them; at the step limit a link moves at
+most a few millimetres per cycle.
 """
 
 from __future__ import annotations
@@ -104,7 +105,8 @@ class SafetyParameters:
     @classmethod
     def from_cell(cls, cell: CellConfig, **overrides) -> "SafetyParameters":
         """The cell file's `safety:` section, with e.g. a node's control_period_s or a test's changes."""
-        section = {field.name: getattr(cell.safety, field.name) for field in fields(cls) if hasattr(cell.safety, field.name)}
+        section = {field.name: getattr(cell.safety, field.name) for field in fields(cls) if hasattr(cell.safety,
+                                                                                                    field.name)}
         return cls(**{**section, **overrides})
 
 
@@ -513,7 +515,8 @@ class SafetyLayer:
         None when all pass, else the first failing sample's index and its refusal."""
         positions = np.asarray(positions, dtype=np.float64)
         if positions.ndim != 2 or positions.shape[1] != CELL_JOINTS:
-            return 0, SafetyRefusal(SafetyReason.MALFORMED, f"samples must have shape (k, {CELL_JOINTS}), got {positions.shape}")
+            return 0, SafetyRefusal(SafetyReason.MALFORMED,
+                                    f"samples must have shape (k, {CELL_JOINTS}), got {positions.shape}")
         tolerance = self.parameters.limit_tolerance_rad
         bad = ~np.isfinite(positions).all(axis=1)
         bad |= ((positions < self.limits.lower - tolerance) | (positions > self.limits.upper + tolerance)).any(axis=1)
@@ -589,7 +592,8 @@ class SafetyLayer:
             ratio = np.abs(step) / self._max_step
             i = int(np.argmax(ratio))
             if ratio[i] > 1.0:
-                message = f"{limits.names[i]} would step in one cycle by {step[i]:+.4f} rad (limit {self._max_step[i]:.4f} rad)"
+                message = (f"{limits.names[i]} would step in one cycle by {step[i]:+.4f} rad "
+                           f"(limit {self._max_step[i]:.4f} rad)")
                 return SafetyRefusal(SafetyReason.STEP_LIMIT, message)
             return history
         # The step limit is per control period: a late command has moved on by as many periods'
@@ -633,7 +637,8 @@ class SafetyLayer:
         placed = capsules.place_all(positions)
         lowest = np.where(capsules.above_table, placed.ends[..., 2].min(axis=2) - capsules.radii, np.inf)
         left, right = placed.ends[:, capsules.left], placed.ends[:, capsules.right]
-        clearance = segment_distances(left[:, :, None, 0], left[:, :, None, 1], right[:, None, :, 0], right[:, None, :, 1])
+        clearance = segment_distances(left[:, :, None, 0], left[:, :, None, 1], right[:, None, :, 0],
+                                      right[:, None, :, 1])
         clearance -= capsules.radii[capsules.left][:, None] + capsules.radii[capsules.right][None, :]
         return _Geometry(placed.tools, lowest, self.cell.safety.workspace.contains(placed.tools), clearance)
 

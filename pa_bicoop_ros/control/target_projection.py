@@ -101,7 +101,8 @@ class TargetProjection:
         notes.append(f"{side} z +{(raised - target.position[2]) * 100:.1f} cm")
         return replace(target, position=np.array([target.position[0], target.position[1], raised]))
 
-    def _within_reach(self, side: str, targets: dict[str, ArmTarget], q_start: np.ndarray, notes: list[str]) -> ArmTarget:
+    def _within_reach(self, side: str, targets: dict[str, ArmTarget], q_start: np.ndarray,
+                      notes: list[str]) -> ArmTarget:
         target = targets[side]
         if self._reachable(side, target, q_start):
             return target
@@ -131,14 +132,16 @@ class TargetProjection:
         q_other = q_start[index * _JOINTS_PER_ARM:(index + 1) * _JOINTS_PER_ARM]
         position, quaternion = pose_from_transform(self.kinematics.tool_pose(other, q_other))
         here = ArmTarget(position, quaternion, gripper_closed=False, ignore_collisions=False)
-        probe = BimanualKeyframe(**{side: target, other: here}, primary_arm=side, primary_probability=1.0, stamp_ns=0, frame_id="cell")
+        probe = BimanualKeyframe(**{side: target, other: here}, primary_arm=side, primary_probability=1.0, stamp_ns=0,
+                                 frame_id="cell")
         try:
             self.solver.solve(probe, q_start)
         except KeyframeRefused:
             return False
         return True
 
-    def _clear_of_the_other_arm(self, keyframe: BimanualKeyframe, q_start: np.ndarray, notes: list[str]) -> BimanualKeyframe:
+    def _clear_of_the_other_arm(self, keyframe: BimanualKeyframe, q_start: np.ndarray,
+                                notes: list[str]) -> BimanualKeyframe:
         q_goal = self.solver.solve(keyframe, q_start).target
         end = self.safety.check_configuration(q_goal)
         if end is None or end.reason is not SafetyReason.ARM_DISTANCE:

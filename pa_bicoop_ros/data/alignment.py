@@ -52,7 +52,8 @@ class AlignmentSettings:
         return asdict(self)
 
 
-def nearest_indices(stamps: Sequence[int] | np.ndarray, queries: Sequence[int] | np.ndarray, tolerance_ns: int) -> np.ndarray:
+def nearest_indices(stamps: Sequence[int] | np.ndarray, queries: Sequence[int] | np.ndarray,
+                    tolerance_ns: int) -> np.ndarray:
     """For each query stamp, the index of the nearest of `stamps` (unsorted, in their own order),
     -1 where the nearest is more than `tolerance_ns` away. Ties go to the earlier stamp."""
     stamps = np.asarray(stamps, dtype=np.int64)

@@ -55,7 +55,8 @@ class ObservationTopics:
     instruction: str = "/instruction"
 
     @classmethod
-    def from_cell(cls, cell: CellConfig, joint_states: str = "/joint_states", instruction: str = "/instruction") -> ObservationTopics:
+    def from_cell(cls, cell: CellConfig, joint_states: str = "/joint_states",
+                  instruction: str = "/instruction") -> ObservationTopics:
         return cls({name: camera.topics for name, camera in cell.cameras.items()}, joint_states, instruction)
 
     def required(self) -> dict[str, str]:
@@ -121,7 +122,8 @@ def read_timeline(
                 if topic == topics.joint_states:
                     state = joint_state_to_arms(message, names["left"], names["right"])
                     arms = [getattr(state, side) for side in ARM_SIDES]
-                    velocity = None if any(arm.velocity is None for arm in arms) else np.concatenate([arm.velocity for arm in arms])
+                    velocity = (None if any(arm.velocity is None for arm in arms)
+                                else np.concatenate([arm.velocity for arm in arms]))
                     joint_rows.append((np.concatenate([arm.position for arm in arms]), velocity))
                 elif topic in info_camera:
                     intrinsics[info_camera[topic]].append(intrinsics_from_camera_info(message))
@@ -158,7 +160,8 @@ def read_camera_frames(
             messages = pixels[slot][name]
             try:
                 intrinsics = timeline.intrinsics[name][refs.camera_info]
-                cameras.append(camera_frame_from_messages(messages["color"], messages["depth"], intrinsics, cell.cameras[name]))
+                cameras.append(camera_frame_from_messages(messages["color"], messages["depth"], intrinsics,
+                                                          cell.cameras[name]))
             except (KeyError, ValueError) as error:
                 raise EpisodeError(f"{timeline.bag}: camera {name} at frame {frame}: {error}") from None
         result.append(cameras)
@@ -175,7 +178,8 @@ def _connections(reader, bag: Path, topics: ObservationTopics) -> list:
     connections = [connection for connection in reader.connections if connection.topic in expected]
     for connection in connections:
         if connection.msgtype != expected[connection.topic]:
-            raise EpisodeError(f"{bag}: {connection.topic} has type {connection.msgtype}, expected {expected[connection.topic]}")
+            raise EpisodeError(f"{bag}: {connection.topic} has type {connection.msgtype}, expected "
+                               f"{expected[connection.topic]}")
     return connections
 
 
@@ -193,12 +197,14 @@ def _messages(reader, bag: Path, connections: list, only=None) -> Iterator[tuple
             expected: Counter[str] = Counter()
             for c in connections:
                 expected[c.topic] += c.msgcount
-            short = [f"{topic} {numbers[topic]} of {count}" for topic, count in expected.items() if numbers[topic] != count]
+            short = [f"{topic} {numbers[topic]} of {count}" for topic,
+                     count in expected.items() if numbers[topic] != count]
             if short:
                 raise BagError(f"bag {bag} is truncated or corrupt: read {', '.join(short)} messages") from None
             return
         except Exception as error:  # rosbags/mcap raise assorted types for a truncated or corrupt file
-            raise BagError(f"bag {bag} is truncated or corrupt after {sum(numbers.values())} messages: {error}") from None
+            raise BagError(
+                f"bag {bag} is truncated or corrupt after {sum(numbers.values())} messages: {error}") from None
         topic = connection.topic
         number = numbers[topic]
         numbers[topic] += 1
@@ -251,7 +257,8 @@ def _align(bag, topics, settings, stamps, joint_rows, intrinsics, instruction) -
 
     kept = np.flatnonzero(keep)
     if len(kept) < 2:
-        raise EpisodeError(f"{bag}: {len(kept)} of {len(frames)} frames could be aligned, need at least 2 ({dict(dropped)})")
+        raise EpisodeError(f"{bag}: {len(kept)} of {len(frames)} frames could be aligned, need at least 2 "
+                           f"({dict(dropped)})")
     positions = np.array([joint_rows[joints[i]][0] for i in kept])
     velocity_rows = [joint_rows[joints[i]][1] for i in kept]
     velocities = None if any(v is None for v in velocity_rows) else np.array(velocity_rows)

@@ -135,7 +135,8 @@ def _repair(file: BinaryIO, report: RecoveryReport) -> tuple[list[Schema], list[
                     stopped = "a chunk's message indexes cut off"
                     break
                 chunks.append(ChunkIndex(contents.start_time, contents.end_time, offset, end - offset, index_offsets,
-                                         index_end - end, contents.compression, contents.compressed_size, len(contents.records),
+                                         index_end - end, contents.compression, contents.compressed_size,
+                                         len(contents.records),
                                          {key: len(value) for key, value in entries.items()}))
                 end = index_end
             elif op != Op.MESSAGE_INDEX:  # metadata, data end, summary: the data section is over

@@ -132,7 +132,8 @@ def _measure(folder: Path, duration_s: float, scenario: Scenario) -> dict:
         publishers = [*image_publishers, joint_publisher]
         while not all(p.get_subscription_count() for p in publishers):
             if time.monotonic() > deadline or recorder.poll() is not None:
-                raise RuntimeError(f"the recorder did not subscribe: {recorder.stderr.read() if recorder.poll() is not None else 'timeout'}")
+                said = recorder.stderr.read() if recorder.poll() is not None else "timeout"
+                raise RuntimeError(f"the recorder did not subscribe: {said}")
             time.sleep(0.05)
         rng = np.random.default_rng(0)
         images = [numpy_to_image(_camera_like(height, width, encoding, rng), encoding)

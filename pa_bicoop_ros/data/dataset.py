@@ -319,7 +319,8 @@ class _ShardWriter:
 def _manifest(cell, topics, settings, include_failed, shards, reports) -> dict:
     return {
         "format_version": DATASET_FORMAT_VERSION,
-        "cell": {"name": cell.name, "file": str(cell.source), "sha256": hashlib.sha256(Path(cell.source).read_bytes()).hexdigest()},
+        "cell": {"name": cell.name, "file": str(cell.source),
+                 "sha256": hashlib.sha256(Path(cell.source).read_bytes()).hexdigest()},
         "cameras": list(topics.cameras),
         "topics": topics.as_dict(),
         "joint_order": list(cell.joint_names),
@@ -329,7 +330,8 @@ def _manifest(cell, topics, settings, include_failed, shards, reports) -> dict:
         "samples": sum(shard["samples"] for shard in shards),
         "shards": shards,
         "episodes": [asdict(report) for report in reports if report.skipped is None],
-        "skipped": [{"bag": report.bag, "episode": report.episode, "reason": report.skipped} for report in reports if report.skipped],
+        "skipped": [{"bag": report.bag, "episode": report.episode,
+                     "reason": report.skipped} for report in reports if report.skipped],
     }
 
 
@@ -427,7 +429,8 @@ class KeyframeDataset:
                 raise DatasetError(f"cannot read shard {path}: {error}") from None
             wrong = [name for name, values in arrays.items() if len(values) != entry["samples"]]
             if wrong:
-                raise DatasetError(f"shard {path} does not hold the manifest's {entry['samples']} samples in {', '.join(wrong)}")
+                raise DatasetError(
+                    f"shard {path} does not hold the manifest's {entry['samples']} samples in {', '.join(wrong)}")
             self._cache[shard] = arrays
             while len(self._cache) > 1 and sum(_nbytes(cached) for cached in self._cache.values()) > self.cache_bytes:
                 self._cache.popitem(last=False)
@@ -453,7 +456,8 @@ def load_dataset(directory: str | Path) -> KeyframeDataset:
     version = manifest.get("format_version")
     if version != DATASET_FORMAT_VERSION:
         raise DatasetError(
-            f"{path}: dataset format version {version!r}, this code reads version {DATASET_FORMAT_VERSION}: rebuild the dataset"
+            f"{path}: dataset format version {version!r}, this code reads version {DATASET_FORMAT_VERSION}: "
+            "rebuild the dataset"
         )
     shards = manifest.get("shards")
     valid = isinstance(shards, list) and all(

@@ -2,8 +2,9 @@
 
 A synthetic episode (data.synthetic_episode) of the cell's cameras at 640 pixels wide (the default
 front camera's 1280x720 view at half resolution), 30 Hz, both arms moving in turn, is recorded to
-MCAP; then the dataset is built from it once and timed. `--duration S` sets the episode length (default 10 s). frames_per_s counts aligned RGB-D + joint-state frames per second of the
-whole build; align_frames_per_s the alignment pass alone (every frame's messages deserialised);
+MCAP; then the dataset is built from it once and timed. `--duration S` sets the episode length
+(default 10 s). frames_per_s counts aligned RGB-D + joint-state frames per second of the whole
+build; align_frames_per_s the alignment pass alone (every frame's messages deserialised);
 per_sample_ms the rest per sample (reading its images again, fusing its cloud, writing the shard).
 """
 
@@ -33,7 +34,8 @@ def dataset_benchmark(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory(prefix="pa_bicoop_bench_dataset_") as folder:
         folder = Path(folder)
         bag = write_synthetic_episode(
-            folder / "demos", cell, positions, EpisodeMetadata(task="bench", instruction="pass the block", success=True),
+            folder / "demos", cell, positions,
+            EpisodeMetadata(task="bench", instruction="pass the block", success=True),
             image_width=IMAGE_WIDTH, rate_hz=RATE_HZ,
         )
         bag_bytes = sum(file.stat().st_size for file in bag.iterdir())

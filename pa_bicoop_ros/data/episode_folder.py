@@ -87,7 +87,8 @@ def edit_episodes(directory: Path, edit: EpisodeEdit) -> list[str]:
                                f"(it has {', '.join(map(str, bags)) or 'none'}); nothing changed")
     both = sorted(set(edit.delete) & set(edit.mark_failure))
     if both:
-        raise EpisodeEditError(f"episode {', '.join(map(str, both))} both deleted and marked as a failure; nothing changed")
+        raise EpisodeEditError(f"episode {', '.join(map(str, both))} both deleted and marked as a failure; "
+                               "nothing changed")
     incoming = _episodes_to_merge(directory, edit.merge) if edit.merge is not None else []
 
     done = []

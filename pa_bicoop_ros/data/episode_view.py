@@ -2,10 +2,11 @@
 
 Contact sheet: the first camera's colour image at each discovered keyframe (data/keyframe_discovery.py),
 with both tool points projected in (left blue "L", right orange "R"; the primary arm's ring is
-thick; a tool out of the camera's view is a square on the border nearest to it) and the keyframe's role (xi, data/roles.py: which arm is primary and which rule said so)
-and reasons written under it. Joint plot: each arm's six joints over time, the keyframes marked.
-Drawn with OpenCV (already a dependency), so no plotting library is needed. The keyframes and
-roles are those `pa-bicoop dataset build` finds, from the same functions and settings.
+thick; a tool out of the camera's view is a square on the border nearest to it) and the keyframe's
+role (xi, data/roles.py: which arm is primary and which rule said so) and reasons written under it.
+Joint plot: each arm's six joints over time, the keyframes marked. Drawn with OpenCV (already a
+dependency), so no plotting library is needed. The keyframes and roles are those `pa-bicoop dataset
+build` finds, from the same functions and settings.
 """
 
 from __future__ import annotations
@@ -19,7 +20,13 @@ import numpy as np
 from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES, CellConfig
 from pa_bicoop_ros.data.bag_observations import EpisodeTimeline, ObservationTopics, read_camera_frames, read_timeline
 from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
-from pa_bicoop_ros.data.keyframe_discovery import GRIPPER_COLUMNS, Keyframe, KeyframeSettings, discover_keyframes, gripper_closed_states
+from pa_bicoop_ros.data.keyframe_discovery import (
+    GRIPPER_COLUMNS,
+    Keyframe,
+    KeyframeSettings,
+    discover_keyframes,
+    gripper_closed_states,
+)
 from pa_bicoop_ros.data.labels import tool_poses_per_frame
 from pa_bicoop_ros.data.roles import label_roles, read_roles_override, roles_override_path
 from pa_bicoop_ros.geometry.camera import project

@@ -343,7 +343,8 @@ def _stats(values: np.ndarray) -> dict:
             "std": values.std(0).tolist(), "count": [len(values)]}
 
 
-def _info(episodes: list[_Episode], cell: CellConfig, fps: int, codec: str, total_frames: int, total_tasks: int) -> dict:
+def _info(episodes: list[_Episode], cell: CellConfig, fps: int, codec: str, total_frames: int,
+          total_tasks: int) -> dict:
     names = [name for side in ARM_SIDES for name in cell_joint_names(cell)[side]]
     joints = {"dtype": "float32", "shape": [len(names)], "names": names}
     scalar = {"shape": [1], "names": None}

@@ -103,7 +103,8 @@ def schema_record(schema: Schema) -> bytes:
 
 
 def channel_record(channel: Channel) -> bytes:
-    body = struct.pack("<HH", channel.id, channel.schema_id) + _string(channel.topic) + _string(channel.message_encoding)
+    body = struct.pack("<HH", channel.id,
+                       channel.schema_id) + _string(channel.topic) + _string(channel.message_encoding)
     return record(Op.CHANNEL, body + _string_map(channel.metadata))
 
 

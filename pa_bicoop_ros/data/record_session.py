@@ -112,7 +112,8 @@ class SessionResult:
 
 
 class RecordingSession:
-    def __init__(self, settings: SessionSettings, cell: SessionCell, keys: SessionKeys, display: SessionDisplay) -> None:
+    def __init__(self, settings: SessionSettings, cell: SessionCell, keys: SessionKeys,
+                 display: SessionDisplay) -> None:
         self.settings, self.cell, self.keys, self.display = settings, cell, keys, display
         self._rates: tuple[float, RecorderStatus] | None = None
         self._ended = False  # Esc or the end of input

@@ -263,7 +263,8 @@ class EpisodeRecorder:
                         topic, timestamp_ns, data = item
                         if topic not in connections:
                             offered = _offered_qos(topic in self.latched_topics, topic not in self.best_effort_topics)
-                            connections[topic] = writer.add_connection(topic, self.topics[topic], typestore=self._typestore,
+                            connections[topic] = writer.add_connection(topic, self.topics[topic],
+                                                                       typestore=self._typestore,
                                                                        offered_qos_profiles=[offered])
                         writer.write(connections[topic], timestamp_ns, self._stored(topic, data))
                     if self._write_error is None:

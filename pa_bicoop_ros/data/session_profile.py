@@ -48,7 +48,8 @@ class SessionProfile:
         """What differs from `before` (the folder's), one phrase each; empty when the two match."""
         found = []
         if self.topics != before.topics:
-            added, removed = sorted(set(self.topics) - set(before.topics)), sorted(set(before.topics) - set(self.topics))
+            added = sorted(set(self.topics) - set(before.topics))
+            removed = sorted(set(before.topics) - set(self.topics))
             found.append(f"topics: {', '.join(added) or 'none'} added, {', '.join(removed) or 'none'} missing")
         for name in sorted(set(self.cameras) | set(before.cameras)):
             now, then = self.cameras.get(name), before.cameras.get(name)
@@ -62,7 +63,8 @@ class SessionProfile:
         if self.max_rates != before.max_rates:
             found.append(f"maximum rates: {before.max_rates or 'none'} before, {self.max_rates or 'none'} now")
         if self.depth_millimetres != before.depth_millimetres:
-            found.append(f"depth stored as millimetres: {before.depth_millimetres} before, {self.depth_millimetres} now")
+            found.append(
+                f"depth stored as millimetres: {before.depth_millimetres} before, {self.depth_millimetres} now")
         if self.cell_sha256 != before.cell_sha256:
             found.append(f"cell file: {before.cell_file} before, {self.cell_file} now (contents differ)")
         return found

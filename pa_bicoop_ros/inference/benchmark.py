@@ -74,13 +74,15 @@ def node_benchmark(args: argparse.Namespace) -> dict:
         observation = dataclasses.replace(synthetic_observation(cell), instruction=_INSTRUCTION)
         save_checkpoint(checkpoint, _publishable_network(config, cell, observation), SceneSpec.from_cell(cell))
         node_process = subprocess.Popen(
-            [sys.executable, "-m", "pa_bicoop_ros.nodes.inference_node", "--ros-args", "-p", f"checkpoint:={checkpoint}",
+            [sys.executable, "-m", "pa_bicoop_ros.nodes.inference_node", "--ros-args", "-p",
+             f"checkpoint:={checkpoint}",
              "-p", "trigger:=rate", "-p", f"rate_hz:={_RATE_HZ}", "-p", f"device:={args.device or 'cpu'}",
              "-p", f"joint_states_topic:={_JOINT_STATES_TOPIC}"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment)
         rclpy.init()
         node = rclpy.create_node("node_benchmark")
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         publishers = {
             "color": node.create_publisher(Image, camera.topics.color, qos_profile_sensor_data),
             "depth": node.create_publisher(Image, camera.topics.depth, qos_profile_sensor_data),
@@ -105,7 +107,8 @@ def node_benchmark(args: argparse.Namespace) -> dict:
             deadline = time.monotonic() + 120.0
             while any(p.get_subscription_count() == 0 for p in publishers.values()):
                 if time.monotonic() > deadline or node_process.poll() is not None:
-                    raise RuntimeError("inference_node did not come up (see `pa-bicoop bench node` with the node's log)")
+                    raise RuntimeError(
+                        "inference_node did not come up (see `pa-bicoop bench node` with the node's log)")
                 time.sleep(0.1)
             for index in range(_FRAMES + 3):  # the first three warm the path up and are not counted
                 stamp_ns = time.time_ns()

@@ -67,7 +67,8 @@ class InferenceOutcome:
 class InferenceEngine:
     def __init__(self, policy: Policy, cell: CellConfig, joint_state_timeout_s: float = 0.5,
                  trained_instructions: Iterable[str] | None = None, refuse_unknown_instruction: bool = False,
-                 camera_timeout_s: float = CAMERA_TIMEOUT_S, alignment: AlignmentSettings = AlignmentSettings()) -> None:
+                 camera_timeout_s: float = CAMERA_TIMEOUT_S,
+                 alignment: AlignmentSettings = AlignmentSettings()) -> None:
         self.policy = policy
         self.alignment = alignment
         self.cell = cell
@@ -179,7 +180,8 @@ class InferenceEngine:
         newest = self.synchronisers[name].newest_stamp_ns()
         seen = "no image yet" if newest is None else f"the newest colour image is stamped {newest} ns"
         since = "" if after_ns is None else f" stamped at or after the trigger ({after_ns} ns)"
-        behind = (after_ns - newest) / 1e9 if after_ns is not None and newest is not None and newest < after_ns else None
+        late = after_ns is not None and newest is not None and newest < after_ns
+        behind = (after_ns - newest) / 1e9 if late else None
         return self._refuse(f"camera {name}: no synchronised colour + depth + camera info{since} yet; {seen}",
                             frames_behind_trigger_s=behind)
 

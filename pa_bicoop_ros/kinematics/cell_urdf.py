@@ -95,12 +95,14 @@ def _measured_offsets(arm: ArmUrdf, arm_config: ArmConfig, cell: CellConfig) -> 
             chain.append(joint)
             joint = carrying.get(joint.find("parent").get("link"))
         if not chain or (reference is not None and joint is None):
-            raise ConfigError(str(cell.urdf_path), moved, f"{key}: no joint chain from {reference or 'base_link'} to {moved}")
+            raise ConfigError(str(cell.urdf_path), moved,
+                              f"{key}: no joint chain from {reference or 'base_link'} to {moved}")
         for joint in chain:
             origin = joint.find("origin")
             if origin is None or _floats(origin, "xyz")[:2] != [0, 0] or any(_floats(origin, "rpy")):
                 raise ConfigError(str(cell.urdf_path), joint.get("name"),
-                                  f"{key} needs the joints from {reference or 'base_link'} to {moved} offset along z only")
+                                  f"{key} needs the joints from {reference or 'base_link'} to {moved} offset "
+                                  "along z only")
         fixed = sum(_floats(joint.find("origin"), "xyz")[2] for joint in chain[1:])
         offsets[moved] = distance - fixed
         if offsets[moved] <= 0:

@@ -79,7 +79,8 @@ def fit_arm(kinematics: CellKinematics, side: str, touches: Sequence[Touch]) -> 
     return ArmFit(float(theta[4]), base_pose, np.linalg.norm(residuals.reshape(-1, 3), axis=1))
 
 
-def _wrist_axes(kinematics: CellKinematics, side: str, touches: Sequence[Touch]) -> tuple[np.ndarray, np.ndarray, float]:
+def _wrist_axes(kinematics: CellKinematics, side: str, touches: Sequence[Touch]) -> tuple[np.ndarray, np.ndarray,
+                                                                                          float]:
     """Per touch the wrist-pitch axis's position and the arm axis beyond it (cell frame, the cell's
     base pose), and the model's present tool offset."""
     model, data = kinematics.model, kinematics.model.createData()

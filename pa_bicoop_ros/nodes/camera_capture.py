@@ -25,7 +25,8 @@ from pa_bicoop_ros.messages.camera_info import intrinsics_from_camera_info
 from pa_bicoop_ros.messages.joint_state import cell_joint_names, joint_state_to_arms
 from pa_bicoop_ros.nodes.ros_io import SENSOR_QOS
 
-def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: float, joint_states: str = "/joint_states") -> RecordedFrames:
+def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: float,
+                   joint_states: str = "/joint_states") -> RecordedFrames:
     """`frames` frames of the camera from its topics; CalibrationError naming the silent topic after `timeout_s`."""
     topics = camera_topics(cell, camera_name).cameras[camera_name]
     context = rclpy.Context()
@@ -45,7 +46,8 @@ def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: f
 
         node.create_subscription(Image, topics.color, counted(topics.color, sync.add_color), SENSOR_QOS)
         node.create_subscription(Image, topics.depth, counted(topics.depth, sync.add_depth), SENSOR_QOS)
-        node.create_subscription(CameraInfo, topics.camera_info, counted(topics.camera_info, sync.add_camera_info), SENSOR_QOS)
+        node.create_subscription(CameraInfo, topics.camera_info, counted(topics.camera_info, sync.add_camera_info),
+                                 SENSOR_QOS)
         node.create_subscription(JointState, joint_states, counted(joint_states, states.append), SENSOR_QOS)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -63,7 +65,8 @@ def capture_frames(cell: CellConfig, camera_name: str, frames: int, timeout_s: f
             sync.consume(frame)
             try:
                 intrinsics = intrinsics_from_camera_info(frame.camera_info)
-                taken.append(camera_frame_from_messages(frame.color, frame.depth, intrinsics, cell.cameras[camera_name]))
+                taken.append(camera_frame_from_messages(frame.color, frame.depth, intrinsics,
+                                                        cell.cameras[camera_name]))
                 arms = joint_state_to_arms(state, names["left"], names["right"])
             except ValueError as error:
                 raise CalibrationError(f"camera {camera_name}: {error}") from None

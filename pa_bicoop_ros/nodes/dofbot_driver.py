@@ -43,7 +43,12 @@ from pa_bicoop_ros.hardware import DofbotArm, I2CBus, SerialBus, ServoBus, Servo
 from pa_bicoop_ros.hardware.bimanual_driver import BimanualDriver
 from pa_bicoop_ros.hardware.bus_timing import BusTiming
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
+from pa_bicoop_ros.messages.joint_state import (
+    JointStateError,
+    arms_to_joint_state,
+    cell_joint_names,
+    joint_state_to_arms,
+)
 from pa_bicoop_ros.messages.trajectory import joint_trajectory_to_arrays
 from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
 from pa_bicoop_ros.nodes.parameters import declare
@@ -70,7 +75,8 @@ def open_bus(backend: str, address: str, simulated_time_constant_s: float, simul
     if backend == "serial":
         return SerialBus.open(address)
     if backend == "simulated":
-        return SimulatedServoBus(time_constant_s=simulated_time_constant_s, read_noise_counts=simulated_read_noise_counts,
+        return SimulatedServoBus(time_constant_s=simulated_time_constant_s,
+                                 read_noise_counts=simulated_read_noise_counts,
                                  timing=BusTiming.parse(simulated_bus_timing))
     raise ValueError(f"parameter backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
 

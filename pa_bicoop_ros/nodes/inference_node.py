@@ -5,10 +5,11 @@ threads (torch intra-op threads; 0 keeps torch's default), trigger ("arrived": o
 time trajectory_node reports idle, arrived, aborted or refused, closed-loop keyframe stepping, from
 the first frames taken at or after the status's stamp_ns, every trigger answered in order even
 when predictions take longer than the triggers' spacing, as in a replayed bag on a loaded machine;
-"rate": at rate_hz, from the newest frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a camera silent for longer is reported
-stale), unknown_instruction ("warn": an instruction the checkpoint was not trained on is reported;
-"refuse": and no keyframe follows it), topic names. With use_sim_time:=true and
-`pa-bicoop replay BAG --clock` the node runs on the bag's time (README, "Recording and replaying bags").
+"rate": at rate_hz, from the newest frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a
+camera silent for longer is reported stale), unknown_instruction ("warn": an instruction the
+checkpoint was not trained on is reported; "refuse": and no keyframe follows it), topic names.
+With use_sim_time:=true and `pa-bicoop replay BAG --clock` the node runs on the bag's time
+(README, "Recording and replaying bags").
 Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
 (std_msgs/String, latched), /joint_states, trajectory_node's status.
 Publishes: the keyframe (messages/keyframe.py layout; it carries the primary arm and its
@@ -104,7 +105,8 @@ class InferenceNode(Node):
                                      lambda msg, name=name: self.engine.on_depth(name, msg), SENSOR_QOS)
             self.create_subscription(CameraInfo, camera.topics.camera_info,
                                      lambda msg, name=name: self.engine.on_camera_info(name, msg), SENSOR_QOS)
-        self.create_subscription(String, parameter("instruction_topic", "/instruction", "the task instruction (latched)"),
+        self.create_subscription(String,
+                                 parameter("instruction_topic", "/instruction", "the task instruction (latched)"),
                                  self._on_instruction, LATCHED_QOS)
         self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states", "measured joint states"),
                                  self._on_joint_state, SENSOR_QOS)

@@ -103,4 +103,5 @@ class PlayerNode(Node):
             self.destroy_publisher(self._topic_publishers.pop(JOINT_STATES_TOPIC))
             self.get_logger().warning(
                 f"not playing the bag's {JOINT_STATES_TOPIC}: a live node publishes {JOINT_STATES_TOPIC} "
-                f"(--topic {JOINT_STATES_TOPIC} plays it anyway, --remap {JOINT_STATES_TOPIC}:=NAME under another name)")
+                f"(--topic {JOINT_STATES_TOPIC} plays it anyway, "
+                f"--remap {JOINT_STATES_TOPIC}:=NAME under another name)")

@@ -16,7 +16,6 @@ import time
 from collections import deque
 from pathlib import Path
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
@@ -49,7 +48,8 @@ class SessionCellError(RuntimeError):
 
 
 class RosSessionCell:
-    def __init__(self, cell: CellConfig, cell_file: Path, recorder: RecorderSettings, driver: str = "dofbot_driver") -> None:
+    def __init__(self, cell: CellConfig, cell_file: Path, recorder: RecorderSettings,
+                 driver: str = "dofbot_driver") -> None:
         self.cell, self.cell_file = cell, cell_file
         self.recorder_settings = recorder
         self.recorder_node = RecorderNode(recorder)
@@ -63,7 +63,8 @@ class RosSessionCell:
         self._teach = self.node.create_client(SetBool, f"/{driver.strip('/')}/set_teach_mode")
         self._keyframes = self.node.create_publisher(JointTrajectory, KEYFRAME_TOPIC, COMMAND_QOS)
         self._trajectory_state: tuple[str, str, int] = ("", "", -1)  # state, reason, keyframe stamp
-        self.node.create_subscription(DiagnosticStatus, TRAJECTORY_STATUS_TOPIC, self._on_trajectory_status, LATCHED_QOS)
+        self.node.create_subscription(DiagnosticStatus, TRAJECTORY_STATUS_TOPIC, self._on_trajectory_status,
+                                      LATCHED_QOS)
         # One thread for every callback (they are short): rclpy's multi-threaded executor can stop
         # serving a callback group on a loaded machine (docs/control.md).
         self._executor = SingleThreadedExecutor()

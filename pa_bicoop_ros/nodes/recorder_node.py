@@ -114,7 +114,8 @@ class RecorderNode(Node):
             if len(kinds) > 1:
                 raise ValueError(f"topic {topic} has publishers of several types: {sorted(kinds)}")
             time.sleep(0.1)
-        raise ValueError(f"no publisher on {topic} within {_TYPE_DISCOVERY_TIMEOUT_S:g} s: give its type as {topic}:pkg/msg/Type")
+        raise ValueError(f"no publisher on {topic} within {_TYPE_DISCOVERY_TIMEOUT_S:g} s: give its type as "
+                         f"{topic}:pkg/msg/Type")
 
     def drain_on_stop_signals(self) -> None:
         """Handle SIGINT and SIGTERM by draining, then closing (main thread only; replaces rclpy's

@@ -119,7 +119,8 @@ class SimNode(DofbotDriverNode):
         camera_rate_hz = parameter("camera_rate_hz", 10.0, "camera frames per simulated second", minimum=0.1,
                                    maximum=1.0 / CONTROL_PERIOD_S)
         self.cycles_per_frame = max(1, round(1.0 / (camera_rate_hz * CONTROL_PERIOD_S)))
-        width, height = (parameter(f"camera_{size}", default, f"rendered image {size} (pixels)", minimum=1, maximum=4096)
+        width, height = (parameter(f"camera_{size}", default, f"rendered image {size} (pixels)", minimum=1,
+                                   maximum=4096)
                          for size, default in (("width", 640), ("height", 360)))
         self.sim_cell = with_cameras(cell, [resized_camera(camera, width, height) for camera in cell.cameras.values()])
         self.sim = CellSimulation(self.sim_cell, compile_cell_model(self.sim_cell, self.task), self.task.graspables)

@@ -9,12 +9,12 @@ while the control timer goes on streaming the motion in progress; the new plan t
 future cycle. A plan that fails for a reason nobody foresaw refuses its keyframe, naming the error.
 Publishes: joint commands for the driver at the control rate (sensor_msgs/JointState: position +
 velocity of all twelve joints), with publish_controller_trajectories each arm's whole planned
-trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status (diagnostic_msgs/DiagnosticStatus, latched:
-message = idle | moving | arrived | aborted | refused | stopped, values: reason, keyframe_stamp_ns, and stamp_ns:
-this node's clock when the state began, from which inference_node takes its next observation),
-published on each change only; the same state with the drop counts on /diagnostics
-(diagnostic_msgs/DiagnosticArray), on change and at 1 Hz. Dropped messages are logged at most
-every 2 s per reason.
+trajectory on JointTrajectoryController topics when a keyframe is accepted, and its status
+(diagnostic_msgs/DiagnosticStatus, latched: message = idle | moving | arrived | aborted | refused |
+stopped, values: reason, keyframe_stamp_ns, and stamp_ns: this node's clock when the state began,
+from which inference_node takes its next observation), published on each change only; the same state
+with the drop counts on /diagnostics (diagnostic_msgs/DiagnosticArray), on change and at 1 Hz.
+Dropped messages are logged at most every 2 s per reason.
 """
 
 from __future__ import annotations
@@ -40,7 +40,12 @@ from pa_bicoop_ros.control.safety import SafetyLayer, SafetyParameters
 from pa_bicoop_ros.control.target_projection import TargetProjection
 from pa_bicoop_ros.control.trajectory import CellTrajectoryPlanner
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.messages.joint_state import JointStateError, arms_to_joint_state, cell_joint_names, joint_state_to_arms
+from pa_bicoop_ros.messages.joint_state import (
+    JointStateError,
+    arms_to_joint_state,
+    cell_joint_names,
+    joint_state_to_arms,
+)
 from pa_bicoop_ros.messages.keyframe import KeyframeMessageError, keyframe_from_message
 from pa_bicoop_ros.messages.trajectory import arm_joint_trajectories
 from pa_bicoop_ros.nodes.diagnostics import Diagnostics, ReasonThrottle
@@ -201,7 +206,8 @@ class TrajectoryNode(Node):
                 self._plan_lead_s = max(2 * self.sample_period_s, 1.5 * took)
                 return status, plan.trajectory
             self._plan_lead_s = 2 * max(self._plan_lead_s, took)
-        reason = f"planning came too late for its splice time {_PLAN_ATTEMPTS} times (last lead {self._plan_lead_s:.3f} s)"
+        reason = (f"planning came too late for its splice time {_PLAN_ATTEMPTS} times "
+                  f"(last lead {self._plan_lead_s:.3f} s)")
         return self.motion.refuse(reason, keyframe.stamp_ns), None
 
     def _on_driver_status(self, msg: DiagnosticStatus) -> None:

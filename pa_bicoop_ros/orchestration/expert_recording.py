@@ -1,15 +1,15 @@
 """`pa-bicoop sim record`: expert demonstrations of a task, one rosbag2 per episode, through the real stack.
 
-Processes (node_processes.py): sim_node in expert mode, `pa-bicoop record` (the recorder node; its bags' log times are its wall clock,
-the messages' header stamps the simulated clock) and trajectory_node on the simulated clock
-(use_sim_time). Per episode: the previous trajectory_node stopped (it holds the previous episode's
-pose and would plan from it), ~/reset of the simulator, recorder ~/start, a fresh trajectory_node
-(it first sees the reset arms; the expert starts once it reports idle, so each bag begins with a
-few still seconds), wait for the task status to say done, recorder ~/stop with the episode's
-success. Metadata: the recorder writes the YAML beside the bag
-at ~/stop (success, times, message counts); task, instruction and seed are written into it right
-after, from the simulator's task status (the one way this command sets them). Process logs go to
-OUT/logs/. Any process that dies ends the run with an error.
+Processes (node_processes.py): sim_node in expert mode, `pa-bicoop record` (the recorder node; its
+bags' log times are its wall clock, the messages' header stamps the simulated clock) and
+trajectory_node on the simulated clock (use_sim_time). Per episode: the previous trajectory_node
+stopped (it holds the previous episode's pose and would plan from it), ~/reset of the simulator,
+recorder ~/start, a fresh trajectory_node (it first sees the reset arms; the expert starts once it
+reports idle, so each bag begins with a few still seconds), wait for the task status to say done,
+recorder ~/stop with the episode's success. Metadata: the recorder writes the YAML beside the bag at
+~/stop (success, times, message counts); task, instruction and seed are written into it right after,
+from the simulator's task status (the one way this command sets them). Process logs go to OUT/logs/.
+Any process that dies ends the run with an error.
 """
 
 from __future__ import annotations

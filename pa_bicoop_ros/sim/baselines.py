@@ -64,7 +64,8 @@ def _rotation_from_vector(vector: np.ndarray) -> np.ndarray:
 class NoisyExpert:
     """The scripted expert of `task`, its keyframes perturbed by `noise` (see the module docstring)."""
 
-    def __init__(self, task: Task, sim: CellSimulation, kinematics: CellKinematics, noise: Noise, rng: np.random.Generator) -> None:
+    def __init__(self, task: Task, sim: CellSimulation, kinematics: CellKinematics, noise: Noise,
+                 rng: np.random.Generator) -> None:
         self.expert = make_expert(task, sim, kinematics)
         self.noise = noise
         self.rng = rng
@@ -77,7 +78,8 @@ class NoisyExpert:
         if clean is None:
             return None
         self._last = clean
-        return replace(clean, left=self.noise.perturb(clean.left, self.rng), right=self.noise.perturb(clean.right, self.rng))
+        return replace(clean, left=self.noise.perturb(clean.left, self.rng),
+                       right=self.noise.perturb(clean.right, self.rng))
 
     def on_refused(self, keyframe: BimanualKeyframe | None, reason: str) -> None:
         self._retry = self._last
@@ -93,11 +95,13 @@ class MeanKeyframes:
         return next(self._keyframes, None)
 
 
-def expert_keyframes(task: Task, sim: CellSimulation, cell: CellConfig, kinematics: CellKinematics, seeds: Iterable[int]) -> list[list[BimanualKeyframe]]:
+def expert_keyframes(task: Task, sim: CellSimulation, cell: CellConfig, kinematics: CellKinematics,
+                     seeds: Iterable[int]) -> list[list[BimanualKeyframe]]:
     """The executed keyframes of the expert's successful episodes on `seeds` (the demonstrations)."""
     episodes = []
     for seed in seeds:
-        result = run_episode(task, sim, KeyframeController(cell, kinematics), seed, lambda s, _: make_expert(task, s, kinematics))
+        result = run_episode(task, sim, KeyframeController(cell, kinematics), seed, lambda s,
+                             _: make_expert(task, s, kinematics))
         if result.success:
             episodes.append(result.keyframes)
     return episodes
@@ -114,7 +118,8 @@ def mean_keyframes(episodes: list[list[BimanualKeyframe]]) -> list[BimanualKeyfr
         frames = [episode[index] for episode in episodes if len(episode) > index]
         arms = {side: _mean_target([frame.arm(side) for frame in frames]) for side in ("left", "right")}
         primary = Counter(frame.primary_arm for frame in frames).most_common(1)[0][0]
-        means.append(BimanualKeyframe(left=arms["left"], right=arms["right"], primary_arm=primary, primary_probability=1.0,
+        means.append(BimanualKeyframe(left=arms["left"], right=arms["right"], primary_arm=primary,
+                                      primary_probability=1.0,
                                       stamp_ns=0, frame_id=frames[0].frame_id))
     return means
 

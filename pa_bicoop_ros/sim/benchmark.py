@@ -46,7 +46,8 @@ def sim_benchmark(args: argparse.Namespace) -> dict[str, float]:
     lift = make_task("lift_tray")
     lift_sim = CellSimulation(cell, compile_cell_model(cell, lift), lift.graspables)
     started = time.perf_counter()
-    result = run_episode(lift, lift_sim, KeyframeController(cell, kinematics), 0, lambda s, _: make_expert(lift, s, kinematics))
+    result = run_episode(lift, lift_sim, KeyframeController(cell, kinematics), 0, lambda s,
+                         _: make_expert(lift, s, kinematics))
     wall = time.perf_counter() - started
     figures["expert_episode_wall_s"] = wall
     figures["expert_episode_sim_s"] = result.duration_s

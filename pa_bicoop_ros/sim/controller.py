@@ -46,7 +46,8 @@ def arms_settled(q_measured: np.ndarray, setpoint: np.ndarray | None, seconds_si
 class KeyframeController:
     """One `KeyframeExecutor` per episode, stepped by the simulation's clock."""
 
-    def __init__(self, cell: CellConfig, kinematics: CellKinematics | None = None, project_near_misses: bool = True) -> None:
+    def __init__(self, cell: CellConfig, kinematics: CellKinematics | None = None,
+                 project_near_misses: bool = True) -> None:
         self.cell = cell
         self.kinematics = kinematics or CellKinematics(cell)
         self.project_near_misses = project_near_misses  # the executor's TargetProjection, or hard refusals
@@ -69,7 +70,8 @@ class KeyframeController:
         status = self.executor.on_keyframe(keyframe, now)
         if status.state is not ExecutorState.MOVING:
             self._final_setpoint = None  # the arms hold where they are: ready for the next keyframe
-            reason = status.reason if status.state is ExecutorState.REFUSED else f"{status.state.value}: {status.reason}"
+            refused = status.state is ExecutorState.REFUSED
+            reason = status.reason if refused else f"{status.state.value}: {status.reason}"
             raise KeyframeRefused(reason)
         trajectory = self.executor.trajectory
         self._final_setpoint = trajectory.state_at(trajectory.duration).position

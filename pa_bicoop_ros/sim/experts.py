@@ -81,7 +81,8 @@ class ScriptedExpert(ABC):
         self.cell: CellConfig = sim.cell
         self.kinematics = kinematics
         self.ik = {side: ArmIK(kinematics, side) for side in ARM_SIDES}
-        self.goals = {side: ArmGoal(kinematics.tool_pose(side, READY_JOINTS), gripper_closed=False) for side in ARM_SIDES}
+        self.goals = {side: ArmGoal(kinematics.tool_pose(side, READY_JOINTS),
+                                    gripper_closed=False) for side in ARM_SIDES}
         self._plan = self.plan()
 
     # The episode passes the simulation each time; the expert keeps the one it was made for.
@@ -106,7 +107,8 @@ class ScriptedExpert(ABC):
         )
 
     def reachable_poses(
-        self, side: str, positions: list[np.ndarray], closing: np.ndarray | None = None, carrying_from: np.ndarray | None = None
+        self, side: str, positions: list[np.ndarray], closing: np.ndarray | None = None,
+        carrying_from: np.ndarray | None = None
     ) -> list[np.ndarray]:
         """Tool poses at `positions` sharing the smallest tilt that reaches them all with margin.
         `carrying_from`: the tool pose that grasped what the arm now carries; the poses keep its
@@ -133,11 +135,13 @@ class ScriptedExpert(ABC):
         return self.ik[side].chain.limit_margin(result.q) if result.success else -math.inf
 
     def reachable_pose(
-        self, side: str, position: np.ndarray, closing: np.ndarray | None = None, carrying_from: np.ndarray | None = None
+        self, side: str, position: np.ndarray, closing: np.ndarray | None = None,
+        carrying_from: np.ndarray | None = None
     ) -> np.ndarray:
         return self.reachable_poses(side, [position], closing, carrying_from)[0]
 
-    def _grasp_rotation(self, side: str, position: np.ndarray, tilt_deg: float, closing: np.ndarray | None, flip: float) -> np.ndarray:
+    def _grasp_rotation(self, side: str, position: np.ndarray, tilt_deg: float, closing: np.ndarray | None,
+                        flip: float) -> np.ndarray:
         base = self.cell.arms[side].base_pose[:3, 3]
         azimuth = math.atan2(position[1] - base[1], position[0] - base[0])
         forward = np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
@@ -161,7 +165,8 @@ def lifted(position: np.ndarray, height: float) -> np.ndarray:
     return position + height * UP
 
 
-def both_arms(poses: dict[str, list[np.ndarray]], index: int, closed: bool, ignore_collisions: bool = False) -> dict[str, ArmGoal]:
+def both_arms(poses: dict[str, list[np.ndarray]], index: int, closed: bool,
+              ignore_collisions: bool = False) -> dict[str, ArmGoal]:
     """The same step of a symmetric move for both arms: waypoint `index` of each arm's list."""
     return {side: ArmGoal(poses[side][index], closed, ignore_collisions) for side in ARM_SIDES}
 

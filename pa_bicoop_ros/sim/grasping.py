@@ -63,7 +63,8 @@ def add_grasp_welds(spec: mujoco.MjSpec, cell: CellConfig, graspables: tuple[Gra
 class Grasping:
     """Applies the grasp rule to a running simulation (one instance per MjData)."""
 
-    def __init__(self, model: mujoco.MjModel, cell: CellConfig, graspables: tuple[Graspable, ...], rule: GraspRule = GraspRule()) -> None:
+    def __init__(self, model: mujoco.MjModel, cell: CellConfig, graspables: tuple[Graspable, ...],
+                 rule: GraspRule = GraspRule()) -> None:
         self.model = model
         self.rule = rule
         self.graspables = graspables
@@ -75,9 +76,11 @@ class Grasping:
             self._arms[side] = _ArmIds(
                 tool_body=element_id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + TOOL_LINK),
                 grip_qpos=model.jnt_qposadr[element_id(model, mujoco.mjtObj.mjOBJ_JOINT, prefix + GRIP_JOINT)],
-                welds={g.body: element_id(model, mujoco.mjtObj.mjOBJ_EQUALITY, weld_name(prefix, g.body)) for g in graspables},
+                welds={g.body: element_id(model, mujoco.mjtObj.mjOBJ_EQUALITY,
+                                          weld_name(prefix, g.body)) for g in graspables},
             )
-        self._sites = {g.body: [element_id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in g.grasp_sites] for g in graspables}
+        self._sites = {g.body: [element_id(model, mujoco.mjtObj.mjOBJ_SITE,
+                                           s) for s in g.grasp_sites] for g in graspables}
         self._bodies = {g.body: element_id(model, mujoco.mjtObj.mjOBJ_BODY, g.body) for g in graspables}
         self._held: dict[str, str | None] = dict.fromkeys(ARM_SIDES)
 

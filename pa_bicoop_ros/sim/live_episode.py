@@ -130,7 +130,9 @@ class LiveEpisode:
             # episode fails only after MAX_REFUSALS_IN_A_ROW refusals in a row.
             self._refused_stamps.append(report.keyframe_stamp_ns)
             if len(self._refused_stamps) >= MAX_REFUSALS_IN_A_ROW:
-                return self._finish(False, f"{len(self._refused_stamps)} keyframes refused in a row, the last: {report.reason}")
+                return self._finish(False,
+                                    f"{len(self._refused_stamps)} keyframes refused in a row, "
+                                    f"the last: {report.reason}")
         return None
 
     def _settled(self, now: float, command: np.ndarray | None) -> bool:

@@ -79,7 +79,8 @@ class FingerGeometry:
         return (self.open_gap - self.closed_gap) / 2.0
 
 
-def build_cell_spec(cell: CellConfig, servo: ServoModel = ServoModel(), fingers: FingerGeometry = FingerGeometry()) -> mujoco.MjSpec:
+def build_cell_spec(cell: CellConfig, servo: ServoModel = ServoModel(),
+                    fingers: FingerGeometry = FingerGeometry()) -> mujoco.MjSpec:
     """The cell (table, both arms, servos, fingers, cameras, lights) as an editable MjSpec.
 
     Tasks add their objects to the returned spec before compiling it.
@@ -229,7 +230,8 @@ def _add_servos(spec: mujoco.MjSpec, prefix: str, servo: ServoModel) -> None:
         body.gravcomp = 1.0
 
 
-def _add_fingers(spec: mujoco.MjSpec, prefix: str, fingers: FingerGeometry, grip_upper: float, servo: ServoModel) -> None:
+def _add_fingers(spec: mujoco.MjSpec, prefix: str, fingers: FingerGeometry, grip_upper: float,
+                 servo: ServoModel) -> None:
     tool = spec.body(prefix + TOOL_LINK)
     hx, hy, hz = fingers.half_size
     centre_z = fingers.tip_beyond_tool - hz
@@ -277,8 +279,10 @@ def _add_table(spec: mujoco.MjSpec, cell: CellConfig) -> None:
 
 
 def _add_cameras_and_lights(spec: mujoco.MjSpec, cell: CellConfig) -> None:
-    spec.worldbody.add_light(name="key", pos=[0.3, 0.0, 1.5], dir=[0.0, 0.0, -1.0], castshadow=False, diffuse=[0.6, 0.6, 0.6])
-    spec.worldbody.add_light(name="fill", pos=[1.0, 0.6, 1.0], dir=[-0.6, -0.4, -0.7], castshadow=False, diffuse=[0.35, 0.35, 0.35])
+    spec.worldbody.add_light(name="key", pos=[0.3, 0.0, 1.5], dir=[0.0, 0.0, -1.0], castshadow=False,
+                             diffuse=[0.6, 0.6, 0.6])
+    spec.worldbody.add_light(name="fill", pos=[1.0, 0.6, 1.0], dir=[-0.6, -0.4, -0.7], castshadow=False,
+                             diffuse=[0.35, 0.35, 0.35])
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
     # One near / far plane for every camera: the renderer clips each camera's own range itself.
     near = min(camera.depth_range[0] for camera in cell.cameras.values())

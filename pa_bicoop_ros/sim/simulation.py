@@ -47,7 +47,8 @@ def compile_cell_model(cell: CellConfig, scene: SceneBuilder | None = None) -> m
 class CellSimulation:
     """One MjData of a compiled cell model, driven one control step at a time."""
 
-    def __init__(self, cell: CellConfig, model: mujoco.MjModel, graspables: tuple[Graspable, ...] = (), rule: GraspRule = GraspRule()) -> None:
+    def __init__(self, cell: CellConfig, model: mujoco.MjModel, graspables: tuple[Graspable, ...] = (),
+                 rule: GraspRule = GraspRule()) -> None:
         self.cell = cell
         self.model = model
         self.data = mujoco.MjData(model)

@@ -26,7 +26,8 @@ from pa_bicoop_ros.sim.task_registry import make_task
 SNAPSHOT_SIZE = (320, 180)
 
 
-def write_snapshots(cell: CellConfig, task_name: str, seed: int, out: Path, camera: str | None = None) -> tuple[EpisodeResult, list[Path]]:
+def write_snapshots(cell: CellConfig, task_name: str, seed: int, out: Path,
+                    camera: str | None = None) -> tuple[EpisodeResult, list[Path]]:
     """Run the task's expert for `seed` and write its first and last frames under `out`."""
     source = cell.cameras[camera] if camera is not None else next(iter(cell.cameras.values()))
     preview_cell = with_cameras(cell, [resized_camera(source, *SNAPSHOT_SIZE)])
@@ -43,7 +44,8 @@ def write_snapshots(cell: CellConfig, task_name: str, seed: int, out: Path, came
                 frames[1] = frame
 
         result = run_episode(
-            task, sim, KeyframeController(cell, kinematics), seed, lambda s, _: make_expert(task, s, kinematics), keep_first_and_latest
+            task, sim, KeyframeController(cell, kinematics), seed, lambda s, _: make_expert(task, s, kinematics),
+            keep_first_and_latest
         )
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{task_name}_first.png", out / f"{task_name}_last.png"]

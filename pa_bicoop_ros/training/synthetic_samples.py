@@ -42,7 +42,8 @@ def synthetic_samples(
                 np.full(table_count, low[2] + 0.01),
             ])
             cubes = [positions[arm] + generator.uniform(-0.02, 0.02, size=(points // 8, 3)) for arm in range(2)]
-            colours = [np.full((table_count, 3), 0.5)] + [np.tile(_ARM_COLOURS[arm], (points // 8, 1)) for arm in range(2)]
+            colours = [np.full((table_count, 3), 0.5)] + [np.tile(_ARM_COLOURS[arm],
+                                                                  (points // 8, 1)) for arm in range(2)]
             cloud = np.concatenate([table, *cubes]).astype(np.float32)
             inside = cell.workspace.contains(cloud)
             samples.append(KeyframeSample(

@@ -31,7 +31,8 @@ class RenderedBoard:
     intrinsics: object
 
 
-def render_perturbed(cell: CellConfig, width: int, height: int, frames: int = 2, seed: int = 0, T_cell_board=None) -> RenderedBoard:
+def render_perturbed(cell: CellConfig, width: int, height: int, frames: int = 2, seed: int = 0,
+                     T_cell_board=None) -> RenderedBoard:
     rng = np.random.default_rng(seed)
     nominal = resized_camera(cell.cameras["front"], width, height)
     true_pose = perturbed_pose(nominal.pose_in_cell, 0.02, 3.0, rng)
@@ -42,7 +43,8 @@ def render_perturbed(cell: CellConfig, width: int, height: int, frames: int = 2,
 
 
 def write_camera_bag(
-    directory: Path, cell: CellConfig, board: RenderedBoard, q_cell: np.ndarray, camera_info: bool = True, depth_scale: float = 1.0
+    directory: Path, cell: CellConfig, board: RenderedBoard, q_cell: np.ndarray, camera_info: bool = True,
+    depth_scale: float = 1.0
 ) -> Path:
     """A bag as the rig records it: colour rgb8, depth 32FC1, camera_info, /joint_states at 10 Hz."""
     topics = cell.cameras["front"].topics

@@ -19,7 +19,8 @@ from pa_bicoop_ros.geometry.se3 import make_transform
 
 def test_the_printed_board_is_detectable_at_its_size_and_its_spec_reads_back(tmp_path, capsys):
     out = tmp_path / "board.png"
-    assert main(["calibrate", "board", "--out", str(out), "--squares", "5", "3", "--square-mm", "40", "--marker-mm", "30", "--dpi", "150"]) == 0
+    assert main(["calibrate", "board", "--out", str(out), "--squares", "5", "3", "--square-mm", "40", "--marker-mm",
+                 "30", "--dpi", "150"]) == 0
     assert "board 200 x 120 mm at 150 dpi" in capsys.readouterr().out
     spec = load_board_spec(tmp_path / "board.yaml")
     assert spec == BoardSpec(5, 3, 0.040, 0.030, "DICT_4X4_50")
@@ -40,7 +41,8 @@ def test_a_bad_board_spec_names_the_file_and_the_problem(tmp_path):
     spec.write_text(yaml.safe_dump({"squares_x": 7, "squares_y": 5, "square_m": 0.03, "marker_m": 0.035}))
     with pytest.raises(ConfigError, match=r"board.yaml: markers \(0.035 m\) must be smaller than the squares"):
         load_board_spec(spec)
-    spec.write_text(yaml.safe_dump({"squares_x": 7, "squares_y": 5, "square_m": 0.03, "marker_m": 0.02, "dictionary": "DICT_9X9"}))
+    spec.write_text(yaml.safe_dump({"squares_x": 7, "squares_y": 5, "square_m": 0.03, "marker_m": 0.02,
+                                    "dictionary": "DICT_9X9"}))
     with pytest.raises(ConfigError, match="unknown ArUco dictionary 'DICT_9X9'"):
         load_board_spec(spec)
     assert main(["calibrate", "board", "--out", str(tmp_path / "b.png"), "--squares", "20", "20"]) == 2

@@ -23,7 +23,9 @@ from pa_bicoop_ros.cli.main import main
 
 
 def _errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
-    return 1000 * float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3])), rotation_angle_deg(truth[:3, :3].T @ estimate[:3, :3])
+    return 1000 * float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3])), rotation_angle_deg(truth[:3,
+                                                                                                  :3].T @ estimate[:3,
+                                                                                                                   :3])
 
 
 @pytest.fixture(scope="module")
@@ -34,11 +36,13 @@ def vga_board(cell):
 
 def _calibrate(board_view, spec=BoardSpec()):
     detector = BoardDetector(spec)
-    return calibrate_camera([detector.detect(f.rgb) for f in board_view.frames], detector, board_view.intrinsics, board_view.T_cell_board)
+    return calibrate_camera([detector.detect(f.rgb) for f in board_view.frames], detector, board_view.intrinsics,
+                            board_view.T_cell_board)
 
 
 def test_a_camera_moved_2_cm_and_3_deg_is_found_within_3_mm_and_0_3_deg_at_720p(cell):
-    result = run_self_test(cell, "front", BoardSpec(), board_pose(DEFAULT_BOARD_POSE), 2.0, 3.0, 1280, 720, frames=2, seed=3)
+    result = run_self_test(cell, "front", BoardSpec(), board_pose(DEFAULT_BOARD_POSE), 2.0, 3.0, 1280, 720, frames=2,
+                           seed=3)
     moved_mm, turned_deg = _errors(cell.cameras["front"].pose_in_cell, result.T_cell_camera_true)
     assert moved_mm == pytest.approx(20.0) and turned_deg == pytest.approx(3.0)
     assert result.translation_error_mm < 3.0 and result.rotation_error_deg < 0.3
@@ -70,7 +74,8 @@ def test_a_board_out_of_view_is_named(cell):
 
 def test_a_wrong_board_spec_is_named(vga_board):
     # Fewer squares than the printed board: markers it does not carry are in view.
-    with pytest.raises(CalibrationError, match=r"markers \[.*\] of DICT_4X4_50 are in view but not on the board ChArUco 5x4"):
+    with pytest.raises(CalibrationError,
+                       match=r"markers \[.*\] of DICT_4X4_50 are in view but not on the board ChArUco 5x4"):
         _calibrate(vga_board, BoardSpec(squares_x=5, squares_y=4))
     # Another dictionary: none of its markers is found.
     with pytest.raises(CalibrationError, match="no DICT_5X5_50 marker"):

@@ -1,4 +1,5 @@
-"""`calibrate camera --live` and `cell check --live`: the same calibration from frames published on the cell's topics."""
+"""`calibrate camera --live` and `cell check --live`: the same calibration from frames published on
+the cell's topics."""
 
 import json
 

@@ -12,7 +12,6 @@ from pa_bicoop_ros.cli.cell import summarise_cell
 from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.geometry.se3 import make_transform
 from pa_bicoop_ros.hardware import DofbotArm, SimulatedServoBus
-from pa_bicoop_ros.hardware import dofbot_protocol as protocol
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.kinematics.touch_calibration import Touch, fit_arm
 

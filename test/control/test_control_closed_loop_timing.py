@@ -62,7 +62,8 @@ class Chain:
 
     def true_joints(self) -> np.ndarray:
         """The servos' true (unquantised) positions as joint angles."""
-        return np.concatenate([self.arms[side].servo_map.to_joint_rad(self.buses[side].angles_deg) for side in ARM_SIDES])
+        return np.concatenate([self.arms[side].servo_map.to_joint_rad(self.buses[side].angles_deg)
+                               for side in ARM_SIDES])
 
     def run_until(self, end_s: float, trajectory_delay=lambda t: 0.0, driver_delay=lambda t: 0.0,
                   planning: tuple | None = None) -> None:
@@ -108,7 +109,8 @@ class Chain:
         if cycle.verdict.kind is VerdictKind.REFUSED:
             self.refusals.append(f"driver: {cycle.verdict.message}")
             if self.executor.status.state is ExecutorState.MOVING:
-                self.executor.restart_from_measured(f"driver refused ({cycle.verdict.reason.value}): {cycle.verdict.message}")
+                self.executor.restart_from_measured(f"driver refused ({cycle.verdict.reason.value}): "
+                                                    f"{cycle.verdict.message}")
         self.executor.observe_joint_state(cycle.measured, now)  # the driver's header stamp
         # The servos' speed over the last SPEED_WINDOW_S: the simulated servo restarts its ramp from
         # where it is at every write, so within one write its speed says nothing of the command's.

@@ -15,7 +15,8 @@ PERIOD = 0.02
 
 @pytest.fixture
 def executor(cell, kinematics):
-    return KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics))
+    return KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell),
+                            SafetyLayer(cell, kinematics))
 
 
 def target_from_joints(kinematics, side_q, gripper_closed=False):
@@ -108,7 +109,9 @@ def test_replanning_mid_motion_is_continuous(cell, kinematics, executor):
     first = target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})
     executor.on_keyframe(keyframe(first, stamp=1), 0.0)
     before = run(executor, cell.home, 0.0, 1.0)
-    second = target_from_joints(kinematics, {"left": REACH_RIGHT * [-1, 1, 1, 1, -1, 1], "right": REACH_LEFT * [-1, 1, 1, 1, -1, 1]})
+    second = target_from_joints(kinematics,
+                                {"left": REACH_RIGHT * [-1, 1, 1, 1, -1, 1],
+                                 "right": REACH_LEFT * [-1, 1, 1, 1, -1, 1]})
     switch = before[-1][0] + PERIOD
     assert executor.on_keyframe(keyframe(second, stamp=2), switch).state is ExecutorState.MOVING
     after = run(executor, cell.home, switch, switch + 0.5)
@@ -145,7 +148,8 @@ def test_estop_stops_both_arms_within_one_cycle(cell, kinematics, executor):
     stopped = executor.step(0.6 + PERIOD)
     assert stopped.verdict.kind is VerdictKind.STOPPED
     np.testing.assert_allclose(stopped.verdict.target, last)
-    assert executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.7).state is ExecutorState.STOPPED
+    assert executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})),
+                                0.7).state is ExecutorState.STOPPED
     executor.release_estop()
     assert executor.status.state is ExecutorState.IDLE
 
@@ -171,7 +175,8 @@ def test_an_unreachable_approach_pitch_is_tilted_to_the_nearest_reachable_one(ce
     strict = KeyframeSolver(cell, kinematics, max_pitch_change_deg=0.0)
     with pytest.raises(KeyframeRefused, match="left arm"):
         strict.solve(keyframe({"left": target, "right": right}), q_home)
-    solution = KeyframeSolver(cell, kinematics, max_pitch_change_deg=60.0).solve(keyframe({"left": target, "right": right}), q_home)
+    solution = KeyframeSolver(cell, kinematics,
+                              max_pitch_change_deg=60.0).solve(keyframe({"left": target, "right": right}), q_home)
     tilt = solution.pitch_change_deg["left"]
     assert 0 < abs(tilt) <= 60 and solution.pitch_change_deg["right"] == 0.0
     reached = kinematics.tool_pose("left", solution.target[:6])
@@ -222,7 +227,8 @@ def test_arms_pushed_off_a_held_setpoint_continue_from_the_setpoint(cell, kinema
     moved[:5] += np.radians([10.0, -8.0, 6.0, 12.0, 0.0])
     moved[5] -= 0.3
     executor.observe_joint_state(moved, t)
-    targets = target_from_joints(kinematics, {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT},
+    targets = target_from_joints(kinematics,
+                                 {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT},
                                  gripper_closed=True)
     assert executor.on_keyframe(keyframe(targets, stamp=2), t).state is ExecutorState.MOVING
     first = executor.step(t)
@@ -240,7 +246,8 @@ def test_after_a_reported_fault_the_next_motion_starts_where_the_arms_are(cell, 
     moved = outputs[-1][1].verdict.target.copy()
     moved[:5] += np.radians([10.0, -8.0, 6.0, 12.0, 0.0])
     executor.observe_joint_state(moved, t)
-    targets = target_from_joints(kinematics, {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT})
+    targets = target_from_joints(kinematics,
+                                 {"left": REACH_LEFT + np.radians([5, 5, 5, 5, 0, 0]), "right": REACH_RIGHT})
     assert executor.on_keyframe(keyframe(targets, stamp=2), t).state is ExecutorState.MOVING
     gap = executor.gap_s
     quiet = [executor.step(t + k * PERIOD) for k in range(int(gap / PERIOD))]
@@ -324,7 +331,8 @@ def test_arrived_only_when_the_measured_joints_reach_the_goal(cell, kinematics, 
 
 
 def test_a_path_tolerance_aborts_a_motion_the_arms_do_not_follow(cell, kinematics):
-    executor = KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics),
+    executor = KeyframeExecutor(KeyframeSolver(cell, kinematics), CellTrajectoryPlanner(cell),
+                                SafetyLayer(cell, kinematics),
                                 tolerances=ExecutionTolerances(path_rad=0.2))
     home = np.concatenate([cell.home, cell.home])
     executor.observe_joint_state(home, 0.0)

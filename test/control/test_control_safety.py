@@ -82,7 +82,8 @@ def test_joint_limits_clamp_within_the_tolerance_and_refuse_beyond(layer, cell):
     assert "left_arm_joint1 = 1.6000 rad is beyond its upper limit 1.5707 rad by 0.0293 rad" in verdict.message
     lower_gripper = both([0] * 6, [0, 0, 0, 0, 0, -0.05])
     verdict = layer.check(JointCommand(lower_gripper, 0.04), 0.04)
-    assert verdict.reason is SafetyReason.JOINT_LIMIT and "right_grip_joint = -0.0500 rad is beyond its lower limit 0.0000" in verdict.message
+    assert verdict.reason is SafetyReason.JOINT_LIMIT
+    assert "right_grip_joint = -0.0500 rad is beyond its lower limit 0.0000" in verdict.message
 
 
 def test_step_and_velocity_limits(layer):
@@ -97,7 +98,8 @@ def test_step_and_velocity_limits(layer):
     velocities = np.zeros(12)
     velocities[11] = -2.5  # the gripper's limit is 2 rad/s
     verdict = layer.check(JointCommand(np.zeros(12), 0.0, velocities), 0.0)
-    assert verdict.reason is SafetyReason.VELOCITY_LIMIT and "right_grip_joint is commanded at -2.5000 rad/s" in verdict.message
+    assert verdict.reason is SafetyReason.VELOCITY_LIMIT
+    assert "right_grip_joint is commanded at -2.5000 rad/s" in verdict.message
     # From rest a first command may only begin a jerk-limited motion: 5e-5 rad is 1 rad/s^3 of jerk.
     assert layer.check(JointCommand(both([0, 0, 5e-5, 0, 0, 0]), 0.0), 0.0).accepted
 

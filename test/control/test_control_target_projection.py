@@ -77,7 +77,8 @@ def test_a_motion_that_brings_the_arms_too_close_is_shortened_to_the_last_safe_p
     shared = np.array([0.16, 0.0, 0.08])
     ready = target_at(kinematics, "left", READY_JOINTS)
     left = ArmTarget(shared + [0, 0.005, 0], ready.quaternion_xyzw, False, False)
-    right = ArmTarget(shared - [0, 0.005, 0], target_at(kinematics, "right", READY_JOINTS).quaternion_xyzw, False, False)
+    right = ArmTarget(shared - [0, 0.005, 0], target_at(kinematics, "right", READY_JOINTS).quaternion_xyzw, False,
+                      False)
     request = keyframe(left, right)
     goal = solver.solve(request, ready_q()).target
     assert safety.check_configuration(goal).reason is SafetyReason.ARM_DISTANCE
@@ -106,4 +107,5 @@ def test_the_executor_executes_the_projected_keyframe_and_says_so(cell, kinemati
     # Without a projection the same keyframe is refused, as before.
     plain = KeyframeExecutor(solver, CellTrajectoryPlanner(cell), SafetyLayer(cell, kinematics))
     plain.observe_joint_state(ready_q(), 0.0)
-    assert plain.on_keyframe(keyframe(low, target_at(kinematics, "right", READY_JOINTS)), 0.0).state is ExecutorState.REFUSED
+    assert plain.on_keyframe(keyframe(low, target_at(kinematics, "right", READY_JOINTS)),
+                             0.0).state is ExecutorState.REFUSED

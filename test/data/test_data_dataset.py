@@ -49,7 +49,8 @@ def demos(tmp_path_factory, cell):
     write_synthetic_episode(
         folder, cell, demo_positions(), EpisodeMetadata(task="handover", instruction="fallback", seed=3, success=True)
     )
-    write_synthetic_episode(folder, cell, demo_positions(right_first=True), EpisodeMetadata(task="handover", instruction="pass it"))
+    write_synthetic_episode(folder, cell, demo_positions(right_first=True),
+                            EpisodeMetadata(task="handover", instruction="pass it"))
     return folder
 
 
@@ -183,7 +184,8 @@ def test_each_frame_takes_the_nearest_joint_state_within_the_tolerance(tmp_path,
 def test_a_bag_without_the_configured_topics_is_skipped(demos, tmp_path, cell):
     topics = ObservationTopics.from_cell(cell, joint_states="/arm/joint_states")
     summary = build_dataset([demos], tmp_path / "dataset", cell, SETTINGS, topics, progress=lambda line: None)
-    assert [episode.skipped.split(" lacks ")[1].split(";")[0] for episode in summary.skipped] == ["topic(s) /arm/joint_states"] * 2
+    lacking = [episode.skipped.split(" lacks ")[1].split(";")[0] for episode in summary.skipped]
+    assert lacking == ["topic(s) /arm/joint_states"] * 2
 
 
 def test_failed_episodes_are_skipped_unless_included_and_dropped_frames_are_counted(tmp_path, cell):
@@ -191,7 +193,8 @@ def test_failed_episodes_are_skipped_unless_included_and_dropped_frames_are_coun
     write_synthetic_episode(folder, cell, demo_positions(), EpisodeMetadata(success=False), drop_depth_frames={5, 6})
     summary = build_dataset([folder], tmp_path / "without", cell, SETTINGS, progress=lambda line: None)
     assert "success: false" in summary.episodes[0].skipped and summary.samples == 0
-    included = build_dataset([folder], tmp_path / "with", cell, SETTINGS, include_failed=True, progress=lambda line: None)
+    included = build_dataset([folder], tmp_path / "with", cell, SETTINGS, include_failed=True,
+                             progress=lambda line: None)
     (episode,) = included.built
     assert episode.success is False
     assert episode.dropped == {"front: no depth within 0.015 s": 2}
@@ -203,7 +206,8 @@ def test_the_override_file_beside_the_bag_wins(demos, tmp_path, cell):
     roles_override_path(folder / "episode_0000").write_text("primary:\n  3: left\n")
     build_dataset([folder / "episode_0000"], tmp_path / "dataset", cell, SETTINGS, progress=lambda line: None)
     dataset = load_dataset(tmp_path / "dataset")
-    assert [(s.primary, s.role_source) for s in dataset] == [(0, "motion"), (0, "gripper"), (1, "motion"), (0, "override")]
+    assert [(s.primary, s.role_source) for s in dataset] == [(0, "motion"), (0, "gripper"), (1, "motion"),
+                                                             (0, "override")]
     roles_override_path(folder / "episode_0000").write_text("primary:\n  4: left\n")
     with pytest.raises(ConfigError, match="primary.4: no such keyframe"):
         build_dataset([folder / "episode_0000"], tmp_path / "again", cell, SETTINGS, progress=lambda line: None)

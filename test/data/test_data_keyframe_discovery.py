@@ -36,7 +36,8 @@ def constructed_demo():
     leave = with_values(release, {LEFT_J2: 0.3, RIGHT_J1: 0.0})  # 63..68: both move until the last frame
     positions = segment_trajectory(
         q0,
-        [(both, 10), (right_paused, 10), (right_paused, 6), (grasp, 10), (reach, 10), (reach, 6), (release, 10), (leave, 6)],
+        [(both, 10), (right_paused, 10), (right_paused, 6), (grasp, 10), (reach, 10), (reach, 6), (release, 10),
+         (leave, 6)],
     )
     positions[49, RIGHT_J2] += 0.02
     return np.arange(len(positions)) / RATE_HZ, positions
@@ -96,7 +97,8 @@ def test_a_stop_just_before_the_end_is_left_to_the_last_frame():
     times, positions = np.arange(12) / RATE_HZ, np.zeros((12, 12))
     velocities = np.zeros((12, 12))
     velocities[1:10, LEFT_J1] = 0.3  # still from frame 10 = last - 1
-    assert [(k.frame, k.reasons) for k in discover_keyframes(times, positions, velocities=velocities)] == [(11, ("last",))]
+    assert [(k.frame, k.reasons) for k in discover_keyframes(times, positions, velocities=velocities)] == [(11,
+                                                                                                            ("last",))]
 
 
 def test_gripper_states_follow_the_hysteresis():

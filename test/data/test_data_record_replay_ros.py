@@ -67,7 +67,8 @@ def test_record_replay_record_gives_identical_streams(tmp_path, ros_node, start_
     second = start_cli("record", "--out", str(tmp_path / "second"), "--autostart",
                        *[arg for topic in TOPICS for arg in ("--topic", topic)])
     time.sleep(1.0)  # let the second recorder come up before the player looks for subscribers
-    replay = start_cli("replay", str(tmp_path / "first" / "episode_0000"), "--rate", "2", "--wait-for-subscribers", "20")
+    replay = start_cli("replay", str(tmp_path / "first" / "episode_0000"), "--rate", "2", "--wait-for-subscribers",
+                       "20")
     assert replay.wait(timeout=60) == 0, replay.stderr.read()
     replay_log = replay.stderr.read()
     time.sleep(0.5)

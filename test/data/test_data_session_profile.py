@@ -8,7 +8,8 @@ import pytest
 from pa_bicoop_ros.data.session_profile import PROFILE_FILE, CameraProfile, SessionProfile, check_folder
 from pa_bicoop_ros.errors import InputError
 
-BEFORE = SessionProfile(topics=["/camera/color/image_raw:sensor_msgs/msg/Image", "/joint_states:sensor_msgs/msg/JointState"],
+BEFORE = SessionProfile(topics=["/camera/color/image_raw:sensor_msgs/msg/Image",
+                                "/joint_states:sensor_msgs/msg/JointState"],
                         cameras={"front": CameraProfile(640, 360, 30.0)}, cell_file="a/cell.yaml", cell_sha256="11")
 
 

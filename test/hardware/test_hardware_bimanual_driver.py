@@ -59,7 +59,8 @@ def test_followed_trajectory_is_tracked_by_the_servos(rig):
     positions = start[:6] + blend[:, None] * (goal - start[:6])
     driver.follow_trajectory("left", times, positions, clock.now)
     cycles = run(driver, clock, 3.5)
-    assert all(cycle.verdict.accepted for cycle in cycles), next(c.verdict.message for c in cycles if not c.verdict.accepted)
+    refused = [cycle.verdict.message for cycle in cycles if not cycle.verdict.accepted]
+    assert not refused, refused[0]
     # Quantised servo read-back within half a degree of the goal; the right arm kept still.
     np.testing.assert_allclose(cycles[-1].measured[:6], goal, atol=np.radians(0.5))
     np.testing.assert_allclose(cycles[-1].measured[6:], start[6:], atol=np.radians(0.5))
@@ -110,7 +111,8 @@ def test_teach_mode_reads_back_hand_motion_without_commanding(rig):
     buses["left"].move_by_hand(1, 120.0)
     cycles = run(driver, clock, 0.2)
     assert len(buses["left"].writes) == writes_before  # torque off: nothing commanded
-    assert cycles[-1].measured[0] == pytest.approx(cell.arms["left"].servo_calibration["arm_joint1"].servo_deg_to_joint(120.0), abs=np.radians(0.3))
+    expected = cell.arms["left"].servo_calibration["arm_joint1"].servo_deg_to_joint(120.0)
+    assert cycles[-1].measured[0] == pytest.approx(expected, abs=np.radians(0.3))
     target = driver.toggle_gripper("left", 0.0, 1.35)
     assert target == pytest.approx(1.35)
 

@@ -148,14 +148,16 @@ def test_leaving_teach_mode_holds_where_the_hand_left_the_arm(cell):
     writes = [t for t in device.transactions if t[0] == "write" and t[2] < 0x30]
     held = b"".join(c.to_bytes(2, "big") for c in [900, 2500, 1976, 1200, 3000, 2100])
     # Read every servo, then targets = where they are (over 200 ms = 0x00c8), then torque on.
-    assert writes == [("write", 0x15, 0x1E, [0x00, 0xC8]), ("write", 0x15, 0x1D, list(held)), ("write", 0x15, 0x1A, [1])]
+    assert writes == [("write", 0x15, 0x1E, [0x00, 0xC8]), ("write", 0x15, 0x1D, list(held)),
+                      ("write", 0x15, 0x1A, [1])]
     assert device.transactions.index(writes[0]) == 12  # after the six reads
     assert not arm.teaching
 
 
 @pytest.mark.skipif(importlib.util.find_spec("smbus2") is not None, reason="smbus2 is installed here")
 def test_choosing_i2c_without_smbus2_names_the_package():
-    with pytest.raises(BackendPackageMissing, match="the I2C servo backend needs the Python package 'smbus2'.*pip install smbus2"):
+    with pytest.raises(BackendPackageMissing,
+                       match="the I2C servo backend needs the Python package 'smbus2'.*pip install smbus2"):
         I2CBus.open()
 
 

@@ -69,7 +69,8 @@ def test_vendor_frames():
     assert encode_frame(0x1D, home) == bytes.fromhex("fffc 11 1d 07d0 07d0 07d0 07d0 05ce 05e7 0014 5d")
     assert encode_frame(0x1A, b"\x00") == bytes.fromhex("fffc 04 1a 00 1e")
     assert encode_frame(0x33, b"") == bytes.fromhex("fffc 03 33 36")
-    assert decode_frame(bytes.fromhex("fffc 07 11 07d0 01f4 e4"), header=HOST_HEADER) == (0x11, bytes.fromhex("07d0 01f4"))
+    assert decode_frame(bytes.fromhex("fffc 07 11 07d0 01f4 e4"), header=HOST_HEADER) == (0x11,
+                                                                                          bytes.fromhex("07d0 01f4"))
     # Servo 3 at 2000 answered: SUM = 06 + 0a + 07 + d0 + 33 = 0x11a -> 1a.
     assert board_answer(3, 2000) == bytes.fromhex("fffb 06 0a 07d0 33 1a")
     assert decode_frame(bytes.fromhex("fffb 06 0a 07d0 33 1a")) == (0x0A, bytes.fromhex("07d0 33"))

@@ -75,7 +75,8 @@ def test_write_all_moves_every_servo_over_its_move_time():
     halfway = np.array([45, 135, 45, 135, 180, 110]) - slope * 0.01 * (1 - np.exp(-10.0))
     np.testing.assert_allclose(bus.angles_deg, halfway, atol=0.05)  # targets are count-quantised
     clock.now += 1.0
-    expected = [protocol.count_to_angle(i, protocol.angle_to_count(i, a)) for i, a in zip(range(1, 7), [0, 180, 0, 180, 270, 170])]
+    expected = [protocol.count_to_angle(i, protocol.angle_to_count(i, a)) for i,
+                a in zip(range(1, 7), [0, 180, 0, 180, 270, 170])]
     np.testing.assert_allclose(bus.angles_deg, expected, atol=1e-9)
     assert [read_count(bus, i) for i in range(1, 7)] == [900, 900, 3100, 900, 3700, 2978]
 

@@ -197,7 +197,8 @@ def test_targets_below_the_table_or_outside_the_workspace_are_named(cell):
     reason, message = target_problem(keyframe_at([0.1, 0.9, 0.1], [0.1, -0.1, 0.1]), cell.safety)
     assert reason == "keyframe_outside_workspace" and "left target" in message
     # Above the table but under the cell file's margin: the executor would refuse it too.
-    reason, _ = target_problem(keyframe_at([0.1, 0.1, cell.safety.tool_floor_margin_m / 2], [0.1, -0.1, 0.1]), cell.safety)
+    reason, _ = target_problem(keyframe_at([0.1, 0.1, cell.safety.tool_floor_margin_m / 2], [0.1, -0.1, 0.1]),
+                               cell.safety)
     assert reason == "keyframe_below_table"
 
 

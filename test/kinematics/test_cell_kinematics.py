@@ -62,7 +62,8 @@ def test_rotated_base_pose_moves_the_tool_with_it(tmp_path):
     tool = kinematics.tool_poses(q, np.zeros(6))["left"][:3, 3]
     # Base yawed +90 degrees: the arm's forward (+x) is the cell's +y.
     reach = ARM_LENGTH * np.sin(np.pi / 2 - 1e-4)
-    np.testing.assert_allclose(tool, [0.1, 0.2 + reach, 0.05 + SHOULDER_HEIGHT + ARM_LENGTH * np.cos(np.pi / 2 - 1e-4)], atol=1e-9)
+    np.testing.assert_allclose(tool, [0.1, 0.2 + reach, 0.05 + SHOULDER_HEIGHT + ARM_LENGTH * np.cos(np.pi / 2 - 1e-4)],
+                               atol=1e-9)
 
 
 def test_cell_urdf_prefixes_names_and_applies_cell_limits():

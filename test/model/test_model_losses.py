@@ -151,8 +151,10 @@ def test_total_is_primary_plus_weighted_auxiliary_and_role_with_both_primary_los
         assert float(parts.total) == pytest.approx(expected_total + config.lambda_role * expected_role, abs=1e-3)
         # The logged terms are the parts the two losses sum, kappa applied.
         terms = {name: float(value) for name, value in parts.terms.items()}
-        assert sum(v for k, v in terms.items() if k.startswith("primary_")) == pytest.approx(float(parts.primary), abs=1e-4)
-        assert sum(v for k, v in terms.items() if k.startswith("auxiliary_")) == pytest.approx(float(parts.auxiliary), abs=1e-4)
+        assert sum(v for k, v in terms.items() if k.startswith("primary_")) == pytest.approx(float(parts.primary),
+                                                                                             abs=1e-4)
+        assert sum(v for k, v in terms.items() if k.startswith("auxiliary_")) == pytest.approx(float(parts.auxiliary),
+                                                                                               abs=1e-4)
         assert terms["primary_rotation"] == pytest.approx(3 * math.log(72), abs=1e-4)
         if config.decoders == "primary_auxiliary":
             assert terms["auxiliary_rotation"] == pytest.approx(config.kappa * 36.0**2, abs=1e-4)

@@ -125,7 +125,8 @@ class Outputs(Observed):
 
 
 def start_inference(start_node, **options):
-    return start_node("inference_node", checkpoint=str(CHECKPOINT), threads=1, joint_states_topic="/replay/joint_states",
+    return start_node("inference_node", checkpoint=str(CHECKPOINT), threads=1,
+                      joint_states_topic="/replay/joint_states",
                       trajectory_status_topic="/replay/trajectory_status", **options)
 
 

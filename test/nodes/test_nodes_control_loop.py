@@ -66,7 +66,8 @@ def test_keyframe_to_servo_motion_and_estop(ros_node, start_node):
     observer = Observer(ros_node)
     keyframes = ros_node.create_publisher(JointTrajectory, "/pa_bicoop/keyframe", RELIABLE)
     estop = ros_node.create_publisher(Bool, "/pa_bicoop/estop", RELIABLE)
-    observer.wait(lambda o: o.joints is not None and "idle" in o.statuses, 30, "the driver's joint states and the idle status")
+    observer.wait(lambda o: o.joints is not None and "idle" in o.statuses, 30,
+                  "the driver's joint states and the idle status")
     deadline = time.monotonic() + 20
     while keyframes.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -72,7 +72,8 @@ def test_defaults_apply_without_an_override(node_with):
     ("control_rate_hz:=12", 50, {}, None),  # an integer parameter takes an integer
     ("control_rate_hz:=1.5", 50, {}, "parameter control_rate_hz must be an integer, got 1.5"),
     ("control_rate_hz:=3", True, {}, "parameter control_rate_hz must be a boolean, got 3"),
-    ("control_rate_hz:=can", "simulated", {"choices": ("simulated", "i2c")}, "must be one of simulated, i2c, got 'can'"),
+    ("control_rate_hz:=can", "simulated", {"choices": ("simulated", "i2c")},
+     "must be one of simulated, i2c, got 'can'"),
 ])
 def test_a_wrong_type_or_value_is_refused_naming_the_parameter(node_with, argument, default, constraints, message):
     node = node_with("-p", argument)

@@ -68,7 +68,8 @@ def install(tmp_path_factory) -> Install:
     outside.mkdir()
     # --ignore-installed: a --prefix install would otherwise uninstall the package from the running
     # environment (the editable install the other tests run from).
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-deps", "--ignore-installed",
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-deps",
+                    "--ignore-installed",
                     "--no-build-isolation", "--no-compile", "--prefix", str(prefix), str(source)],
                    cwd=outside, check=True, capture_output=True, timeout=120)
     return Install(source, prefix, outside)
@@ -82,11 +83,13 @@ def _files_below(root: Path) -> set[str]:
 def test_every_module_is_installed(install):
     source_modules = {name for name in _files_below(install.source / PACKAGE) if name.endswith(".py")}
     installed_modules = {name for name in _files_below(install.site_packages / PACKAGE) if name.endswith(".py")}
-    assert source_modules - installed_modules == set(), "modules missing from the install (a folder without __init__.py?)"
+    missing = source_modules - installed_modules
+    assert missing == set(), "modules missing from the install (a folder without __init__.py?)"
 
 
 def test_every_data_file_is_installed(install):
-    shipped = {name for folder in DATA_FOLDERS for name in _files_below(install.source) if name.startswith(folder + "/")}
+    shipped = {name for folder in DATA_FOLDERS for name in _files_below(install.source)
+               if name.startswith(folder + "/")}
     assert shipped - _files_below(install.share) == set(), "data files missing from share/"
     assert (install.share / "package.xml").is_file()
     assert (install.prefix / "share/ament_index/resource_index/packages" / PACKAGE).is_file()
@@ -230,7 +233,8 @@ def test_colcon_build_installs_a_package_that_runs(install, ros_node):
     ros_node.create_subscription(DiagnosticArray, "/diagnostics",
                                  lambda msg: seen.update(status.name for status in msg.status), 100)
     log = open(install.outside / "colcon_trajectory_node.log", "w")
-    node = subprocess.Popen([str(executables / "trajectory_node"), "--ros-args", "-r", "__node:=colcon_trajectory_node"],
+    node = subprocess.Popen([str(executables / "trajectory_node"), "--ros-args", "-r",
+                             "__node:=colcon_trajectory_node"],
                             cwd=install.outside, env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 60

@@ -35,8 +35,10 @@ def keyframe(left, right, primary="left"):
 
 def test_mean_keyframes_average_each_index_and_take_the_majority_of_flags():
     episodes = [
-        [keyframe(target([0.1, 0.1, 0.1]), target([0.2, 0.0, 0.0], True)), keyframe(target([0.0, 0.0, 0.1]), target([0.0, 0.0, 0.0]))],
-        [keyframe(target([0.3, 0.1, 0.1]), target([0.2, 0.2, 0.0], True)), keyframe(target([0.0, 0.2, 0.1]), target([0.0, 0.0, 0.0]))],
+        [keyframe(target([0.1, 0.1, 0.1]), target([0.2, 0.0, 0.0], True)),
+         keyframe(target([0.0, 0.0, 0.1]), target([0.0, 0.0, 0.0]))],
+        [keyframe(target([0.3, 0.1, 0.1]), target([0.2, 0.2, 0.0], True)),
+         keyframe(target([0.0, 0.2, 0.1]), target([0.0, 0.0, 0.0]))],
         [keyframe(target([0.2, 0.1, 0.1]), target([0.2, 0.1, 0.0]), "right")],  # shorter: counts for index 0 only
     ]
     mean = mean_keyframes(episodes)

@@ -9,7 +9,8 @@ from pa_bicoop_ros.sim.benchmark import sim_benchmark
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pa_bicoop_ros.cli.main", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "pa_bicoop_ros.cli.main", *args], capture_output=True, text=True,
+                          timeout=300)
 
 
 def test_sim_tasks_lists_one_name_a_line():

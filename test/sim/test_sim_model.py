@@ -77,7 +77,8 @@ def test_fingers_close_as_the_gripper_joint_closes(cell, model):
     sim = CellSimulation(cell, model)
     fingers = FingerGeometry()
     gap_joints = [
-        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, finger_joint_name("left_", f))] for f in "ab"
+        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                            finger_joint_name("left_", f))] for f in "ab"
     ]
     command = np.tile(cell.home, 2)
     command[cell.joint_names.index("left_grip_joint")] = cell.upper_limits[-1]
@@ -86,7 +87,8 @@ def test_fingers_close_as_the_gripper_joint_closes(cell, model):
         sim.step()
     slides = sim.data.qpos[gap_joints]
     np.testing.assert_allclose(slides, fingers.travel, atol=5e-4)
-    right_slides = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, finger_joint_name("right_", f))] for f in "ab"]
+    right_slides = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                        finger_joint_name("right_", f))] for f in "ab"]
     np.testing.assert_allclose(sim.data.qpos[right_slides], 0.0, atol=5e-4)  # the open right gripper stays open
 
 

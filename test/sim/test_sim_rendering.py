@@ -62,7 +62,8 @@ def test_marker_pixels_match_the_projection_of_the_cell_camera():
     spec = build_cell_spec(cell)
     for index, point in enumerate(points):
         spec.worldbody.add_geom(
-            name=f"marker{index}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.006, 0, 0], pos=point.tolist(), contype=0, conaffinity=0
+            name=f"marker{index}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.006, 0, 0], pos=point.tolist(), contype=0,
+            conaffinity=0
         )
     model = spec.compile()
     data = mujoco.MjData(model)

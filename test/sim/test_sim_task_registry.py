@@ -45,7 +45,8 @@ def cli_with_a_dummy_task(tmp_path_factory):
     cli = folder / "pa-bicoop"
     cli.write_text(CLI.format(python=sys.executable))
     cli.chmod(0o755)
-    environment = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(folder), os.environ.get("PYTHONPATH")])),
+    environment = {**os.environ,
+                   "PYTHONPATH": os.pathsep.join(filter(None, [str(folder), os.environ.get("PYTHONPATH")])),
                    "PA_BICOOP": str(cli)}
 
     def run(*args: str) -> subprocess.CompletedProcess:

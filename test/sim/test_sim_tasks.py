@@ -109,7 +109,8 @@ def test_doing_nothing_does_not_succeed(scene, cell, kinematics):
 
 def test_the_scripted_expert_succeeds_through_ik_ruckig_and_safety(scene, cell, kinematics):
     task, sim = scene
-    result = run_episode(task, sim, KeyframeController(cell, kinematics), 11, lambda s, _: make_expert(task, s, kinematics))
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 11, lambda s,
+                         _: make_expert(task, s, kinematics))
     assert result.failure is None
     assert result.success
     assert result.duration_s < task.time_limit_s
@@ -132,10 +133,12 @@ def test_the_experts_keyframes_keep_clear_of_the_joint_limits(scene, cell, kinem
     # A demonstration at a joint limit teaches a policy whose small errors cross it: the experts
     # pick the tilt with the most margin (low targets near the base bind the wrist pitch).
     task, sim = scene
-    result = run_episode(task, sim, KeyframeController(cell, kinematics), 12, lambda s, _: make_expert(task, s, kinematics))
+    result = run_episode(task, sim, KeyframeController(cell, kinematics), 12, lambda s,
+                         _: make_expert(task, s, kinematics))
     assert result.success
     solvers = {side: ArmIK(kinematics, side) for side in ARM_SIDES}
-    margins = [_joint_margin(solvers[side], keyframe.arm(side), cell) for keyframe in result.keyframes for side in ARM_SIDES]
+    margins = [_joint_margin(solvers[side], keyframe.arm(side),
+                             cell) for keyframe in result.keyframes for side in ARM_SIDES]
     assert min(margins) >= 0.04
 
 

@@ -52,7 +52,8 @@ def test_one_rigid_yaw_motion_moves_cloud_and_both_orientations(samples, cell, s
     np.testing.assert_allclose(moved.points, apply(motion, sample.points.astype(np.float64)), atol=1e-5)
     # Orientations compose with the motion: R_new = Rz(yaw) R_old.
     for arm in range(2):
-        np.testing.assert_allclose(moved.tool_poses[arm, :3, :3], motion[:3, :3] @ sample.tool_poses[arm, :3, :3], atol=1e-12)
+        np.testing.assert_allclose(moved.tool_poses[arm, :3, :3], motion[:3, :3] @ sample.tool_poses[arm, :3, :3],
+                                   atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(5))

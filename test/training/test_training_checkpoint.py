@@ -121,7 +121,8 @@ def test_every_mismatch_names_what_is_wrong(saved, tmp_path, change, message):
 
 def test_a_cell_with_other_bounds_or_joints_is_refused(saved, cell):
     path = saved[0]
-    moved = dataclasses.replace(cell, workspace=dataclasses.replace(cell.workspace, maximum=cell.workspace.maximum + 0.1))
+    moved = dataclasses.replace(cell,
+                                workspace=dataclasses.replace(cell.workspace, maximum=cell.workspace.maximum + 0.1))
     with pytest.raises(CheckpointError, match="workspace bounds"):
         load_checkpoint(path, expected_cell=moved)
     left = cell.arms["left"]

@@ -25,7 +25,8 @@ def test_role_figures_are_medians_of_the_labelled_roles():
     )
     keyframes = []
     for (left, right), primary in zip(offsets_cm, ("left", "left", "right")):
-        keyframes.append(KeyframePrediction(_arm(left / 100, False), _arm(right / 100, False), primary, 0.9, np.zeros(0)))
+        keyframes.append(KeyframePrediction(_arm(left / 100, False), _arm(right / 100, False), primary, 0.9,
+                                            np.zeros(0)))
     metrics = ValidationMetrics()
     metrics.add(keyframes, labels)
     figures = metrics.summary()

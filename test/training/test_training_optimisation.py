@@ -26,11 +26,13 @@ def test_one_lamb_step_matches_the_hand_computation():
     optimizer.step()
     # u = r + 0.1 w = [1.299998, -0.599999], ||u|| = 1.43177987, trust = 5 / ||u|| = 3.49215693,
     # w - 0.01 * trust * u:
-    torch.testing.assert_close(decayed.detach(), torch.tensor([2.9546020297528717, 4.020952906658525], dtype=torch.float64))
+    torch.testing.assert_close(decayed.detach(),
+                               torch.tensor([2.9546020297528717, 4.020952906658525], dtype=torch.float64))
     # trust 1: w = -0.01 * r
     torch.testing.assert_close(zero.detach(), torch.tensor([-0.009999995, 0.009999995], dtype=torch.float64))
     # trust = min(50, 10) / ||r|| = 10 / 1.41421215 = 7.07107488
-    torch.testing.assert_close(large.detach(), torch.tensor([29.929289321881345, 39.92928932188134], dtype=torch.float64))
+    torch.testing.assert_close(large.detach(),
+                               torch.tensor([29.929289321881345, 39.92928932188134], dtype=torch.float64))
     state = optimizer.state[decayed]
     assert float(state["step"]) == 1.0
     torch.testing.assert_close(state["exp_avg"], torch.tensor([0.05, -0.1], dtype=torch.float64))

@@ -90,7 +90,8 @@ def test_a_resumed_run_continues_exactly_where_it_stopped(cell, samples, quick, 
     assert again.losses == rest.losses
     assert strip(read_log(tmp_path / "split")) == strip(read_log(tmp_path / "whole"))
     events = {tag: values for tag, values in read_events(tmp_path / "split").items() if not tag.endswith(TIMING)}
-    assert events == {tag: values for tag, values in read_events(tmp_path / "whole").items() if not tag.endswith(TIMING)}
+    assert events == {tag: values for tag,
+                      values in read_events(tmp_path / "whole").items() if not tag.endswith(TIMING)}
 
 
 def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quick, tmp_path):
@@ -174,5 +175,6 @@ def test_ranks_read_disjoint_shards_of_every_epoch():
 def test_dataloader_workers_build_the_same_batches(cell, samples, quick, tmp_path):
     short = dataclasses.replace(quick, iterations=3, validation_fraction=0.0)
     in_process = train(short, samples, cell, tmp_path / "zero", show_progress=False)
-    with_workers = train(dataclasses.replace(short, num_workers=2), samples, cell, tmp_path / "two", show_progress=False)
+    with_workers = train(dataclasses.replace(short, num_workers=2), samples, cell, tmp_path / "two",
+                         show_progress=False)
     assert with_workers.losses == in_process.losses

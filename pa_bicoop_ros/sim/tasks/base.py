@@ -97,7 +97,8 @@ _REQUIRED = ("instructions", "time_limit_s", "expert", "placed_body", "region")
 def _register(task: type[Task]) -> None:
     missing = [attribute for attribute in _REQUIRED if not hasattr(task, attribute)]
     if missing:
-        raise InputError(f"task {task.name!r} ({task.__module__}.{task.__qualname__}) does not set {', '.join(missing)}")
+        raise InputError(
+            f"task {task.name!r} ({task.__module__}.{task.__qualname__}) does not set {', '.join(missing)}")
     known = REGISTERED_TASKS.get(task.name)
     if known is not None and known is not task:
         raise InputError(f"task name {task.name!r} is taken by {known.__module__}.{known.__qualname__}")
@@ -114,9 +115,11 @@ def other_side(side: str) -> str:
 
 
 def add_box(
-    body: mujoco.MjsBody, half: tuple[float, float, float], position: tuple[float, float, float], rgba: tuple[float, ...], mass: float
+    body: mujoco.MjsBody, half: tuple[float, float, float], position: tuple[float, float, float],
+    rgba: tuple[float, ...], mass: float
 ) -> mujoco.MjsGeom:
-    return body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), pos=list(position), rgba=list(rgba), mass=mass)
+    return body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), pos=list(position), rgba=list(rgba),
+                         mass=mass)
 
 
 def add_free_body(spec: mujoco.MjSpec, name: str) -> mujoco.MjsBody:
@@ -129,7 +132,8 @@ def add_table_marker(spec: mujoco.MjSpec, name: str, half_xy: tuple[float, float
     """A flat, non-colliding mocap marker on the table top (a target region)."""
     marker = spec.worldbody.add_body(name=name, mocap=True)
     marker.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_xy[0], half_xy[1], 0.0005], pos=[0, 0, 0.0005], rgba=list(rgba), contype=0, conaffinity=0
+        type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_xy[0], half_xy[1], 0.0005], pos=[0, 0, 0.0005], rgba=list(rgba),
+        contype=0, conaffinity=0
     )
 
 

@@ -67,7 +67,8 @@ class HandoverItemExpert(ScriptedExpert):
         centre = np.array([target[0], target[1], BAR_HALF[2] + self.PLACE_CLEARANCE])
         place_tool_position = centre - tool_to_centre
         above_place, place = (
-            self.reachable_pose(taker, p, carrying_from=grasp) for p in (lifted(place_tool_position, 0.04), place_tool_position)
+            self.reachable_pose(taker, p, carrying_from=grasp) for p in (lifted(place_tool_position, 0.04),
+                                                                         place_tool_position)
         )
         yield self.keyframe(taker, **{taker: ArmGoal(above_place, True)})
         yield self.keyframe(taker, **{taker: ArmGoal(place, True, True)})
@@ -106,7 +107,8 @@ class HandoverItem(Task):
         place_marker(sim, TARGET, target_region.sample(rng, 0.0))
 
     def regions(self) -> dict[str, Region]:
-        return {"bar (right arm gives; mirrored in y for the left)": self.region, "mark (right arm gives)": self.target_region}
+        return {"bar (right arm gives; mirrored in y for the left)": self.region,
+                "mark (right arm gives)": self.target_region}
 
     def giver(self, sim: CellSimulation) -> str:
         """The arm that picks the bar up: the one whose side the mark is not on."""

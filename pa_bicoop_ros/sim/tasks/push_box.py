@@ -17,7 +17,16 @@ from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.sim.experts import ScriptedExpert, both_arms, lifted
 from pa_bicoop_ros.sim.mjcf import FingerGeometry
 from pa_bicoop_ros.sim.simulation import CellSimulation
-from pa_bicoop_ros.sim.tasks.base import Region, Task, add_box, add_free_body, add_table_marker, marker_pose, place_marker, tilt_deg
+from pa_bicoop_ros.sim.tasks.base import (
+    Region,
+    Task,
+    add_box,
+    add_free_body,
+    add_table_marker,
+    marker_pose,
+    place_marker,
+    tilt_deg,
+)
 
 BOX = "push_box"
 TARGET = "push_target"
@@ -44,7 +53,8 @@ class PushBoxExpert(ScriptedExpert):
         for side, sign in (("left", 1.0), ("right", -1.0)):
             contact = box[:3, 3] + sign * PUSH_Y * length_axis - (BOX_HALF[0] + self.CLEARANCE) * push_axis
             contact[2] = self.TOOL_HEIGHT
-            waypoints = [lifted(contact, 0.03), contact] + [contact + fraction * distance * push_axis for fraction in steps]
+            waypoints = [lifted(contact, 0.03),
+                         contact] + [contact + fraction * distance * push_axis for fraction in steps]
             waypoints.append(lifted(waypoints[-1], 0.05))
             poses[side] = [self.reachable_pose(side, waypoint, length_axis) for waypoint in waypoints]
         # The grippers close on the way down and push closed, side by side along the box.

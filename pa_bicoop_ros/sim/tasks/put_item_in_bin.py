@@ -59,11 +59,14 @@ class PutItemInBinExpert(ScriptedExpert):
 
         bin_pose = sim.body_pose(BIN)
         towards_picker = bin_pose[:3, 1] * (1.0 if picker == "left" else -1.0)
-        drop = bin_pose[:3, 3] + self.DROP_OFFSET * towards_picker + np.array([0.0, 0.0, BIN_HALF[2] + self.DROP_HEIGHT])
+        drop = bin_pose[:3,
+                        3] + self.DROP_OFFSET * towards_picker + np.array([0.0, 0.0, BIN_HALF[2] + self.DROP_HEIGHT])
         over_bin = self.reachable_pose(picker, drop)
         yield self.keyframe(picker, **{picker: ArmGoal(over_bin, True)})
         yield self.keyframe(picker, **{picker: ArmGoal(over_bin, False)})
-        yield self.keyframe(holder, **{holder: ArmGoal(at_wall, True, True), picker: ArmGoal(self.raised(picker, over_bin, 0.03), False)})
+        yield self.keyframe(holder,
+                            **{holder: ArmGoal(at_wall, True, True),
+                               picker: ArmGoal(self.raised(picker, over_bin, 0.03), False)})
         yield self.keyframe(holder, **{holder: ArmGoal(at_wall, False, True)})
         yield self.keyframe(holder, **{holder: ArmGoal(above_wall, False)})
 
