@@ -46,7 +46,8 @@ def _publishable_network(config, cell, observation):
     raise RuntimeError(f"no seed of 20 gives the {config.name} network a keyframe inside the workspace")
 
 
-def node_benchmark(args: argparse.Namespace) -> dict:
+def node_benchmark(args: argparse.Namespace, frames: int = _FRAMES) -> dict:
+    """frames: how many are timed (after three that warm the path up)."""
     import rclpy
     from builtin_interfaces.msg import Time
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -110,7 +111,7 @@ def node_benchmark(args: argparse.Namespace) -> dict:
                     raise RuntimeError(
                         "inference_node did not come up (see `pa-bicoop bench node` with the node's log)")
                 time.sleep(0.1)
-            for index in range(_FRAMES + 3):  # the first three warm the path up and are not counted
+            for index in range(frames + 3):  # the first three warm the path up and are not counted
                 stamp_ns = time.time_ns()
                 stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
                 publishers["joints"].publish(arms_to_joint_state(cell.home, cell.home, *names, stamp=stamp))
@@ -130,7 +131,7 @@ def node_benchmark(args: argparse.Namespace) -> dict:
             node_process.wait(timeout=20)
     return {
         "config": config.name,
-        "frames": _FRAMES,
+        "frames": frames,
         "keyframes": len(latencies),
         "latency_ms_median": float(np.median(latencies)) if latencies else float("nan"),
         "latency_ms_p90": float(np.percentile(latencies, 90)) if latencies else float("nan"),

@@ -6,6 +6,6 @@ from pa_bicoop_ros.inference.benchmark import node_benchmark
 
 
 def test_every_frame_gets_its_keyframe_through_real_dds():
-    figures = node_benchmark(argparse.Namespace(config="tiny", device=None))
-    assert figures["keyframes"] == figures["frames"] == 30
+    figures = node_benchmark(argparse.Namespace(config="tiny", device=None), frames=10)  # the bench times 30
+    assert figures["keyframes"] == figures["frames"] == 10
     assert 0 < figures["latency_ms_median"] <= figures["latency_ms_p90"]

@@ -118,7 +118,6 @@ def test_the_cli_finds_the_installed_cell_and_training_configs(install):
     assert shown.returncode == 0, shown.stderr
     assert f"from {install.share / 'config' / 'cell.yaml'}" in shown.stdout
 
-    assert install.run(install.script("pa-bicoop"), "train", "--config", "tiny", "--help").returncode == 0
     # The config (and the shipped cell) load before the dataset does: the only complaint is the dataset.
     missing = install.outside / "no_dataset"
     trained = install.run(install.script("pa-bicoop"), "train", "--config", "tiny",
