@@ -13,9 +13,11 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
 .PHONY: test test-quick lint demo lock clean
 
-# `make test JOBS=2`: the tests on two pytest-xdist workers, each in a DDS domain of its own
-# (test/conftest.py); on a machine already busy with other work it gains nothing (docs/testing.md).
-PYTEST_JOBS := $(if $(JOBS),-n $(JOBS))
+# The tests on JOBS pytest-xdist workers, each in a DDS domain of its own (test/conftest.py): most
+# tests wait on node processes and DDS, so two workers on two cores about halve the time
+# (docs/testing.md). `make test JOBS=1` runs them in this one process.
+JOBS ?= 2
+PYTEST_JOBS := $(if $(filter-out 0 1,$(JOBS)),-n $(JOBS) --dist worksteal)
 
 test: lint
 	$(PY) -m pytest $(PYTEST_JOBS)
