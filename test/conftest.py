@@ -3,6 +3,10 @@
 import os
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# One intra-op thread in every process of the run (this one, the nodes, torchrun's): the machine's two
+# cores are shared by two xdist workers and their nodes, and torch threads spinning against each
+# other ran the training tests two to five times slower (docs/testing.md).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 # One domain per test run (CI sets its own); 1..101 keeps FastDDS's ports in the usual range.
 # Under pytest-xdist (`make test` runs two workers) the controller picks the run's domain D before
 # it starts the workers, which inherit it; worker gwN then takes D + N, so that no two workers'
