@@ -11,14 +11,24 @@ PIP_VERSION := 26.3
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: test test-quick demo lock clean
+.PHONY: test test-quick lint demo lock clean
 
-test: $(STAMP)
-	$(PY) -m pytest
+# The tests on JOBS pytest-xdist workers, each in a DDS domain of its own (test/conftest.py): most
+# tests wait on node processes and DDS, so two workers on two cores about halve the time
+# (docs/testing.md). `make test JOBS=1` runs them in this one process.
+JOBS ?= 2
+PYTEST_JOBS := $(if $(filter-out 0 1,$(JOBS)),-n $(JOBS) --dist worksteal)
+
+test: lint
+	$(PY) -m pytest $(PYTEST_JOBS)
 
 # Every test but the slowest (marked `slow` in test/conftest.py): the quick loop while editing.
-test-quick: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+test-quick: lint
+	$(PY) -m pytest -m "not slow" $(PYTEST_JOBS)
+
+# pycodestyle and pyflakes through ruff (ruff.toml), as flake8 would; no reformatting.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
 
 demo: $(STAMP)
 	$(VENV)/bin/pa-bicoop demo

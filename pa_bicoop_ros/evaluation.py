@@ -190,7 +190,8 @@ def evaluate(
         model = compile_cell_model(render_cell, task)
         sim = CellSimulation(render_cell, model, task.graspables)
         renderers = [CameraRenderer(model, camera) for camera in cameras] if renders else []
-        replay = mean_keyframes(expert_keyframes(task, sim, cell, kinematics, spec.train_seeds)) if spec.kind == "mean-keyframes" else []
+        replay = mean_keyframes(expert_keyframes(task, sim, cell, kinematics,
+                                                 spec.train_seeds)) if spec.kind == "mean-keyframes" else []
         score = TaskScore(name)
         try:
             for seed in range(seed_base, seed_base + episodes):
@@ -199,7 +200,8 @@ def evaluate(
 
                 def make_policy(sim_: CellSimulation, instruction: str) -> KeyframePolicy:
                     if spec.kind == "expert":
-                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise, np.random.default_rng([seed, NOISE_STREAM])))
+                        made.append(NoisyExpert(task, sim_, kinematics, spec.noise,
+                                                np.random.default_rng([seed, NOISE_STREAM])))
                     elif spec.kind == "mean-keyframes":
                         made.append(MeanKeyframes(replay))
                     else:

@@ -106,8 +106,8 @@ class CellConfig:
     upper_limits: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lower_limits", np.array([l.lower for l in self.joint_limits]))
-        object.__setattr__(self, "upper_limits", np.array([l.upper for l in self.joint_limits]))
+        object.__setattr__(self, "lower_limits", np.array([limit.lower for limit in self.joint_limits]))
+        object.__setattr__(self, "upper_limits", np.array([limit.upper for limit in self.joint_limits]))
 
     @property
     def joint_names(self) -> tuple[str, ...]:

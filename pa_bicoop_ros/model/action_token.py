@@ -50,7 +50,8 @@ class PrimaryActionToken(nn.Module):
         bins = primary.rotation_logits.argmax(-1)  # (B, 3)
         rotation = torch.stack([self.bin_sin[bins], self.bin_cos[bins]], dim=-1)
         binaries = torch.stack(
-            [primary.gripper_logits.argmax(-1) == GRIPPER_CLOSED, primary.collision_logits.argmax(-1) == IGNORE_COLLISIONS],
+            [primary.gripper_logits.argmax(-1) == GRIPPER_CLOSED,
+             primary.collision_logits.argmax(-1) == IGNORE_COLLISIONS],
             dim=-1,
         ).to(pixels.dtype)
         return torch.cat([pixels.flatten(1), rotation.flatten(1), binaries], dim=-1)

@@ -248,7 +248,8 @@ def _read_scene(scene: Any, fail) -> SceneSpec:
             raise fail(f"scene.{key} must be a list of names")
     if len(scene["joint_names"]) != 12:
         raise fail(f"scene.joint_names must name 12 joints, got {len(scene['joint_names'])}")
-    return SceneSpec(bounds[0], bounds[1], tuple(scene["cameras"]), tuple(scene["joint_names"]), str(scene["cell_name"]))
+    return SceneSpec(bounds[0], bounds[1], tuple(scene["cameras"]), tuple(scene["joint_names"]),
+                     str(scene["cell_name"]))
 
 
 def _check_conventions(conventions: Any, config: ModelConfig, scene: SceneSpec, fail) -> None:

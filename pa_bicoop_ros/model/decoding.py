@@ -3,8 +3,9 @@
 Primary: the translation from the multi-view heatmaps (the renderer's heatmaps_to_points: the
 voxel the views' softmax heatmaps agree on best), the rotation from the argmax bins.
 Auxiliary, auxiliary_frame primary (the paper's coordinate transformation):
-R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, where V_P are the 2D points of the decoded primary translation in every
-view (so the auxiliary is placed relative to where the primary arm will actually go).
+R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, where V_P are the
+2D points of the decoded primary translation in every view (so the auxiliary is placed relative
+to where the primary arm will actually go).
 auxiliary_frame base: the auxiliary's own 2D points and angles, no transform. primary_primary:
 the second decoder is decoded like the primary. Finally xi (or the fixed role) says which
 physical arm is the primary.

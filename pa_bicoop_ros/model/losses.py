@@ -100,5 +100,6 @@ def pabicoop_loss(
     else:
         role = torch.zeros((), device=primary.device)
     total = primary + config.loss.lambda_auxiliary * auxiliary + config.loss.lambda_role * role
-    terms = {**{f"primary_{k}": v for k, v in primary_parts.items()}, **{f"auxiliary_{k}": v for k, v in auxiliary_parts.items()}}
+    terms = {**{f"primary_{k}": v for k, v in primary_parts.items()},
+             **{f"auxiliary_{k}": v for k, v in auxiliary_parts.items()}}
     return LossBreakdown(total=total, primary=primary, auxiliary=auxiliary, role=role, terms=terms)

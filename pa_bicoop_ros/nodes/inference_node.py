@@ -7,10 +7,11 @@ prediction 7-23x slower in `make demo` on 2 cores; 0 keeps torch's default), tri
 time trajectory_node reports idle, arrived, aborted or refused, closed-loop keyframe stepping, from
 the first frames taken at or after the status's stamp_ns, every trigger answered in order even
 when predictions take longer than the triggers' spacing, as in a replayed bag on a loaded machine;
-"rate": at rate_hz, from the newest frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a camera silent for longer is reported
-stale), unknown_instruction ("warn": an instruction the checkpoint was not trained on is reported;
-"refuse": and no keyframe follows it), topic names. With use_sim_time:=true and
-`pa-bicoop replay BAG --clock` the node runs on the bag's time (README, "Recording and replaying bags").
+"rate": at rate_hz, from the newest frames), rate_hz, joint_state_timeout_s, camera_timeout_s (a
+camera silent for longer is reported stale), unknown_instruction ("warn": an instruction the
+checkpoint was not trained on is reported; "refuse": and no keyframe follows it), topic names.
+With use_sim_time:=true and `pa-bicoop replay BAG --clock` the node runs on the bag's time
+(README, "Recording and replaying bags").
 Subscribes: each cell camera's colour, depth and camera info (sensor-data QoS), the instruction
 (std_msgs/String, latched), /joint_states, trajectory_node's status.
 Publishes: the keyframe (messages/keyframe.py layout; it carries the primary arm and its
@@ -63,7 +64,8 @@ class InferenceNode(Node):
         cell = load_cell(declare_cell_parameter(self))
         checkpoint = parameter("checkpoint", "", "policy; empty: the shipped one") or str(default_checkpoint_file())
         device = parameter("device", "cpu", "torch device of the policy", choices=("cpu", "cuda"))
-        threads = parameter("threads", 1, "torch intra-op threads; 0: torch's default (one per core)", minimum=0, maximum=256)
+        threads = parameter("threads", 1, "torch intra-op threads; 0: torch's default (one per core)",
+                            minimum=0, maximum=256)
         self.trigger = parameter("trigger", "arrived", "arrived: a keyframe after each arrival; rate: at rate_hz",
                                  choices=TRIGGERS)
         unknown_instruction = parameter("unknown_instruction", "warn", "an instruction the checkpoint was not "
@@ -106,7 +108,8 @@ class InferenceNode(Node):
                                      lambda msg, name=name: self.engine.on_depth(name, msg), SENSOR_QOS)
             self.create_subscription(CameraInfo, camera.topics.camera_info,
                                      lambda msg, name=name: self.engine.on_camera_info(name, msg), SENSOR_QOS)
-        self.create_subscription(String, parameter("instruction_topic", "/instruction", "the task instruction (latched)"),
+        self.create_subscription(String,
+                                 parameter("instruction_topic", "/instruction", "the task instruction (latched)"),
                                  self._on_instruction, LATCHED_QOS)
         self.create_subscription(JointState, parameter("joint_states_topic", "/joint_states", "measured joint states"),
                                  self._on_joint_state, SENSOR_QOS)

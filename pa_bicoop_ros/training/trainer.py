@@ -11,6 +11,8 @@ RUN folder::
                            holds the fit_... errors on a tenth of the training samples)
     curves.png             training and validation loss and the open-loop errors (training.curves),
                            redrawn at each validation
+    tensorboard/           the same entries as log.jsonl, as TensorBoard event files
+                           (training.tensorboard_events)
     checkpoints/last.pt    every checkpoint_interval iterations and at the end, with training state
     checkpoints/best.pt    the weights of the lowest validation loss so far (no training state)
 
@@ -36,6 +38,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
+from tqdm import tqdm
 
 from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.data.dataset import KeyframeSample
@@ -62,12 +65,13 @@ from pa_bicoop_ros.training.distributed import (
 )
 from pa_bicoop_ros.training.lamb import Lamb, lamb_parameter_groups
 from pa_bicoop_ros.training.metrics import ValidationMetrics
-from pa_bicoop_ros.training.progress import ProgressBar
 from pa_bicoop_ros.training.rng_state import capture_rng_states, restore_rng_states
 from pa_bicoop_ros.training.schedule import WarmupCosine
+from pa_bicoop_ros.training.tensorboard_events import TensorBoardEvents
 
 LOG_NAME = "log.jsonl"
 CURVES_NAME = "curves.png"
+TENSORBOARD_NAME = "tensorboard"
 RUN_NAME = "run.json"
 _AUGMENTATION_STREAM = 0xA06  # keeps the augmentation generator apart from other seeded streams
 
@@ -93,7 +97,8 @@ class TrainingBatches(torch.utils.data.Dataset):
         self.order = order
         self.config = config
         self.workspace = cell.workspace
-        self.mirror = CellMirror.from_kinematics(cell, CellKinematics(cell)) if config.augmentation.mirror_probability > 0 else None
+        mirrored = config.augmentation.mirror_probability > 0
+        self.mirror = CellMirror.from_kinematics(cell, CellKinematics(cell)) if mirrored else None
         self.start = start
         self.stop = stop
 
@@ -105,7 +110,8 @@ class TrainingBatches(torch.utils.data.Dataset):
         generator = np.random.default_rng([self.config.seed, _AUGMENTATION_STREAM, iteration, self.order.rank])
         chosen = [self.samples[self.train[position]] for position in self.order.batch(iteration)]
         return collate_samples(
-            [augment_sample(sample, self.config.augmentation, self.workspace, generator, self.mirror) for sample in chosen]
+            [augment_sample(sample, self.config.augmentation, self.workspace, generator, self.mirror)
+             for sample in chosen]
         )
 
 
@@ -252,7 +258,11 @@ class _Trainer:
             generator=torch.Generator().manual_seed(config.seed),
         )
         main = self.context.is_main
-        progress = ProgressBar(config.iterations, start) if show_progress and main else None
+        self.events = TensorBoardEvents(self.out / TENSORBOARD_NAME, start) if main else None
+        # On stderr; rate and ETA over this call's iterations (a resumed run starts at `start`).
+        progress = None
+        if show_progress and main:
+            progress = tqdm(total=config.iterations, initial=start, unit="it", mininterval=0.25)
         losses: list[float] = []
         step_seconds: list[float] = []
         validation: dict[str, float] | None = None
@@ -266,7 +276,8 @@ class _Trainer:
             losses.append(float(breakdown.total.detach()))  # also waits for the GPU
             step_seconds.append(time.perf_counter() - step_started)
             if done % config.log_interval == 0 or done == stop:
-                parts = {name: mean_across_processes(value, self.context) for name, value in breakdown.as_floats().items()}
+                parts = {name: mean_across_processes(value, self.context)
+                         for name, value in breakdown.as_floats().items()}
                 elapsed = time.perf_counter() - started
                 self._log({
                     "kind": "train", "iteration": done, "loss": parts.pop("total"), **parts, "lr": lr,
@@ -283,11 +294,13 @@ class _Trainer:
                 if main:
                     self._save_last(done, best)
             if progress is not None:
-                progress.update(done, f"loss {losses[-1]:.4g}")
+                progress.set_postfix_str(f"loss {losses[-1]:.4g}", refresh=False)
+                progress.update()
             step_started = time.perf_counter()
         if progress is not None:
-            progress.update(stop, f"loss {losses[-1]:.4g}" if losses else "", force=True)
             progress.close()
+        if main:
+            self.events.close()
         barrier(self.context)
         return TrainingResult(max(stop, start), losses, step_seconds, validation, best, self.context.rank)
 
@@ -340,7 +353,8 @@ class _Trainer:
             images, proprioception, token_ids, padding = network_inputs(batch, self.renderer, self.network.tokenize)
             with torch.autocast("cuda", dtype=self.amp_dtype, enabled=self.amp_dtype is not None):
                 output = self.network(images, proprioception, token_ids, padding)
-                loss = pabicoop_loss(output, build_targets(batch.labels, self.renderer, self.model_config), self.model_config)
+                targets = build_targets(batch.labels, self.renderer, self.model_config)
+                loss = pabicoop_loss(output, targets, self.model_config)
             total += float(loss.total) * len(batch)
             metrics.add(decode_keyframes(output, self.renderer, self.model_config), batch.labels)
         return total / len(indices), metrics.summary()
@@ -365,6 +379,7 @@ class _Trainer:
         if self.context.is_main:
             with open(self.log_path, "a") as file:
                 file.write(json.dumps(entry) + "\n")
+            self.events.add(entry)
 
 
 def fit_subset(train: Sequence[int], count: int) -> list[int]:

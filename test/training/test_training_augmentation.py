@@ -12,7 +12,8 @@ from pa_bicoop_ros.geometry.rotations import circular_distance_deg, matrix_to_eu
 from pa_bicoop_ros.geometry.se3 import apply, invert, relative
 from pa_bicoop_ros.training.augmentation import AugmentationSettings, augment_sample, sample_motion
 
-SETTINGS = AugmentationSettings(enabled=True, translation_m=(0.03, 0.03, 0.03), yaw_deg=15.0, tries=10, mirror_probability=0.0)
+SETTINGS = AugmentationSettings(enabled=True, translation_m=(0.03, 0.03, 0.03), yaw_deg=15.0, tries=10,
+                                mirror_probability=0.0)
 
 
 def with_target_points(sample):
@@ -52,7 +53,8 @@ def test_one_rigid_yaw_motion_moves_cloud_and_both_orientations(samples, cell, s
     np.testing.assert_allclose(moved.points, apply(motion, sample.points.astype(np.float64)), atol=1e-5)
     # Orientations compose with the motion: R_new = Rz(yaw) R_old.
     for arm in range(2):
-        np.testing.assert_allclose(moved.tool_poses[arm, :3, :3], motion[:3, :3] @ sample.tool_poses[arm, :3, :3], atol=1e-12)
+        np.testing.assert_allclose(moved.tool_poses[arm, :3, :3], motion[:3, :3] @ sample.tool_poses[arm, :3, :3],
+                                   atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(5))
