@@ -49,9 +49,7 @@ from pa_bicoop_ros.model.losses import LossBreakdown, pabicoop_loss
 from pa_bicoop_ros.model.network import PABiCoopNetwork
 from pa_bicoop_ros.model.targets import build_targets
 from pa_bicoop_ros.perception.virtual_views import VirtualViews
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.training.augmentation import augment_sample
-from pa_bicoop_ros.training.mirroring import CellMirror
 from pa_bicoop_ros.training.batching import SampleBatch, collate_samples, network_inputs
 from pa_bicoop_ros.training.config import TrainingConfig
 from pa_bicoop_ros.training.curves import draw_loss_curves, read_log
@@ -97,8 +95,6 @@ class TrainingBatches(torch.utils.data.Dataset):
         self.order = order
         self.config = config
         self.workspace = cell.workspace
-        mirrored = config.augmentation.mirror_probability > 0
-        self.mirror = CellMirror.from_kinematics(cell, CellKinematics(cell)) if mirrored else None
         self.start = start
         self.stop = stop
 
@@ -110,8 +106,7 @@ class TrainingBatches(torch.utils.data.Dataset):
         generator = np.random.default_rng([self.config.seed, _AUGMENTATION_STREAM, iteration, self.order.rank])
         chosen = [self.samples[self.train[position]] for position in self.order.batch(iteration)]
         return collate_samples(
-            [augment_sample(sample, self.config.augmentation, self.workspace, generator, self.mirror)
-             for sample in chosen]
+            [augment_sample(sample, self.config.augmentation, self.workspace, generator) for sample in chosen]
         )
 
 
