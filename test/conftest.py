@@ -124,29 +124,30 @@ def start_node(tmp_path):
         print("\n".join(lines[-_LOG_TAIL:]))
 
 
-# The slowest tests: each took 14 s or more of `make test` on a loaded 2-core machine (`pytest
-# --durations=40`, 2026-12-18), together about 470 of its 725 s. Marked `slow` here, by file and
-# function (every parametrisation of it), so their own files stay as they are. `make test` runs
-# every test; `make test-quick` (pytest -m "not slow") leaves these out for a quick loop.
+# The slowest tests: each took 9 s or more of `make test` on an idle 2-core machine, two workers
+# (`pytest -n 2 --durations=30`, 2026-12-18, 6c85e97), together about 250 of the run's 460 worker
+# seconds. Marked `slow` here, by file and function (every parametrisation of it), so their own files
+# stay as they are. `make test` runs every test; `make test-quick` (pytest -m "not slow") leaves these
+# out for a quick loop.
 SLOW_TESTS: dict[str, tuple[str, ...]] = {
     "test/cli/test_cli.py": ("test_demo_runs_a_closed_loop_episode_and_reports_it",),
-    "test/data/test_data_bag_recovery.py": ("test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second",
-                                            ),
+    "test/data/test_data_benchmark.py": ("test_short_record_benchmark_counts_every_published_message",),
     "test/data/test_data_record_replay_ros.py": ("test_record_replay_record_gives_identical_streams",),
-    "test/inference/test_inference_node_benchmark.py": ("test_every_frame_gets_its_keyframe_through_real_dds",),
+    "test/data/test_data_record_session.py": (
+        "test_a_stdin_driven_session_saves_discards_and_refuses_a_changed_camera",
+        "test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node",
+    ),
     "test/model/test_model_overfit.py": ("test_tiny_model_overfits_four_keyframes",),
     "test/nodes/test_nodes_bag_replay.py": ("test_replayed_demonstration_through_inference_trajectory_and_driver",
                                             "test_replay_gives_the_same_keyframes_every_run"),
-    "test/nodes/test_nodes_foreign_bag_replay.py": ("test_a_foreign_bag_replays_into_inference_node_on_the_bags_time",),
-    "test/packaging/test_packaging_install.py": (
-        "test_every_node_starts_from_the_install_with_its_parameter_file_and_overrides",
-        "test_the_cli_finds_the_installed_cell_and_training_configs",
+    "test/nodes/test_nodes_foreign_bag_replay.py": (
+        "test_a_foreign_bag_replays_into_inference_node_on_the_bags_time",
+        "test_replay_holds_back_joint_states_of_a_running_chain_and_names_unheard_topics",
     ),
+    "test/sim/test_sim_node.py": ("test_sim_node_publishes_cameras_and_follows_commands",),
     "test/sim/test_sim_record.py": ("test_sim_record_writes_one_bag_per_episode",),
+    "test/sim/test_sim_task_registry.py": ("test_a_dummy_task_is_a_cli_choice_and_runs_its_expert",),
     "test/training/test_training_cli.py": ("test_torchrun_runs_two_gloo_processes_as_one_ddp_run",),
-    "test/training/test_training_run.py": ("test_a_short_run_on_a_tiny_dataset_lowers_the_loss",
-                                           "test_dataloader_workers_build_the_same_batches",
-                                           "test_the_run_folder_holds_the_log_curves_and_checkpoints"),
 }
 
 
