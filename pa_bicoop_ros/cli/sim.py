@@ -59,6 +59,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     record.add_argument("--camera-height", type=_positive_int, default=360)
     record.add_argument("--camera-rate", type=float, default=10.0, metavar="HZ")
     record.add_argument("--rate-factor", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    record.add_argument("--compression", choices=("lz4", "zstd"), help="MCAP chunk compression of the bags")
     record.set_defaults(handler=run_record)
 
 
@@ -132,7 +133,7 @@ def run_record(args: argparse.Namespace) -> int:
     settings = RecordSettings(
         task=args.task, episodes=args.episodes, seed=args.seed, out=args.out, camera_width=args.camera_width,
         camera_height=args.camera_height, camera_rate_hz=args.camera_rate, rate_factor=args.rate_factor,
-        cell=args.cell or "",
+        cell=args.cell or "", compression=args.compression or "",
     )
     started = time.perf_counter()
     try:

@@ -42,6 +42,7 @@ class RecordSettings:
     camera_rate_hz: float = 10.0
     rate_factor: float = 1.0
     cell: str = ""
+    compression: str = ""  # MCAP chunk compression of the bags (data/mcap_storage.COMPRESSIONS)
     episode_timeout_s: float = 600.0  # wall time per episode
 
 
@@ -106,7 +107,9 @@ def record_expert_episodes(settings: RecordSettings, report: Callable[[str], Non
             "camera_width": settings.camera_width, "camera_height": settings.camera_height,
             "camera_rate_hz": float(settings.camera_rate_hz), "rate_factor": float(settings.rate_factor)})
         topics = [argument for topic in topic_entries for argument in ("--topic", topic)]
-        processes.start("recorder", ["-m", "pa_bicoop_ros.cli.main", "record", "--out", str(settings.out), *topics])
+        compression = ["--compression", settings.compression] if settings.compression else []
+        processes.start("recorder", ["-m", "pa_bicoop_ros.cli.main", "record", "--out", str(settings.out),
+                                     *compression, *topics])
         observer = RecordingSession(processes)
         # The recorder subscribes to a topic once it sees its publisher; sim_node publishes all but
         # the trajectory status from the start, so the first episode waits for those subscriptions.

@@ -11,7 +11,7 @@ from pa_bicoop_ros.orchestration.expert_recording import recorded_topics
 def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
     out = tmp_path / "demos"
     process = start_cli("sim", "record", "--task", "lift_tray", "--episodes", "1", "--seed", "3", "--out", str(out),
-                        "--camera-width", "32", "--camera-height", "24")
+                        "--camera-width", "32", "--camera-height", "24", "--compression", "zstd")
     stdout, stderr = process.communicate(timeout=150)
     logs = "\n".join(f"== {log.name}\n{log.read_text()[-3000:]}" for log in sorted((out / "logs").glob("*.log")))
     assert process.returncode == 0, f"{stdout}\n{stderr}\n{logs}"
@@ -20,6 +20,8 @@ def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
     (bag,) = list_episodes(out)
     metadata = EpisodeMetadata.read(metadata_path(bag))
     assert (metadata.task, metadata.seed, metadata.success) == ("lift_tray", 3, True)
+    # The chunks are zstd-compressed (each chunk record names its compression), and read back below.
+    assert b"zstd" in next(bag.glob("*.mcap")).read_bytes()
     assert metadata.instruction
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
