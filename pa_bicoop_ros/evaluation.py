@@ -113,9 +113,11 @@ class ExpertLed:
     def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None:
         predicted = self.evaluated.next_keyframe(sim)
         truth = self.expert.next_keyframe(sim)
-        if truth is not None and predicted is not None:
+        if truth is None:
+            return None
+        if predicted is not None:  # a replay shorter than the expert's episode has nothing more to score
             self.record(self._index, predicted, truth)
-            self._index += 1
+        self._index += 1
         return truth
 
 

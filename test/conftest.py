@@ -26,8 +26,10 @@ os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(fastdds_profile_file
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import pytest
+import yaml
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
@@ -122,6 +124,19 @@ def start_node(tmp_path):
         lines = log.read_text(errors="replace").splitlines()
         print(f"--- {log.name} (exit code {process.returncode}), last {min(len(lines), _LOG_TAIL)} lines ---")
         print("\n".join(lines[-_LOG_TAIL:]))
+
+
+@pytest.fixture
+def yaml_variant(tmp_path):
+    """write(source, change, name): the YAML file `source` as a dict, edited in place by `change`,
+    written to tmp_path/name; returns that path (a config with one bad key, for example)."""
+    def write(source, change, name: str = "variant.yaml") -> Path:
+        data = yaml.safe_load(Path(source).read_text())
+        change(data)
+        path = tmp_path / name
+        path.write_text(yaml.safe_dump(data))
+        return path
+    return write
 
 
 # The slowest tests: each took 9 s or more of `make test` on an idle 2-core machine, two workers

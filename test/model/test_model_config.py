@@ -1,9 +1,7 @@
 """Model configs: the shipped ones load with the paper's structure; bad keys name themselves."""
 
-from pathlib import Path
 
 import pytest
-import yaml
 
 from pa_bicoop_ros.configuration import ConfigError
 from pa_bicoop_ros.model.config import ModelConfig, load_model_config, model_config_file
@@ -20,13 +18,13 @@ def test_shipped_configs_load_and_round_trip_through_their_dump(name):
     assert ModelConfig.from_checkpoint(config.model_dump(mode="json")) == config
 
 
-def test_a_config_saved_before_the_token_switch_and_point_unit_keeps_what_it_was_trained_with(tmp_path):
+def test_a_config_saved_before_the_token_switch_and_point_unit_keeps_what_it_was_trained_with(yaml_variant):
     data = load_model_config("cpu").model_dump(mode="json")
     del data["ablation"]["primary_token"], data["loss"]["auxiliary_point_unit_px"]
     old = ModelConfig.from_checkpoint(data)  # a checkpoint of before #15
     assert (old.ablation.primary_token, old.loss.auxiliary_point_unit_px) == ("soft", 1.0)
     # A model YAML must say so: a missing switch is an error, never a silent choice.
-    path = _write_variant(tmp_path, lambda d: d["ablation"].pop("primary_token"))
+    path = yaml_variant(model_config_file("tiny"), lambda d: d["ablation"].pop("primary_token"))
     with pytest.raises(ConfigError, match="primary_token"):
         load_model_config(path)
 
@@ -38,14 +36,6 @@ def test_paper_config_is_rvt_sized_with_the_paper_decoder_depths():
     assert config.primary_layers == 8
     assert (config.auxiliary_cross_layers, config.auxiliary_self_layers) == (1, 6)
     assert (config.role_context_layers, config.role_action_layers) == (1, 6)
-
-
-def _write_variant(tmp_path: Path, change) -> Path:
-    data = yaml.safe_load(model_config_file("tiny").read_text())
-    change(data)
-    path = tmp_path / "variant.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 @pytest.mark.parametrize(
@@ -69,8 +59,8 @@ def _write_variant(tmp_path: Path, change) -> Path:
         (lambda d: d["ablation"].update(role=1), "ablation.role", "expected one of"),
     ],
 )
-def test_a_bad_key_is_refused_by_name(tmp_path, change, key, message):
-    path = _write_variant(tmp_path, change)
+def test_a_bad_key_is_refused_by_name(yaml_variant, change, key, message):
+    path = yaml_variant(model_config_file("tiny"), change)
     with pytest.raises(ConfigError) as error:
         load_model_config(path)
     assert error.value.key == key

@@ -11,14 +11,6 @@ from pa_bicoop_ros.training.config import TrainingConfig, load_training_config
 SHIPPED = load_training_config("tiny")
 
 
-def _write(tmp_path, change):
-    data = yaml.safe_load(open(SHIPPED.source))
-    change(data)
-    path = tmp_path / "train.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
 @pytest.mark.parametrize(
     "change, key, message",
     [
@@ -36,27 +28,28 @@ def _write(tmp_path, change):
         (lambda d: d.update(model="huge"), "model", "expected one of tiny, cpu, paper or a .yaml path"),
     ],
 )
-def test_a_bad_training_config_is_refused_naming_file_and_key(tmp_path, change, key, message):
-    path = _write(tmp_path, change)
+def test_a_bad_training_config_is_refused_naming_file_and_key(yaml_variant, change, key, message):
+    path = yaml_variant(SHIPPED.source, change, "train.yaml")
     with pytest.raises(ConfigError) as caught:
         load_training_config(path)
     assert (caught.value.source, caught.value.key) == (str(path), key)
     assert message in str(caught.value)
 
 
-def test_a_bad_model_file_is_named_through_the_training_config(tmp_path):
+def test_a_bad_model_file_is_named_through_the_training_config(tmp_path, yaml_variant):
     model = yaml.safe_load(model_config_file("tiny").read_text())
     model["width"] = 0
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(model))
-    path = _write(tmp_path, lambda d: d.update(model="small.yaml"))  # relative to the training file's folder
+    # The model file is named relative to the training file's folder.
+    path = yaml_variant(SHIPPED.source, lambda d: d.update(model="small.yaml"), "train.yaml")
     with pytest.raises(ConfigError) as caught:
         load_training_config(path)
     assert caught.value.key == "model"
     assert f"{tmp_path / 'small.yaml'}: width: must be >= 4, got 0" in str(caught.value)
 
 
-def test_the_dump_validates_back_to_the_same_config(tmp_path):
-    path = _write(tmp_path, lambda d: d.update(loss={"lambda_role": 0.5}))
+def test_the_dump_validates_back_to_the_same_config(yaml_variant):
+    path = yaml_variant(SHIPPED.source, lambda d: d.update(loss={"lambda_role": 0.5}), "train.yaml")
     config = load_training_config(path)
     assert config.model.loss.lambda_role == 0.5
     again = validated(TrainingConfig, config.recipe(), "recipe")
