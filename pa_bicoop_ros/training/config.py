@@ -14,6 +14,7 @@ Layout (every key required unless marked optional):
     schedule: {warmup_iterations, final_lr_fraction}                        training.schedule
     loss: {lambda_auxiliary, lambda_role}                                   optional overrides
     augmentation: {enabled, translation_m: [x, y, z], yaw_deg, tries}       training.augmentation
+    first_keyframe_repeats: 1    optional: times each episode's first keyframe is in an epoch
     validation: {fraction, interval, batch_size}
 
 Once validated, `model` is the model config itself, with the loss overrides applied.
@@ -77,6 +78,7 @@ class TrainingConfig(ConfigSchema):
     schedule: ScheduleSettings
     loss: LossOverrides = LossOverrides()
     augmentation: AugmentationSettings
+    first_keyframe_repeats: AtLeastOne = 1  # training.data_order.training_pool
     validation: ValidationSettings
     _source: str = PrivateAttr("")  # the YAML file (for messages), not part of the recipe
 

@@ -3,7 +3,8 @@
 Both are pure functions of the seed (and the iteration), never of state carried from step to step:
 a resumed run at iteration i draws exactly the batches an uninterrupted run draws there.
 
-Batches: every epoch is a seeded permutation of the training samples; under DDP it is padded (by
+Batches: every epoch is a seeded permutation of the training pool: the training samples, each
+first keyframe of an episode `first_keyframe_repeats` times (`training_pool`); under DDP it is padded (by
 repeating its first samples) to a multiple of the world size and rank r takes every world-size-th
 sample from r, as torch's DistributedSampler does. Each rank reads its own stream of samples,
 batch_size at a time; a batch may straddle two epochs.
@@ -57,6 +58,17 @@ def split_by_episode(
     train = tuple(i for i, episode in enumerate(episodes) if episode not in validation_episodes)
     validation = tuple(i for i, episode in enumerate(episodes) if episode in validation_episodes)
     return EpisodeSplit(train, validation, tuple(sorted(validation_episodes)))
+
+
+def training_pool(train: Sequence[int], keyframe_index: Sequence[int], first_keyframe_repeats: int) -> tuple[int, ...]:
+    """The sample indices one epoch draws from: `train`, with every first keyframe repeated.
+
+    The first keyframe is the one step whose target the policy can only read from the scene (both
+    arms start at home); it is one sample in 6-13 of an episode, so it gets too little of the
+    gradient unless repeated (models/pa_bicoop_cpu.md, #15)."""
+    return tuple(
+        index for index in train for _ in range(first_keyframe_repeats if keyframe_index[index] == 0 else 1)
+    )
 
 
 class BatchOrder:

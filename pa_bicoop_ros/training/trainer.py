@@ -53,7 +53,7 @@ from pa_bicoop_ros.training.augmentation import augment_sample
 from pa_bicoop_ros.training.batching import SampleBatch, collate_samples, network_inputs
 from pa_bicoop_ros.training.config import TrainingConfig
 from pa_bicoop_ros.training.curves import draw_loss_curves, read_log
-from pa_bicoop_ros.training.data_order import BatchOrder, EpisodeSplit, split_by_episode
+from pa_bicoop_ros.training.data_order import BatchOrder, split_by_episode, training_pool
 from pa_bicoop_ros.training.distributed import (
     ProcessContext,
     barrier,
@@ -88,10 +88,10 @@ class TrainingBatches(torch.utils.data.Dataset):
     """Item k = the collated, augmented batch of iteration start + k (for a DataLoader whose
     workers then build batches ahead, in order)."""
 
-    def __init__(self, samples, split: EpisodeSplit, order: BatchOrder, config: TrainingConfig,
+    def __init__(self, samples, pool: tuple[int, ...], order: BatchOrder, config: TrainingConfig,
                  cell: CellConfig, start: int, stop: int) -> None:
         self.samples = samples
-        self.train = split.train
+        self.pool = pool
         self.order = order
         self.config = config
         self.workspace = cell.workspace
@@ -104,7 +104,7 @@ class TrainingBatches(torch.utils.data.Dataset):
     def __getitem__(self, k: int) -> SampleBatch:
         iteration = self.start + k
         generator = np.random.default_rng([self.config.seed, _AUGMENTATION_STREAM, iteration, self.order.rank])
-        chosen = [self.samples[self.train[position]] for position in self.order.batch(iteration)]
+        chosen = [self.samples[self.pool[position]] for position in self.order.batch(iteration)]
         return collate_samples(
             [augment_sample(sample, self.config.augmentation, self.workspace, generator) for sample in chosen]
         )
@@ -150,9 +150,10 @@ class _Trainer:
         self.data_source = data_source
         self.scene = SceneSpec.from_cell(cell, cameras)
         self.renderer: VirtualViews = self.scene.renderer(self.model_config)
-        labels = [(sample.episode, sample.task) for sample in samples]  # one pass: each sample is read
-        self.split = split_by_episode([episode for episode, _ in labels], config.validation.fraction, config.seed,
-                                      [task for _, task in labels])
+        labels = [(sample.episode, sample.task, sample.keyframe_index) for sample in samples]  # one read each
+        self.split = split_by_episode([episode for episode, _, _ in labels], config.validation.fraction, config.seed,
+                                      [task for _, task, _ in labels])
+        self.pool = training_pool(self.split.train, [index for _, _, index in labels], config.first_keyframe_repeats)
         self.provenance = training_provenance(samples, data_source)
         self.log_path = out / LOG_NAME
         self.checkpoints = out / "checkpoints"
@@ -243,10 +244,10 @@ class _Trainer:
         start, best = self._prepare_out(resume)
         config = self.config
         stop = config.iterations if stop_after is None else min(config.iterations, stop_after)
-        order = BatchOrder(len(self.split.train), config.batch_size, config.seed, self.context.rank,
+        order = BatchOrder(len(self.pool), config.batch_size, config.seed, self.context.rank,
                            self.context.world_size)
         loader = torch.utils.data.DataLoader(
-            TrainingBatches(self.samples, self.split, order, config, self.cell, start, stop),
+            TrainingBatches(self.samples, self.pool, order, config, self.cell, start, stop),
             batch_size=None, shuffle=False, num_workers=config.num_workers, collate_fn=_unbatched,
             # Its own generator: the loader draws a worker seed from it on every start, which must not
             # advance the global torch RNG (restored on resume) differently from an uninterrupted run.

@@ -12,7 +12,7 @@ import pytest
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.model.checkpoint import load_checkpoint
 from pa_bicoop_ros.training.config import load_training_config
-from pa_bicoop_ros.training.data_order import BatchOrder, split_by_episode
+from pa_bicoop_ros.training.data_order import BatchOrder, split_by_episode, training_pool
 from pa_bicoop_ros.training.synthetic_samples import synthetic_samples
 from pa_bicoop_ros.training.trainer import train
 
@@ -159,6 +159,13 @@ def test_with_tasks_every_task_holds_out_episodes_of_its_own():
     held = [episode.split("/")[0] for episode in split.validation_episodes]
     assert sorted(held) == ["lift", "push"]  # hand's only episode trains
     assert split_by_episode(episodes, 0.1, seed=0, tasks=tasks) == split
+
+
+def test_the_pool_repeats_only_the_first_keyframes_of_the_training_episodes():
+    keyframe_index = [0, 1, 2, 0, 1, 0, 1]  # three episodes; sample 5 (an episode start) is held out
+    train = (0, 1, 2, 3, 4, 6)
+    assert training_pool(train, keyframe_index, 1) == train
+    assert training_pool(train, keyframe_index, 3) == (0, 0, 0, 1, 2, 3, 3, 3, 4, 6)
 
 
 def test_ranks_read_disjoint_shards_of_every_epoch():
