@@ -28,7 +28,10 @@ one that resumes at speed is refused.
 Rules, in order: shape, finite values, joint limits (clamped within `limit_tolerance_rad`, refused
 beyond), the step over the interval, velocity, acceleration and jerk (limits from the cell plus
 `dynamics_margin`), both tools and all links above the table, both tools inside the workspace,
-and a minimum distance between the two arms' link capsules. Acceleration and jerk are judged over
+and a minimum distance between the two arms' link capsules. Below that distance (tracking can
+leave the arms closer than any plan took them) a configuration still passes when the arms are no
+closer than at the one before it, the last accepted command or a planned motion's previous sample:
+moving them apart is the way out, and refusing it would hold them there for good. Acceleration and jerk are judged over
 commanded samples only: a difference with a measured position would turn one count of servo
 noise into a jerk of hundreds of rad/s^3.
 
@@ -37,7 +40,8 @@ driver that drains its queue before judging), else by its stamp; a joint state b
 
 `check_configuration` applies the rules that hold for one configuration on its own (values, limits,
 table, workspace, arm distance) without touching any state; `check_configurations` applies them
-to every sample of a planned motion at once (vectorised), before the motion starts. Capsules are
+to every sample of a planned motion at once (vectorised), before the motion starts; its first
+sample is where the arms are. Capsules are
 checked at the sampled configurations, not swept between them; at the step limit a link moves at
 most a few millimetres per cycle.
 """
@@ -369,6 +373,9 @@ class _Geometry(NamedTuple):
     clearance: np.ndarray  # (k, left, right) surface distances between the arms' capsules
 
 
+_CLEARANCE_TOLERANCE_M = 1e-6  # below the minimum, "no closer" up to rounding (a joint that does not move them)
+
+
 class SafetyLayer:
     """Checks every joint command of both arms; holds and stops them when it must."""
 
@@ -467,22 +474,28 @@ class SafetyLayer:
             return SafetyVerdict(kind, None, reason, f"{message}; no position known, send nothing")
         return SafetyVerdict(kind, target.copy(), reason, f"{message}; holding at {where}")
 
-    def check_configuration(self, positions: ArrayLike) -> SafetyRefusal | None:
-        """The rules one configuration of both arms must pass on its own, whatever came before.
+    def check_configuration(self, positions: ArrayLike, previous: ArrayLike | None = None) -> SafetyRefusal | None:
+        """The rules one configuration of both arms must pass on its own.
 
         Shape, finite values, joint limits (within the tolerance is fine: a command would be
         clamped), both tools and all links above the table, both tools in the workspace, the
-        minimum distance between the arms. None when all pass. Changes no state.
+        minimum distance between the arms, or with `previous` (the configuration a motion comes
+        from) arms no closer than there. None when all pass. Changes no state.
         """
         positions = np.array(positions, dtype=np.float64)
         refusal = self._check_values("position", positions) or self._check_joint_limits(positions)
         if refusal is not None:
             return refusal
-        return self._check_geometry(np.clip(positions, self.limits.lower, self.limits.upper))
+        previous_clearance = None
+        if previous is not None:
+            previous = np.clip(np.asarray(previous, dtype=np.float64), self.limits.lower, self.limits.upper)
+            previous_clearance = float(self._measure_geometry(previous[None]).clearance.min())
+        return self._check_geometry(np.clip(positions, self.limits.lower, self.limits.upper), previous_clearance)
 
     def check_configurations(self, positions: ArrayLike) -> tuple[int, SafetyRefusal] | None:
-        """`check_configuration` for every row of (k, 12) samples at once (a planned motion):
-        None when all pass, else the first failing sample's index and its refusal."""
+        """`check_configuration` for every row of (k, 12) samples at once (a planned motion, its
+        first row where the arms are, each row's previous the row before): None when all pass,
+        else the first failing sample's index and its refusal."""
         positions = np.asarray(positions, dtype=np.float64)
         if positions.ndim != 2 or positions.shape[1] != CELL_JOINTS:
             return 0, SafetyRefusal(SafetyReason.MALFORMED,
@@ -491,11 +504,14 @@ class SafetyLayer:
         bad = ~np.isfinite(positions).all(axis=1)
         bad |= ((positions < self.limits.lower - tolerance) | (positions > self.limits.upper + tolerance)).any(axis=1)
         clipped = np.clip(np.nan_to_num(positions), self.limits.lower, self.limits.upper)
-        bad |= self._geometry_violations(self._measure_geometry(clipped))
+        geometry = self._measure_geometry(clipped)
+        closest = geometry.clearance.min(axis=(1, 2))
+        bad |= self._geometry_violations(geometry, np.concatenate([closest[:1], closest[:-1]]))
         if not bad.any():
             return None
         first = int(np.argmax(bad))
-        return first, self.check_configuration(positions[first])  # the same rule, with its message
+        previous = positions[max(first - 1, 0)]
+        return first, self.check_configuration(positions[first], previous)  # the same rule, with its message
 
     # --- the rules -------------------------------------------------------------------------
 
@@ -515,7 +531,10 @@ class SafetyLayer:
         outcome = self._check_motion(positions, velocities, float(command.stamp_s))
         if isinstance(outcome, SafetyRefusal):
             return outcome
-        refusal = self._check_geometry(positions)
+        before = self._history[-1].positions if self._history else np.clip(self._measured, self.limits.lower,
+                                                                           self.limits.upper)
+        geometry = self._measure_geometry(np.stack([before, positions]))
+        refusal = self._check_geometry(positions, float(geometry.clearance[0].min()))
         return refusal if refusal is not None else (positions, clamped, outcome)
 
     def _check_values(self, label: str, values: np.ndarray) -> SafetyRefusal | None:
@@ -612,16 +631,19 @@ class SafetyLayer:
         clearance -= capsules.radii[capsules.left][:, None] + capsules.radii[capsules.right][None, :]
         return _Geometry(placed.tools, lowest, self.cell.safety.workspace.contains(placed.tools), clearance)
 
-    def _geometry_violations(self, geometry: _Geometry) -> np.ndarray:
-        """(k,): whether each configuration breaks a geometry rule."""
+    def _geometry_violations(self, geometry: _Geometry, previous_clearance: np.ndarray) -> np.ndarray:
+        """(k,): whether each configuration breaks a geometry rule (`previous_clearance`: the arms'
+        distance in the configuration each comes from)."""
         p = self.parameters
         bad = (geometry.tools[..., 2] < TABLE_HEIGHT_M + p.tool_floor_margin_m).any(axis=1)
         bad |= (geometry.lowest < TABLE_HEIGHT_M).any(axis=1)
         bad |= ~geometry.tools_inside.all(axis=1)
-        return bad | (geometry.clearance.min(axis=(1, 2)) < p.min_arm_distance_m)
+        closest = geometry.clearance.min(axis=(1, 2))
+        return bad | ((closest < p.min_arm_distance_m) & (closest < previous_clearance - _CLEARANCE_TOLERANCE_M))
 
-    def _check_geometry(self, positions: np.ndarray) -> SafetyRefusal | None:
-        """The first geometry rule one configuration breaks, naming the tool or links and values."""
+    def _check_geometry(self, positions: np.ndarray, previous_clearance: float | None = None) -> SafetyRefusal | None:
+        """The first geometry rule one configuration breaks, naming the tool or links and values
+        (`previous_clearance`: the arms' distance where the motion comes from; None: none)."""
         p = self.parameters
         capsules = self.capsules
         geometry = self._measure_geometry(positions[None])
@@ -643,11 +665,14 @@ class SafetyLayer:
                     f"{workspace.minimum.tolist()} .. {workspace.maximum.tolist()} m",
                 )
         i, j = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
-        if clearance[i, j] < p.min_arm_distance_m:
-            overlap = ", they overlap" if clearance[i, j] < 0 else ""
+        closest = clearance[i, j]
+        opening = previous_clearance is not None and closest >= previous_clearance - _CLEARANCE_TOLERANCE_M
+        if closest < p.min_arm_distance_m and not opening:
+            overlap = ", they overlap" if closest < 0 else ""
+            closer = "" if previous_clearance is None else f", closer than the {previous_clearance:.4f} m before"
             return SafetyRefusal(
                 SafetyReason.ARM_DISTANCE,
                 f"{capsules.names[capsules.left[i]]} and {capsules.names[capsules.right[j]]} are "
-                f"{clearance[i, j]:.4f} m apart (minimum {p.min_arm_distance_m:g} m{overlap})",
+                f"{closest:.4f} m apart (minimum {p.min_arm_distance_m:g} m{overlap}{closer})",
             )
         return None

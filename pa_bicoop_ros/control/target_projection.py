@@ -15,7 +15,9 @@ motion, so a keyframe first goes through `TargetProjection.project`:
 3. arm distance: when the solved target brings the arms closer than the safety layer's minimum
    distance, it is shortened along the joint-space path from the start to the last safe point
    (with a margin of `shorten_backoff` of the path, since the planned motion does not follow the
-   straight joint-space line exactly).
+   straight joint-space line exactly). Arms that start under the minimum (tracking left them
+   there) may move while the path takes them apart, as the safety layer allows; a path that
+   closes in from its first step is refused.
 
 Each step that changes the keyframe adds a note ("left z +0.8 cm"); anything beyond the bounds
 is refused (`KeyframeRefused`), as before. Nothing here weakens the safety layer: the executor
@@ -147,8 +149,9 @@ class TargetProjection:
         if end is None or end.reason is not SafetyReason.ARM_DISTANCE:
             return keyframe  # the target itself is clear (a path that is not stays the executor's to refuse)
         fractions = np.linspace(0.0, 1.0, self.limits.path_samples)
-        for fraction in fractions:
-            refusal = self.safety.check_configuration(q_start + fraction * (q_goal - q_start))
+        for before, fraction in zip(np.concatenate([[0.0], fractions[:-1]]), fractions):
+            refusal = self.safety.check_configuration(q_start + fraction * (q_goal - q_start),
+                                                      previous=q_start + before * (q_goal - q_start))
             if refusal is None or refusal.reason is not SafetyReason.ARM_DISTANCE:
                 continue
             safe = fraction - self.limits.shorten_backoff

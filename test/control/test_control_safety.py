@@ -1,5 +1,7 @@
 """The safety layer: every rule refuses (or clamps, or holds) with the right reason and values."""
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -208,17 +210,50 @@ ARMS_TOUCHING = both([-HALF_PI, 0.61, 0, 0, 0, 0], [HALF_PI, 0.61, 0, 0, 0, 0])
 ARMS_APART = both([-HALF_PI, 0.35, 0, 0, 0, 0], [HALF_PI, 0.35, 0, 0, 0, 0])
 
 
-def test_arms_touching_in_the_middle_are_refused(new_layer):
-    verdict = at(new_layer(), ARMS_TOUCHING)
-    assert verdict.kind is VerdictKind.REFUSED and verdict.reason is SafetyReason.ARM_DISTANCE
-    assert "left_gripper and right_gripper are -0.0" in verdict.message and "they overlap" in verdict.message
-    assert at(new_layer(), ARMS_APART).accepted
+# The same with the shoulders tipped 0.42 rad: the grippers 1.9 cm apart, under the 2 cm minimum.
+def arms_tipped(shoulder):
+    return both([-HALF_PI, shoulder, 0, 0, 0, 0], [HALF_PI, shoulder, 0, 0, 0, 0])
+
+
+ARMS_CLOSE = arms_tipped(0.42)
+
+
+def planned(cell, start, target):
+    """The commands of a planned motion from rest at `start`, one per control period."""
+    return list(CellTrajectoryPlanner(cell).plan(MotionState.at_rest(start), target).sample(DT).positions)
+
+
+def test_a_motion_that_brings_the_arms_closer_than_the_minimum_is_refused_there(new_layer, cell):
+    verdicts = stream(new_layer(), planned(cell, ARMS_APART, ARMS_CLOSE))
+    refused = next(v for v in verdicts if not v.accepted)
+    assert refused.reason is SafetyReason.ARM_DISTANCE
+    # Refused at the first sample under the minimum, the one before still above it.
+    expected = r"left_gripper and right_gripper are 0\.019\d m apart \(minimum 0\.02 m, closer than the 0\.020\d m"
+    assert re.search(expected, refused.message), refused.message
+
+
+def test_arms_closer_than_the_minimum_may_move_apart_but_not_closer(new_layer, cell):
+    # Tracking can leave the arms under the minimum; moving them apart is the way out, so it passes.
+    verdicts = stream(new_layer(), planned(cell, ARMS_CLOSE, ARMS_APART))
+    assert [v.message for v in verdicts if not v.accepted] == []
+    layer = new_layer()
+    verdicts = stream(layer, planned(cell, ARMS_CLOSE, arms_tipped(0.43)))
+    assert verdicts[0].accepted  # holding where they are brings them no closer
+    refused = next(v for v in verdicts if not v.accepted)
+    assert refused.reason is SafetyReason.ARM_DISTANCE and "closer than the 0.0191 m before" in refused.message
+    # The same for a planned motion checked at once, and for one configuration after another.
+    assert layer.check_configurations(np.stack([arms_tipped(q) for q in (0.42, 0.415, 0.41, 0.40)])) is None
+    index, refusal = layer.check_configurations(np.stack([arms_tipped(q) for q in (0.42, 0.415, 0.42, 0.43)]))
+    assert index == 2 and refusal.reason is SafetyReason.ARM_DISTANCE
+    assert layer.check_configuration(ARMS_CLOSE).reason is SafetyReason.ARM_DISTANCE  # alone, it breaks the rule
+    assert layer.check_configuration(ARMS_CLOSE, previous=arms_tipped(0.425)) is None
 
 
 def test_check_configuration_applies_the_stateless_rules_only(layer, cell):
     assert layer.check_configuration(ARMS_APART) is None
     refusal = layer.check_configuration(ARMS_TOUCHING)
-    assert refusal.reason is SafetyReason.ARM_DISTANCE and "left_gripper and right_gripper" in refusal.message
+    assert refusal.reason is SafetyReason.ARM_DISTANCE and "left_gripper and right_gripper are -0.0" in refusal.message
+    assert "they overlap" in refusal.message
     assert layer.check_configuration(both([0, 2.0, 0, 0, 0, 0])).reason is SafetyReason.JOINT_LIMIT
     assert layer.check_configuration(both([np.nan, 0, 0, 0, 0, 0])).reason is SafetyReason.NON_FINITE
     assert layer.check_configuration(np.zeros(11)).reason is SafetyReason.MALFORMED
@@ -230,8 +265,8 @@ def test_check_configuration_applies_the_stateless_rules_only(layer, cell):
 
 def test_minimum_arm_distance_is_a_parameter(cell, kinematics):
     layer = SafetyLayer(cell, kinematics, SafetyParameters.from_cell(cell, min_arm_distance_m=0.3))
-    verdict = at(layer, ARMS_APART)
-    assert verdict.reason is SafetyReason.ARM_DISTANCE and "(minimum 0.3 m)" in verdict.message
+    verdict = next(v for v in stream(layer, planned(cell, np.zeros(12), ARMS_APART)) if not v.accepted)
+    assert verdict.reason is SafetyReason.ARM_DISTANCE and "(minimum 0.3 m, closer than" in verdict.message
 
 
 def test_a_tool_outside_the_workspace_is_refused(layer):

@@ -89,6 +89,33 @@ def test_a_motion_that_brings_the_arms_too_close_is_shortened_to_the_last_safe_p
         assert safety.check_configuration(ready_q() + fraction * (shortened - ready_q())) is None
 
 
+def test_arms_left_closer_than_the_minimum_may_still_move_apart(parts, kinematics, cell):
+    # Tracking left the arms 1.9 cm apart (8/10 of the way into the collision above): a keyframe a
+    # little further apart, still under the 2 cm minimum, is executed; one closer in is refused.
+    solver, safety, projection = parts
+    shared = np.array([0.16, 0.0, 0.08])
+    ready = target_at(kinematics, "left", READY_JOINTS)
+    left = ArmTarget(shared + [0, 0.005, 0], ready.quaternion_xyzw, False, False)
+    right = ArmTarget(shared - [0, 0.005, 0], target_at(kinematics, "right", READY_JOINTS).quaternion_xyzw, False,
+                      False)
+    collision = solver.solve(keyframe(left, right), ready_q()).target
+
+    def on_the_way(fraction):
+        q = ready_q() + fraction * (collision - ready_q())
+        return q, keyframe(target_at(kinematics, "left", q[:6]), target_at(kinematics, "right", q[6:]))
+
+    q_start, _ = on_the_way(0.8)
+    assert safety.check_configuration(q_start).reason is SafetyReason.ARM_DISTANCE
+    apart_goal, apart = on_the_way(0.7975)
+    assert safety.check_configuration(apart_goal).reason is SafetyReason.ARM_DISTANCE  # still under the minimum
+    assert projection.project(apart, q_start).notes == ()
+    executor = KeyframeExecutor(solver, CellTrajectoryPlanner(cell), safety, projection=projection)
+    executor.observe_joint_state(q_start, 0.0)
+    assert executor.on_keyframe(apart, 0.0).state is ExecutorState.MOVING
+    with pytest.raises(KeyframeRefused, match="arm_distance at the start of the motion: .*closer than"):
+        projection.project(on_the_way(0.81)[1], q_start)
+
+
 def test_limits_are_validated():
     with pytest.raises(ValueError, match="max_reach_shift_m"):
         ProjectionLimits(max_reach_shift_m=-0.01)
