@@ -1,7 +1,7 @@
 """`pa-bicoop bench TARGET [--json]`: benchmarks that print measured figures.
 
 Each target lives beside the code it measures, as a function of the parsed arguments returning a
-flat dict of figures; BENCHMARKS below is the one list of them. Figures are medians / percentiles
+flat dict of figures; `benchmarks()` below is the one list of them. Figures are medians / percentiles
 measured in one run.
 """
 
@@ -11,32 +11,39 @@ import argparse
 import json
 from typing import Callable
 
-from pa_bicoop_ros.control.benchmark import run as control_benchmark
-from pa_bicoop_ros.data.benchmark import record_benchmark
-from pa_bicoop_ros.data.dataset_benchmark import dataset_benchmark
-from pa_bicoop_ros.hardware.benchmark import bus_benchmark
-from pa_bicoop_ros.inference.benchmark import node_benchmark
-from pa_bicoop_ros.perception.benchmark import render_benchmark
-from pa_bicoop_ros.policy_benchmark import model_benchmark
-from pa_bicoop_ros.sim.benchmark import sim_benchmark
-from pa_bicoop_ros.training.benchmark import train_benchmark
+# The parser's choices, named here so that parsing imports none of what they measure.
+TARGETS = ("bus", "control", "dataset", "model", "node", "record", "render", "sim", "train")
 
-BENCHMARKS: dict[str, Callable[[argparse.Namespace], dict]] = {
-    "bus": bus_benchmark,
-    "control": control_benchmark,
-    "dataset": dataset_benchmark,
-    "model": model_benchmark,
-    "node": node_benchmark,
-    "record": record_benchmark,
-    "render": render_benchmark,
-    "sim": sim_benchmark,
-    "train": train_benchmark,
-}
+
+def benchmarks() -> dict[str, Callable[[argparse.Namespace], dict]]:
+    """The one list of benchmarks, by target. Imported when one runs: together they bring in torch,
+    MuJoCo and rclpy, 2 s that every other `pa-bicoop` command would otherwise wait for at start."""
+    from pa_bicoop_ros.control.benchmark import run as control_benchmark
+    from pa_bicoop_ros.data.benchmark import record_benchmark
+    from pa_bicoop_ros.data.dataset_benchmark import dataset_benchmark
+    from pa_bicoop_ros.hardware.benchmark import bus_benchmark
+    from pa_bicoop_ros.inference.benchmark import node_benchmark
+    from pa_bicoop_ros.perception.benchmark import render_benchmark
+    from pa_bicoop_ros.policy_benchmark import model_benchmark
+    from pa_bicoop_ros.sim.benchmark import sim_benchmark
+    from pa_bicoop_ros.training.benchmark import train_benchmark
+
+    return {
+        "bus": bus_benchmark,
+        "control": control_benchmark,
+        "dataset": dataset_benchmark,
+        "model": model_benchmark,
+        "node": node_benchmark,
+        "record": record_benchmark,
+        "render": render_benchmark,
+        "sim": sim_benchmark,
+        "train": train_benchmark,
+    }
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("bench", help="run a benchmark and print its figures")
-    parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
+    parser.add_argument("target", choices=TARGETS, help="what to measure")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--config", help="configuration name, for targets that take one")
     parser.add_argument("--duration", type=float, metavar="S", help="measurement time, for targets that take one")
@@ -45,7 +52,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    figures = BENCHMARKS[args.target](args)
+    figures = benchmarks()[args.target](args)
     if args.json:
         print(json.dumps(figures))
     else:

@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,12 +22,14 @@ from pa_bicoop_ros.calibration.extrinsics import (
     calibrate_camera,
     rotation_angle_deg,
 )
-from pa_bicoop_ros.calibration.recorded_frames import RecordedFrames, read_recorded_frames
 from pa_bicoop_ros.cell import CellConfig, load_cell
 from pa_bicoop_ros.cli.calibrate_arm import add_arm_action
 from pa_bicoop_ros.cli.cell import add_camera_source_arguments, add_cell_argument, format_pose
 from pa_bicoop_ros.configuration import validated
 from pa_bicoop_ros.errors import InputError
+
+if TYPE_CHECKING:
+    from pa_bicoop_ros.calibration.recorded_frames import RecordedFrames
 
 BAG_FRAMES = 30
 SIMULATED_FRAMES = 3  # each rendering costs a second on a CPU; their noise alone differs
@@ -141,6 +144,8 @@ def camera_frames(args: argparse.Namespace, cell: CellConfig, camera_name: str, 
         from pa_bicoop_ros.nodes.camera_capture import capture_frames  # rclpy only for live topics
 
         return capture_frames(cell, camera_name, frames, args.timeout)
+    from pa_bicoop_ros.calibration.recorded_frames import read_recorded_frames  # torch, behind the bag reader
+
     return read_recorded_frames(args.bag, cell, camera_name, frames)
 
 

@@ -19,6 +19,15 @@ def test_help_lists_the_subcommands():
     assert "cell" in result.stdout and "demo" in result.stdout
 
 
+def test_starting_the_cli_imports_neither_torch_nor_rclpy():
+    # Every command pays for what the parser imports: torch and rclpy only where a command runs.
+    probe = ("import sys; from pa_bicoop_ros.cli.main import build_parser; build_parser(); "
+             "print(sorted(name for name in ('torch', 'rclpy') if name in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
 def test_cell_show_prints_both_home_tool_poses():
     result = run_cli("cell", "show")
     assert result.returncode == 0, result.stderr

@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from pa_bicoop_ros.cli.bench import BENCHMARKS
+from pa_bicoop_ros.cli.bench import TARGETS, benchmarks
 from pa_bicoop_ros.sim.benchmark import sim_benchmark
 
 
@@ -34,5 +34,6 @@ def test_sim_expert_refuses_an_unknown_task_in_one_line():
     assert "Traceback" not in result.stderr
 
 
-def test_bench_sim_is_registered():
-    assert BENCHMARKS["sim"] is sim_benchmark
+def test_bench_sim_is_registered_and_every_benchmark_is_a_parser_choice():
+    assert benchmarks()["sim"] is sim_benchmark
+    assert TARGETS == tuple(sorted(benchmarks()))
