@@ -179,3 +179,6 @@ def pytest_collection_modifyitems(config, items):
                module in modules.items() for name in SLOW_TESTS[path] if not hasattr(module, name)]
     if missing:
         raise pytest.UsageError(f"test/conftest.py SLOW_TESTS names tests that do not exist: {', '.join(missing)}")
+    # The slowest first (the order is otherwise kept): the workers then end on short tests, not one
+    # of them on a 30-second test while the other idles.
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

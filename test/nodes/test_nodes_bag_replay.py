@@ -157,11 +157,15 @@ def wait_for_keyframes(outputs: Outputs, count: int, idle_s: float = 20.0) -> No
 
 
 @pytest.fixture
-def cpu_hogs():
-    """Two processes that each keep a core busy for the whole test (a loaded robot laptop; this
-    machine has two cores); killed by PID in teardown."""
-    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
-    yield [hog.pid for hog in hogs]
+def load_the_cores():
+    """Starts two processes that each keep a core busy until the test ends (a loaded robot laptop;
+    this machine has two cores); killed in teardown."""
+    hogs = []
+
+    def start() -> None:
+        hogs.extend(subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2))
+
+    yield start
     for hog in hogs:
         hog.kill()
         hog.wait(timeout=10)
@@ -169,9 +173,9 @@ def cpu_hogs():
 
 @pytest.mark.parametrize("task", ["handover_item", "lift_tray"])
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
-    task, cell, ros_node, start_node, start_cli, cpu_hogs
+    task, cell, ros_node, start_node, start_cli, load_the_cores
 ):
-    """With both cores kept busy by other processes, nothing is refused."""
+    """With both cores kept busy by other processes while the bag plays, nothing is refused."""
     recording = read_recording(REPLAY / task / "episode_0000")
     assert len(recording.trigger_stamps_ns) >= 5  # the bag is a whole episode
     outputs = Outputs(ros_node)
@@ -181,6 +185,7 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
                right_controller_topic="/replay_check/right_trajectory")
     start_inference(start_node)
     outputs.wait(lambda o: o.inference_ready and ("idle", "") in o.statuses, 60, "inference_node and trajectory_node")
+    load_the_cores()  # once the nodes are up: loading them slower would prove nothing
     replay(start_cli, recording)
     wait_for_keyframes(outputs, len(recording.trigger_stamps_ns))
 
