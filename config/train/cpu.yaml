@@ -20,6 +20,7 @@ augmentation:
   translation_m: [0.03, 0.03, 0.03]
   yaw_deg: 15.0
   tries: 10
+  mirror_probability: 0.0     # > 0: that share of samples seen in the mirror y -> -y, arms swapped (training/mirroring.py)
 validation:
   fraction: 0.1
   interval: 500

@@ -23,6 +23,7 @@ augmentation:
   translation_m: [0.01, 0.01, 0.01]
   yaw_deg: 5.0
   tries: 10
+  mirror_probability: 0.0     # > 0: that share of samples seen in the mirror y -> -y, arms swapped (training/mirroring.py)
 validation:
   fraction: 0.0
   interval: 500

@@ -20,6 +20,7 @@ augmentation:
   translation_m: [0.03, 0.03, 0.03]   # scaled to the DoFbot cell (PerAct2: 0.125 m on RLBench)
   yaw_deg: 15.0                       # (PerAct2: 45 deg); see training/augmentation.py
   tries: 10
+  mirror_probability: 0.0     # > 0: that share of samples seen in the mirror y -> -y, arms swapped (training/mirroring.py)
 validation:
   fraction: 0.2              # of the episodes, held out whole
   interval: 50

@@ -8,8 +8,10 @@ first frame for j = 0) to the keyframe's own frame. The primary arm is, in this 
 2. ``motion``: when both or neither gripper changed, the arm whose tool travelled the longer path
    (the sum of its tool position steps, frame by frame, from forward kinematics), if the two paths
    differ by more than ``path_tie_m``;
-3. ``previous``: otherwise the previous keyframe's primary arm; for keyframe 0 ``first_primary``
-   (``default``).
+3. ``previous``: otherwise the previous keyframe's primary arm; ``default`` (``first_primary``)
+   while no keyframe of the episode has been decided by steps 1-2 or an override. A ``default``
+   label says only that the demonstration did not tell: the left-right mirror
+   (training/mirroring.py) keeps it, where it flips every label the demonstration decided.
 
 An optional override file beside the bag wins for the keyframes it names (``override``); indices are
 those of the dataset manifest's ``episodes[].keyframes`` (they follow from the keyframe settings)::
@@ -112,6 +114,7 @@ def label_roles(
     primary = np.empty(len(keyframe_frames), dtype=np.int64)
     sources = []
     previous = ARM_SIDES.index(settings.first_primary)
+    decided = False  # whether an earlier keyframe was decided (steps 1-2, an override)
     for index, (start, end) in enumerate(zip(observation_frames, keyframe_frames)):
         changed = gripper_closed[end] != gripper_closed[start]
         path = path_to[end] - path_to[start]
@@ -122,7 +125,8 @@ def label_roles(
         elif abs(path[0] - path[1]) > settings.path_tie_m:
             role, source = int(np.argmax(path)), "motion"
         else:
-            role, source = previous, "previous" if index > 0 else "default"
+            role, source = previous, "previous" if decided else "default"
+        decided |= source != "default"
         primary[index] = previous = role
         sources.append(source)
     return RoleLabels(primary=primary, sources=tuple(sources))

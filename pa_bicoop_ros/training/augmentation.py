@@ -1,4 +1,5 @@
-"""PerAct2-style SE(3) augmentation: one random rigid motion of the whole scene per sample.
+"""PerAct2-style SE(3) augmentation: one random rigid motion of the whole scene per sample, after
+the left-right mirror (training/mirroring.py) with probability `mirror_probability`.
 
 The motion is a yaw about the cell's z axis through the workspace centre followed by a translation,
 T = Trans(centre + t) Rz(yaw) Trans(-centre), yaw ~ U(-yaw_deg, yaw_deg) and t_k ~ U(-r_k, r_k).
@@ -34,6 +35,7 @@ from pa_bicoop_ros.configuration import ConfigSchema, Integer, NonNegative, vect
 from pa_bicoop_ros.data.dataset import KeyframeSample
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix
 from pa_bicoop_ros.geometry.se3 import apply, compose, make_transform
+from pa_bicoop_ros.training.mirroring import CellMirror
 
 
 class AugmentationSettings(ConfigSchema):
@@ -43,6 +45,7 @@ class AugmentationSettings(ConfigSchema):
     translation_m: vector(3, NonNegative)  # the range r_k of each axis, metres
     yaw_deg: Annotated[NonNegative, Field(le=180)]
     tries: Annotated[Integer, Field(ge=1)]
+    mirror_probability: Annotated[NonNegative, Field(le=1)]  # of seeing a sample in the cell's mirror
 
 
 def workspace_motion(yaw_deg: float, translation: np.ndarray, workspace: WorkspaceBounds) -> np.ndarray:
@@ -80,8 +83,15 @@ def augment_sample(
     settings: AugmentationSettings,
     workspace: WorkspaceBounds,
     generator: np.random.Generator,
+    mirror: CellMirror | None = None,
 ) -> KeyframeSample:
-    """The sample with one random scene motion applied to its cloud and both target poses."""
+    """The sample, mirrored with the settings' probability (needs `mirror`, the cell's), with one
+    random scene motion applied to its cloud and both target poses."""
+    if settings.enabled and settings.mirror_probability > 0:
+        if mirror is None:
+            raise ValueError("mirror_probability > 0 needs the cell's CellMirror")
+        if generator.uniform() < settings.mirror_probability:
+            sample = mirror.mirror(sample)
     motion = sample_motion(settings, workspace, sample.tool_poses[:, :3, 3], generator)
     return dataclasses.replace(
         sample,

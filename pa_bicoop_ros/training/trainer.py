@@ -43,6 +43,7 @@ from tqdm import tqdm
 from pa_bicoop_ros.cell.config import CellConfig
 from pa_bicoop_ros.data.dataset import KeyframeSample
 from pa_bicoop_ros.errors import InputError
+from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.model.checkpoint import SceneSpec, load_checkpoint, save_checkpoint
 from pa_bicoop_ros.model.decoding import decode_keyframes
 from pa_bicoop_ros.model.losses import LossBreakdown, pabicoop_loss
@@ -63,6 +64,7 @@ from pa_bicoop_ros.training.distributed import (
 )
 from pa_bicoop_ros.training.lamb import Lamb, lamb_parameter_groups
 from pa_bicoop_ros.training.metrics import ValidationMetrics
+from pa_bicoop_ros.training.mirroring import CellMirror
 from pa_bicoop_ros.training.rng_state import capture_rng_states, restore_rng_states
 from pa_bicoop_ros.training.schedule import WarmupCosine
 from pa_bicoop_ros.training.tensorboard_events import TensorBoardEvents
@@ -95,6 +97,8 @@ class TrainingBatches(torch.utils.data.Dataset):
         self.order = order
         self.config = config
         self.workspace = cell.workspace
+        mirrored = config.augmentation.mirror_probability > 0
+        self.mirror = CellMirror.from_kinematics(cell, CellKinematics(cell)) if mirrored else None
         self.start = start
         self.stop = stop
 
@@ -106,7 +110,8 @@ class TrainingBatches(torch.utils.data.Dataset):
         generator = np.random.default_rng([self.config.seed, _AUGMENTATION_STREAM, iteration, self.order.rank])
         chosen = [self.samples[self.pool[position]] for position in self.order.batch(iteration)]
         return collate_samples(
-            [augment_sample(sample, self.config.augmentation, self.workspace, generator) for sample in chosen]
+            [augment_sample(sample, self.config.augmentation, self.workspace, generator, self.mirror)
+             for sample in chosen]
         )
 
 

@@ -54,6 +54,17 @@ def test_otherwise_the_longer_tool_path_wins_not_the_displacement():
     assert labels.sources == ("motion", "motion")
 
 
+def test_ties_before_any_decided_keyframe_stay_the_default():
+    demo = Demo()
+    tie = demo.move(4, left=(0.05, 0, 0), right=(0, 0.055, 0))
+    still = demo.move(4)
+    right_moves = demo.move(4, right=(0.1, 0, 0))
+    still_again = demo.move(4)
+    labels = demo.label([tie, still, right_moves, still_again])
+    assert labels.primary.tolist() == [RIGHT, RIGHT, RIGHT, RIGHT]
+    assert labels.sources == ("default", "default", "motion", "previous")
+
+
 def test_a_tie_keeps_the_previous_primary_and_the_first_tie_takes_the_default():
     demo = Demo()
     tie = demo.move(4, left=(0.05, 0, 0), right=(0, 0.055, 0))  # 5 cm vs 5.5 cm: within 1 cm

@@ -12,7 +12,8 @@ from pa_bicoop_ros.geometry.rotations import circular_distance_deg, matrix_to_eu
 from pa_bicoop_ros.geometry.se3 import apply, invert, relative
 from pa_bicoop_ros.training.augmentation import AugmentationSettings, augment_sample, sample_motion
 
-SETTINGS = AugmentationSettings(enabled=True, translation_m=(0.03, 0.03, 0.03), yaw_deg=15.0, tries=10)
+SETTINGS = AugmentationSettings(enabled=True, translation_m=(0.03, 0.03, 0.03), yaw_deg=15.0, tries=10,
+                                mirror_probability=0.0)
 
 
 def with_target_points(sample):

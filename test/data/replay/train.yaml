@@ -22,6 +22,7 @@ augmentation:
   translation_m: [0.0, 0.0, 0.0]
   yaw_deg: 0.0
   tries: 1
+  mirror_probability: 0.0
 validation:
   fraction: 0.0
   interval: 500
