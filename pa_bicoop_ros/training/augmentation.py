@@ -45,7 +45,7 @@ class AugmentationSettings(ConfigSchema):
     translation_m: vector(3, NonNegative)  # the range r_k of each axis, metres
     yaw_deg: Annotated[NonNegative, Field(le=180)]
     tries: Annotated[Integer, Field(ge=1)]
-    mirror_probability: Annotated[NonNegative, Field(le=1)]  # of seeing a sample in the cell's mirror
+    mirror_probability: Annotated[NonNegative, Field(le=1)] = 0.0  # optional: of seeing a sample in the cell's mirror
 
 
 def workspace_motion(yaw_deg: float, translation: np.ndarray, workspace: WorkspaceBounds) -> np.ndarray:

@@ -13,7 +13,7 @@ Layout (every key required unless marked optional):
     optimizer: {lr, weight_decay, betas: [b1, b2], eps, max_trust_norm}     LAMB (training.lamb)
     schedule: {warmup_iterations, final_lr_fraction}                        training.schedule
     loss: {lambda_auxiliary, lambda_role}                                   optional overrides
-    augmentation: {enabled, translation_m: [x, y, z], yaw_deg, tries}       training.augmentation
+    augmentation: {enabled, translation_m: [x, y, z], yaw_deg, tries, mirror_probability (optional)}
     first_keyframe_repeats: 1    optional: times each episode's first keyframe is in an epoch
     validation: {fraction, interval, batch_size}
 
