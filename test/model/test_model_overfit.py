@@ -11,7 +11,7 @@ from pa_bicoop_ros.model.network import PABiCoopNetwork
 from pa_bicoop_ros.model.targets import KeyframeLabels, build_targets
 
 BATCH = 4
-STEPS = 250
+STEPS = 160  # it first fits all four at 120 (one thread, seeded: the same run every time)
 
 
 @pytest.fixture

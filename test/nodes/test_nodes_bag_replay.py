@@ -130,14 +130,16 @@ def start_inference(start_node, **options):
                       trajectory_status_topic="/replay/trajectory_status", **options)
 
 
-def replay(start_cli, recording: Recording) -> None:
+def replay(start_cli, recording: Recording, rate: float = 1.0) -> None:
     """Play the bag's camera topics, instruction, joint states and statuses (not the expert's
-    keyframes), the last two under the names inference_node listens on; wait until it ends."""
+    keyframes), the last two under the names inference_node listens on, at `rate` times the
+    recorded speed; wait until it ends."""
     topics = [recording.color_topic, "/camera/depth/image_raw", "/camera/color/camera_info", "/instruction",
               "/joint_states", STATUS]
     arguments = [argument for topic in topics for argument in ("--topic", topic)]
     player = start_cli("replay", str(recording.bag), *arguments, "--remap", "/joint_states:=/replay/joint_states",
-                       "--remap", f"{STATUS}:=/replay/trajectory_status", "--wait-for-subscribers", "30")
+                       "--remap", f"{STATUS}:=/replay/trajectory_status", "--wait-for-subscribers", "30",
+                       "--rate", str(rate))
     _, errors = player.communicate(timeout=120)
     assert player.returncode == 0, errors
 
@@ -231,7 +233,8 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
 
 def test_replay_gives_the_same_keyframes_every_run(ros_node, start_node, start_cli):
     """Two inference_node processes, each started afresh, answer one replay of the bag side by side
-    (each on a keyframe topic of its own): the keyframes are a function of the replayed bag alone.
+    (each on a keyframe topic of its own): the keyframes are a function of the replayed bag alone,
+    at whatever speed it plays (here twice the recorded one: each trigger still picks its frame by stamp).
     (That the player replays a bag the same every time: test/data/test_data_record_replay_ros.py.)"""
     recording = read_recording(REPLAY / "lift_tray" / "episode_0000")
     runs = []
@@ -241,7 +244,7 @@ def test_replay_gives_the_same_keyframes_every_run(ros_node, start_node, start_c
         start_inference(start_node, node_name=f"inference_node_{run}", **topics)
     for outputs in runs:
         outputs.wait(lambda o: o.inference_ready, 60, "inference_node")
-    replay(start_cli, recording)
+    replay(start_cli, recording, rate=2.0)
     for outputs in runs:
         wait_for_keyframes(outputs, len(recording.trigger_stamps_ns))
     first, second = (outputs.keyframes for outputs in runs)

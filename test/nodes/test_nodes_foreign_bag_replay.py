@@ -81,7 +81,8 @@ def test_a_foreign_bag_replays_into_inference_node_on_the_bags_time(tmp_path, ro
                use_sim_time="true")
     # On simulated time with no /clock yet, the node says what is missing.
     outputs.wait(lambda o: any("no /clock has arrived" in text for text in o.inference), 90, "the missing /clock")
-    player = start_cli("replay", str(bag), "--clock", "--wait-for-subscribers", "30")
+    # Twice the recorded speed: the node's 2 Hz trigger runs on the bag's clock, not the wall's.
+    player = start_cli("replay", str(bag), "--clock", "--rate", "2", "--wait-for-subscribers", "30")
     _, errors = player.communicate(timeout=120)
     assert player.returncode == 0, errors
     assert "no subscriber" not in errors and "not playing" not in errors, errors
