@@ -78,14 +78,16 @@ class ProcessGroup:
         return process
 
     def stop_all(self) -> None:
-        for process in self.processes:
-            if process.poll() is None:
-                process.terminate()
-                try:
-                    process.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+        """SIGTERM to all at once (they shut down side by side), then up to 10 s each before SIGKILL."""
+        running = [process for process in self.processes if process.poll() is None]
+        for process in running:
+            process.terminate()
+        for process in running:
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
 
 
 @pytest.fixture
@@ -153,8 +155,7 @@ SLOW_TESTS: dict[str, tuple[str, ...]] = {
         "test_the_reset_moves_the_arms_to_the_ready_pose_through_trajectory_node",
     ),
     "test/model/test_model_overfit.py": ("test_tiny_model_overfits_four_keyframes",),
-    "test/nodes/test_nodes_bag_replay.py": ("test_replayed_demonstration_through_inference_trajectory_and_driver",
-                                            "test_replay_gives_the_same_keyframes_every_run"),
+    "test/nodes/test_nodes_bag_replay.py": ("test_replayed_demonstration_through_inference_trajectory_and_driver",),
     "test/nodes/test_nodes_foreign_bag_replay.py": (
         "test_a_foreign_bag_replays_into_inference_node_on_the_bags_time",
         "test_replay_holds_back_joint_states_of_a_running_chain_and_names_unheard_topics",

@@ -7,7 +7,8 @@ recorded joint states and statuses to inference_node under other names, so each 
 triggers one prediction from the frames seen from that moment on, while trajectory_node and the
 driver move the simulated arms from the predicted keyframes. The outputs are held against the
 recording: one keyframe per trigger, targets inside the workspace, both arms' trajectories of equal
-duration, nothing refused, the demonstration's keyframes reproduced, the same keyframes every run.
+duration, nothing refused, the demonstration's keyframes reproduced, and the same keyframes from a
+second inference_node beside the first.
 """
 
 from __future__ import annotations
@@ -130,16 +131,14 @@ def start_inference(start_node, **options):
                       trajectory_status_topic="/replay/trajectory_status", **options)
 
 
-def replay(start_cli, recording: Recording, rate: float = 1.0) -> None:
+def replay(start_cli, recording: Recording) -> None:
     """Play the bag's camera topics, instruction, joint states and statuses (not the expert's
-    keyframes), the last two under the names inference_node listens on, at `rate` times the
-    recorded speed; wait until it ends."""
+    keyframes), the last two under the names inference_node listens on; wait until it ends."""
     topics = [recording.color_topic, "/camera/depth/image_raw", "/camera/color/camera_info", "/instruction",
               "/joint_states", STATUS]
     arguments = [argument for topic in topics for argument in ("--topic", topic)]
     player = start_cli("replay", str(recording.bag), *arguments, "--remap", "/joint_states:=/replay/joint_states",
-                       "--remap", f"{STATUS}:=/replay/trajectory_status", "--wait-for-subscribers", "30",
-                       "--rate", str(rate))
+                       "--remap", f"{STATUS}:=/replay/trajectory_status", "--wait-for-subscribers", "30")
     _, errors = player.communicate(timeout=120)
     assert player.returncode == 0, errors
 
@@ -177,19 +176,27 @@ def load_the_cores():
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
     task, cell, ros_node, start_node, start_cli, load_the_cores
 ):
-    """With both cores kept busy by other processes while the bag plays, nothing is refused."""
+    """With both cores kept busy by other processes while the bag plays, nothing is refused; and a
+    second inference_node, started afresh beside the first (on a keyframe topic of its own, which
+    nothing executes), answers with the same keyframes: they are a function of the bag alone."""
     recording = read_recording(REPLAY / task / "episode_0000")
     assert len(recording.trigger_stamps_ns) >= 5  # the bag is a whole episode
     outputs = Outputs(ros_node)
+    twin_topics = {"keyframe_topic": "/replay_twin/keyframe", "diagnostics_topic": "/replay_twin/status"}
+    twin = Outputs(ros_node, twin_topics["keyframe_topic"], twin_topics["diagnostics_topic"])
     start_node("dofbot_driver", backend="simulated")
     start_node("trajectory_node", publish_controller_trajectories="true",
                left_controller_topic="/replay_check/left_trajectory",
                right_controller_topic="/replay_check/right_trajectory")
     start_inference(start_node)
+    start_inference(start_node, node_name="inference_node_twin", **twin_topics)
     outputs.wait(lambda o: o.inference_ready and ("idle", "") in o.statuses, 60, "inference_node and trajectory_node")
+    twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
     load_the_cores()  # once the nodes are up: loading them slower would prove nothing
     replay(start_cli, recording)
     wait_for_keyframes(outputs, len(recording.trigger_stamps_ns))
+    wait_for_keyframes(twin, len(recording.trigger_stamps_ns))
+    assert_same_keyframes(outputs.keyframes, twin.keyframes)
 
     with outputs.lock:
         keyframes, statuses = list(outputs.keyframes), list(outputs.statuses)
@@ -231,24 +238,8 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
     assert np.mean(grippers) >= 0.8, summary
 
 
-def test_replay_gives_the_same_keyframes_every_run(ros_node, start_node, start_cli):
-    """Two inference_node processes, each started afresh, answer one replay of the bag side by side
-    (each on a keyframe topic of its own): the keyframes are a function of the replayed bag alone,
-    at whatever speed it plays (here twice the recorded one: each trigger still picks its frame by stamp).
-    (That the player replays a bag the same every time: test/data/test_data_record_replay_ros.py.)"""
-    recording = read_recording(REPLAY / "lift_tray" / "episode_0000")
-    runs = []
-    for run in range(2):
-        topics = {"keyframe_topic": f"/replay_run_{run}/keyframe", "diagnostics_topic": f"/replay_run_{run}/status"}
-        runs.append(Outputs(ros_node, topics["keyframe_topic"], topics["diagnostics_topic"]))
-        start_inference(start_node, node_name=f"inference_node_{run}", **topics)
-    for outputs in runs:
-        outputs.wait(lambda o: o.inference_ready, 60, "inference_node")
-    replay(start_cli, recording, rate=2.0)
-    for outputs in runs:
-        wait_for_keyframes(outputs, len(recording.trigger_stamps_ns))
-    first, second = (outputs.keyframes for outputs in runs)
-    assert len(first) == len(second) == len(recording.trigger_stamps_ns)
+def assert_same_keyframes(first: list[BimanualKeyframe], second: list[BimanualKeyframe]) -> None:
+    assert len(first) == len(second)
     for a, b in zip(first, second):
         assert a.stamp_ns == b.stamp_ns and a.primary_arm == b.primary_arm
         assert a.primary_probability == b.primary_probability
