@@ -236,7 +236,8 @@ class _Trainer:
             "recipe": self.config.recipe(),
             "config_file": self.config.source,
             "data": self.data_source,
-            "samples": {"train": len(self.split.train), "validation": len(self.split.validation)},
+            "samples": {"train": len(self.split.train), "validation": len(self.split.validation),
+                        "epoch": len(self.pool)},  # the training samples, first keyframes repeated
             "validation_episodes": list(self.split.validation_episodes),
             "world_size": self.context.world_size,
             "scene": {"cell": self.scene.cell_name, "cameras": list(self.scene.cameras)},

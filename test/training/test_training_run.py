@@ -122,7 +122,7 @@ def test_the_run_folder_holds_the_log_curves_and_checkpoints(cell, samples, quic
     assert last.trained_instructions == tuple(sorted({sample.instruction for sample in samples}))
     assert load_checkpoint(run / "checkpoints" / "best.pt").training is None
     run_file = json.loads((run / "run.json").read_text())
-    assert run_file["samples"] == {"train": 6, "validation": 2}
+    assert run_file["samples"] == {"train": 6, "validation": 2, "epoch": 6}
     with pytest.raises(InputError, match="new or empty"):
         train(quick, samples, cell, run, show_progress=False)
 
@@ -166,6 +166,14 @@ def test_the_pool_repeats_only_the_first_keyframes_of_the_training_episodes():
     train = (0, 1, 2, 3, 4, 6)
     assert training_pool(train, keyframe_index, 1) == train
     assert training_pool(train, keyframe_index, 3) == (0, 0, 0, 1, 2, 3, 3, 3, 4, 6)
+
+
+def test_a_run_draws_its_batches_from_the_pool_with_first_keyframes_repeated(cell, samples, quick, tmp_path):
+    repeated = quick.changed(first_keyframe_repeats=3, iterations=3, checkpoint_interval=3)
+    train(repeated, samples, cell, tmp_path / "run", show_progress=False)
+    run_file = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run_file["samples"] == {"train": 6, "validation": 2, "epoch": 12}  # 3 training episodes, 2 more copies each
+    assert run_file["recipe"]["first_keyframe_repeats"] == 3
 
 
 def test_ranks_read_disjoint_shards_of_every_epoch():
