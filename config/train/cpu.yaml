@@ -20,7 +20,8 @@ augmentation:
   translation_m: [0.03, 0.03, 0.03]
   yaw_deg: 15.0
   tries: 10
-  mirror_probability: 0.0     # > 0: that share of samples seen in the mirror y -> -y, arms swapped (training/mirroring.py)
+  mirror_probability: 0.5     # half the samples seen in the mirror y -> -y, arms swapped (training/mirroring.py, #15)
+first_keyframe_repeats: 6     # the step read from the scene alone, about a quarter of the batches (#15)
 validation:
   fraction: 0.1
   interval: 500

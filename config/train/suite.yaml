@@ -23,7 +23,8 @@ augmentation:
   translation_m: [0.01, 0.01, 0.01]
   yaw_deg: 5.0
   tries: 10
-  mirror_probability: 0.0     # > 0: that share of samples seen in the mirror y -> -y, arms swapped (training/mirroring.py)
+  mirror_probability: 0.5     # half the samples seen in the mirror y -> -y, arms swapped (training/mirroring.py, #15)
+first_keyframe_repeats: 6     # the step read from the scene alone, about a quarter of the batches (#15)
 validation:
   fraction: 0.0
   interval: 500
