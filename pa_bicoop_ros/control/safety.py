@@ -30,10 +30,10 @@ beyond), the step over the interval, velocity, acceleration and jerk (limits fro
 `dynamics_margin`), both tools and all links above the table, both tools inside the workspace,
 and a minimum distance between the two arms' link capsules. Below that distance (tracking can
 leave the arms closer than any plan took them) a configuration still passes when the arms are no
-closer than at the one before it, the last accepted command or a planned motion's previous sample:
-moving them apart is the way out, and refusing it would hold them there for good. Acceleration and jerk are judged over
-commanded samples only: a difference with a measured position would turn one count of servo
-noise into a jerk of hundreds of rad/s^3.
+closer than at the one before it, the last accepted command or a planned motion's previous
+sample: moving them apart is the way out, and refusing it would hold them there for good.
+Acceleration and jerk are judged over commanded samples only: a difference with a measured
+position would turn one count of servo noise into a jerk of hundreds of rad/s^3.
 
 Freshness: a command is judged fresh by when it was received (`JointCommand.received_s`, for a
 driver that drains its queue before judging), else by its stamp; a joint state by its stamp.
@@ -41,9 +41,8 @@ driver that drains its queue before judging), else by its stamp; a joint state b
 `check_configuration` applies the rules that hold for one configuration on its own (values, limits,
 table, workspace, arm distance) without touching any state; `check_configurations` applies them
 to every sample of a planned motion at once (vectorised), before the motion starts; its first
-sample is where the arms are. Capsules are
-checked at the sampled configurations, not swept between them; at the step limit a link moves at
-most a few millimetres per cycle.
+sample is where the arms are. Capsules are checked at the sampled configurations, not swept
+between them; at the step limit a link moves at most a few millimetres per cycle.
 """
 
 from __future__ import annotations
@@ -486,11 +485,9 @@ class SafetyLayer:
         refusal = self._check_values("position", positions) or self._check_joint_limits(positions)
         if refusal is not None:
             return refusal
-        previous_clearance = None
         if previous is not None:
             previous = np.clip(np.asarray(previous, dtype=np.float64), self.limits.lower, self.limits.upper)
-            previous_clearance = float(self._measure_geometry(previous[None]).clearance.min())
-        return self._check_geometry(np.clip(positions, self.limits.lower, self.limits.upper), previous_clearance)
+        return self._check_geometry(np.clip(positions, self.limits.lower, self.limits.upper), previous)
 
     def check_configurations(self, positions: ArrayLike) -> tuple[int, SafetyRefusal] | None:
         """`check_configuration` for every row of (k, 12) samples at once (a planned motion, its
@@ -504,9 +501,7 @@ class SafetyLayer:
         bad = ~np.isfinite(positions).all(axis=1)
         bad |= ((positions < self.limits.lower - tolerance) | (positions > self.limits.upper + tolerance)).any(axis=1)
         clipped = np.clip(np.nan_to_num(positions), self.limits.lower, self.limits.upper)
-        geometry = self._measure_geometry(clipped)
-        closest = geometry.clearance.min(axis=(1, 2))
-        bad |= self._geometry_violations(geometry, np.concatenate([closest[:1], closest[:-1]]))
+        bad |= self._motion_geometry_violations(self._measure_geometry(clipped))
         if not bad.any():
             return None
         first = int(np.argmax(bad))
@@ -533,8 +528,7 @@ class SafetyLayer:
             return outcome
         before = self._history[-1].positions if self._history else np.clip(self._measured, self.limits.lower,
                                                                            self.limits.upper)
-        geometry = self._measure_geometry(np.stack([before, positions]))
-        refusal = self._check_geometry(positions, float(geometry.clearance[0].min()))
+        refusal = self._check_geometry(positions, before)
         return refusal if refusal is not None else (positions, clamped, outcome)
 
     def _check_values(self, label: str, values: np.ndarray) -> SafetyRefusal | None:
@@ -631,23 +625,25 @@ class SafetyLayer:
         clearance -= capsules.radii[capsules.left][:, None] + capsules.radii[capsules.right][None, :]
         return _Geometry(placed.tools, lowest, self.cell.safety.workspace.contains(placed.tools), clearance)
 
-    def _geometry_violations(self, geometry: _Geometry, previous_clearance: np.ndarray) -> np.ndarray:
-        """(k,): whether each configuration breaks a geometry rule (`previous_clearance`: the arms'
-        distance in the configuration each comes from)."""
+    def _motion_geometry_violations(self, geometry: _Geometry) -> np.ndarray:
+        """(k,): whether each sample of a planned motion breaks a geometry rule, the arms' distance
+        judged against the sample before (the first sample is where the arms are)."""
         p = self.parameters
         bad = (geometry.tools[..., 2] < TABLE_HEIGHT_M + p.tool_floor_margin_m).any(axis=1)
         bad |= (geometry.lowest < TABLE_HEIGHT_M).any(axis=1)
         bad |= ~geometry.tools_inside.all(axis=1)
         closest = geometry.clearance.min(axis=(1, 2))
-        return bad | ((closest < p.min_arm_distance_m) & (closest < previous_clearance - _CLEARANCE_TOLERANCE_M))
+        before = np.concatenate([closest[:1], closest[:-1]])
+        return bad | ((closest < p.min_arm_distance_m) & (closest < before - _CLEARANCE_TOLERANCE_M))
 
-    def _check_geometry(self, positions: np.ndarray, previous_clearance: float | None = None) -> SafetyRefusal | None:
-        """The first geometry rule one configuration breaks, naming the tool or links and values
-        (`previous_clearance`: the arms' distance where the motion comes from; None: none)."""
+    def _check_geometry(self, positions: np.ndarray, previous: np.ndarray | None = None) -> SafetyRefusal | None:
+        """The first geometry rule one in-limit configuration breaks, naming the tool or links and
+        values (`previous`: the in-limit configuration the motion comes from; None: none)."""
         p = self.parameters
         capsules = self.capsules
-        geometry = self._measure_geometry(positions[None])
+        geometry = self._measure_geometry(positions[None] if previous is None else np.stack([positions, previous]))
         tools, lowest, inside, clearance = (values[0] for values in geometry)
+        previous_clearance = None if previous is None else float(geometry.clearance[1].min())
         for side, tool in zip(ARM_SIDES, tools):
             if tool[2] < TABLE_HEIGHT_M + p.tool_floor_margin_m:
                 message = f"{side} tool at z = {tool[2]:.4f} m is below the table margin {p.tool_floor_margin_m:g} m"

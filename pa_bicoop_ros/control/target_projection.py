@@ -149,7 +149,7 @@ class TargetProjection:
         if end is None or end.reason is not SafetyReason.ARM_DISTANCE:
             return keyframe  # the target itself is clear (a path that is not stays the executor's to refuse)
         fractions = np.linspace(0.0, 1.0, self.limits.path_samples)
-        for before, fraction in zip(np.concatenate([[0.0], fractions[:-1]]), fractions):
+        for before, fraction in zip(fractions[:-1], fractions[1:]):  # the start is where the arms are
             refusal = self.safety.check_configuration(q_start + fraction * (q_goal - q_start),
                                                       previous=q_start + before * (q_goal - q_start))
             if refusal is None or refusal.reason is not SafetyReason.ARM_DISTANCE:

@@ -71,15 +71,19 @@ def test_a_target_4_cm_out_of_reach_is_refused(parts, kinematics, cell):
         projection.project(keyframe(far, target_at(kinematics, "right", READY_JOINTS)), ready_q())
 
 
-def test_a_motion_that_brings_the_arms_too_close_is_shortened_to_the_last_safe_point(parts, kinematics):
-    solver, safety, projection = parts
-    # Both tools asked to the same point between the arms: the motion's end collides.
+def both_tools_to_one_point(kinematics):
+    """Both tools asked to the same point between the arms (their ready orientations): the
+    motion's end from the ready pose collides."""
     shared = np.array([0.16, 0.0, 0.08])
-    ready = target_at(kinematics, "left", READY_JOINTS)
-    left = ArmTarget(shared + [0, 0.005, 0], ready.quaternion_xyzw, False, False)
+    left = ArmTarget(shared + [0, 0.005, 0], target_at(kinematics, "left", READY_JOINTS).quaternion_xyzw, False, False)
     right = ArmTarget(shared - [0, 0.005, 0], target_at(kinematics, "right", READY_JOINTS).quaternion_xyzw, False,
                       False)
-    request = keyframe(left, right)
+    return keyframe(left, right)
+
+
+def test_a_motion_that_brings_the_arms_too_close_is_shortened_to_the_last_safe_point(parts, kinematics):
+    solver, safety, projection = parts
+    request = both_tools_to_one_point(kinematics)
     goal = solver.solve(request, ready_q()).target
     assert safety.check_configuration(goal).reason is SafetyReason.ARM_DISTANCE
     result = projection.project(request, ready_q())
@@ -93,12 +97,7 @@ def test_arms_left_closer_than_the_minimum_may_still_move_apart(parts, kinematic
     # Tracking left the arms 1.9 cm apart (8/10 of the way into the collision above): a keyframe a
     # little further apart, still under the 2 cm minimum, is executed; one closer in is refused.
     solver, safety, projection = parts
-    shared = np.array([0.16, 0.0, 0.08])
-    ready = target_at(kinematics, "left", READY_JOINTS)
-    left = ArmTarget(shared + [0, 0.005, 0], ready.quaternion_xyzw, False, False)
-    right = ArmTarget(shared - [0, 0.005, 0], target_at(kinematics, "right", READY_JOINTS).quaternion_xyzw, False,
-                      False)
-    collision = solver.solve(keyframe(left, right), ready_q()).target
+    collision = solver.solve(both_tools_to_one_point(kinematics), ready_q()).target
 
     def on_the_way(fraction):
         q = ready_q() + fraction * (collision - ready_q())
