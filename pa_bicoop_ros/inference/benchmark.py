@@ -27,6 +27,9 @@ import numpy as np
 from pa_bicoop_ros.resources import fastdds_profile_file
 
 _FRAMES = 30
+_WARM_UP_FRAMES = 3
+_WARM_UP_TIMEOUT_S = 1.0
+_FRAME_TIMEOUT_S = 10.0  # a timed frame not answered by then counts as lost (keyframes < frames)
 _RATE_HZ = 50.0
 _INSTRUCTION = "lift the tray with both arms"
 # Its own name: another node's /joint_states on the domain would pair with the frames, change the
@@ -47,7 +50,7 @@ def _publishable_network(config, cell, observation):
 
 
 def node_benchmark(args: argparse.Namespace, frames: int = _FRAMES) -> dict:
-    """frames: how many are timed (after three that warm the path up)."""
+    """frames: how many are timed (after three answered ones that warm the path up)."""
     import rclpy
     from builtin_interfaces.msg import Time
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -111,7 +114,9 @@ def node_benchmark(args: argparse.Namespace, frames: int = _FRAMES) -> dict:
                     raise RuntimeError(
                         "inference_node did not come up (see `pa-bicoop bench node` with the node's log)")
                 time.sleep(0.1)
-            for index in range(frames + 3):  # the first three warm the path up and are not counted
+
+            def round_trip(timeout_s: float) -> float | None:
+                """Publish one frame; the latency (ms) of its keyframe, or None if none came in time."""
                 stamp_ns = time.time_ns()
                 stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
                 publishers["joints"].publish(arms_to_joint_state(cell.home, cell.home, *names, stamp=stamp))
@@ -120,10 +125,21 @@ def node_benchmark(args: argparse.Namespace, frames: int = _FRAMES) -> dict:
                 sent = time.perf_counter()
                 publishers["color"].publish(numpy_to_image(frame.rgb, "rgb8", stamp=stamp))
                 with condition:
-                    if not condition.wait_for(lambda: stamp_ns in received, timeout=10.0):
-                        continue
-                if index >= 3:
-                    latencies.append((received[stamp_ns] - sent) * 1e3)
+                    if not condition.wait_for(lambda: stamp_ns in received, timeout=timeout_s):
+                        return None
+                return (received[stamp_ns] - sent) * 1e3
+
+            # Warm-up, not timed, until three frames have been answered. The first frames after
+            # discovery are often lost (best-effort topics whose readers are not matched yet), so a
+            # frame not answered within a second is followed by the next instead of waited on.
+            while len(received) < _WARM_UP_FRAMES:
+                if time.monotonic() > deadline or node_process.poll() is not None:
+                    raise RuntimeError("inference_node answered no warm-up frames (see `pa-bicoop bench node`)")
+                round_trip(_WARM_UP_TIMEOUT_S)
+            for _ in range(frames):
+                latency = round_trip(_FRAME_TIMEOUT_S)
+                if latency is not None:
+                    latencies.append(latency)
         finally:
             node.destroy_node()
             rclpy.shutdown()
