@@ -14,9 +14,9 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 .PHONY: test test-quick lint demo lock clean
 
 # The tests on JOBS pytest-xdist workers, each in a DDS domain of its own (test/conftest.py): most
-# tests wait on node processes and DDS, so two workers on two cores about halve the time
-# (docs/testing.md). `make test JOBS=1` runs them in this one process.
-JOBS ?= 2
+# tests wait on node processes, DDS and bags played in real time, so three workers keep two cores
+# busier than two do (docs/testing.md). `make test JOBS=1` runs them in this one process.
+JOBS ?= 3
 PYTEST_JOBS := $(if $(filter-out 0 1,$(JOBS)),-n $(JOBS) --dist worksteal)
 
 test: lint

@@ -4,16 +4,17 @@ import os
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # One intra-op thread in every process of the run (this one, the nodes, torchrun's): the machine's two
-# cores are shared by two xdist workers and their nodes, and torch threads spinning against each
+# cores are shared by three xdist workers and their nodes, and torch threads spinning against each
 # other ran the training tests two to five times slower (docs/testing.md).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 # One domain per test run (CI sets its own); 1..101 keeps FastDDS's ports in the usual range.
-# Under pytest-xdist (`make test` runs two workers) the controller picks the run's domain D before
-# it starts the workers, which inherit it; worker gwN then takes D + N, so that no two workers'
-# nodes see each other.
+# Under pytest-xdist (`make test` runs three workers) the controller picks the run's domain D before
+# it starts the workers, which inherit it; worker gwN then takes D + N, wrapped into 1..101, so that
+# no two workers' nodes see each other.
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 if os.environ.get("PYTEST_XDIST_WORKER", "").startswith("gw"):
-    os.environ["ROS_DOMAIN_ID"] = str(int(os.environ["ROS_DOMAIN_ID"]) + int(os.environ["PYTEST_XDIST_WORKER"][2:]))
+    os.environ["ROS_DOMAIN_ID"] = str(
+        (int(os.environ["ROS_DOMAIN_ID"]) - 1 + int(os.environ["PYTEST_XDIST_WORKER"][2:])) % 101 + 1)
 # Every participant of the run, this process's and the nodes', on the package's FastDDS profile
 # (shared memory + loopback UDP). FastDDS reads it once per process, at the first participant: a
 # benchmark that set it later got the default transports here, and lost camera frames depending

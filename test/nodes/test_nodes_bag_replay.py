@@ -143,17 +143,18 @@ def replay(start_cli, recording: Recording) -> None:
     assert player.returncode == 0, errors
 
 
-def wait_for_keyframes(outputs: Outputs, count: int, idle_s: float = 20.0) -> None:
-    """Until `count` keyframes have come, each within idle_s of the one before: inference_node
+def wait_for_keyframes(count: int, *observed: Outputs, idle_s: float = 20.0) -> None:
+    """Until each Outputs has `count` keyframes, each within idle_s of the one before: inference_node
     answers the bag's triggers in order, and on a loaded machine it may still be working through
     them when the replay ends."""
-    while True:
-        with outputs.lock:
-            seen = len(outputs.keyframes)
-        if seen >= count:
-            break
-        outputs.wait(lambda o: len(o.keyframes) > seen, idle_s,
-                     f"keyframe {seen + 1} of {count} (each within {idle_s:g} s of the one before)")
+    for outputs in observed:
+        while True:
+            with outputs.lock:
+                seen = len(outputs.keyframes)
+            if seen >= count:
+                break
+            outputs.wait(lambda o: len(o.keyframes) > seen, idle_s,
+                         f"keyframe {seen + 1} of {count} (each within {idle_s:g} s of the one before)")
     time.sleep(1.0)  # nothing more may come
 
 
@@ -194,8 +195,7 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
     twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
     load_the_cores()  # once the nodes are up: loading them slower would prove nothing
     replay(start_cli, recording)
-    wait_for_keyframes(outputs, len(recording.trigger_stamps_ns))
-    wait_for_keyframes(twin, len(recording.trigger_stamps_ns))
+    wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, twin)
     assert_same_keyframes(outputs.keyframes, twin.keyframes)
 
     with outputs.lock:
