@@ -19,11 +19,15 @@ A cell is mirrored only when it is symmetric: `CellMirror.from_kinematics` finds
 with FK_right(s * q) = M FK_left(q) M on random configurations, and refuses (naming what breaks the
 symmetry) when no sign pattern holds or when a camera is off the mirror plane.
 
-The DoFbot's wrist roll range is not symmetric (-1.54 .. 3.14 rad), so a mirrored target can ask
-for a roll no arm has (the demonstrations use rolls up to 2.6 rad). The two-finger gripper grasps
-the same way turned by pi about its approach axis (the tool z axis), so such a target is turned
-by pi; a target neither way reachable stays as mirrored. The mirrored proprioception may leave
-that joint's range; it is an input only.
+The two-finger gripper grasps the same way turned by pi about its approach axis (the tool z axis),
+so each mirrored target may take either of its two half-turns, and the mirror picks the one the
+demonstrations would have used: the one nearer (in rotation angle) to the target of the same arm
+in the unmirrored sample. The experts' roll conventions are not mirror-symmetric: on lift_tray
+both arms grasp with the tool x axis along +y, so the plain reflection gave the right arm's
+mirrored targets rolls half a turn from every recorded one (81 of ds5's 100 lift_tray samples),
+and the same scene two labels 180 deg apart. A half-turn the arm's wrist cannot take (its range
+is -1.54 .. 3.14 rad, not symmetric) is never picked; a target reachable neither way stays as
+reflected. The mirrored proprioception may leave that joint's range; it is an input only.
 """
 
 from __future__ import annotations
@@ -79,12 +83,13 @@ class CellMirror:
         raise CellNotSymmetric("mirror augmentation: no joint sign pattern maps the left arm onto the mirrored right "
                                "arm (check the arms' base poses: they must mirror each other in y)")
 
-    def _reachable_roll(self, side: str, pose: np.ndarray) -> np.ndarray:
-        """The pose, or the same grasp turned by pi about the approach axis when only that is reachable."""
-        if self._ik[side].solve(pose, self._home).success:
-            return pose
-        turned = pose @ _HALF_TURN_ABOUT_APPROACH
-        return turned if self._ik[side].solve(turned, self._home).success else pose
+    def _grasp_like(self, side: str, pose: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """Of `pose` and the same grasp turned by pi about its approach axis, the reachable one nearer
+        in rotation to `reference` (this arm's unmirrored target); `pose` if neither is reachable."""
+        candidates = [candidate for candidate in (pose, pose @ _HALF_TURN_ABOUT_APPROACH)
+                      if self._ik[side].solve(candidate, self._home).success]
+        # trace(R_ref^T R) grows as the angle between the rotations shrinks.
+        return max(candidates, key=lambda candidate: np.trace(reference[:3, :3].T @ candidate[:3, :3]), default=pose)
 
     def mirror(self, sample: KeyframeSample) -> KeyframeSample:
         """The sample as the mirrored cell would have recorded it (see the module notes)."""
@@ -93,8 +98,8 @@ class CellMirror:
         joints = len(ARM_JOINTS)
         left, right = sample.proprioception[:joints], sample.proprioception[joints:]
         proprioception = np.concatenate([self.joint_signs * right, self.joint_signs * left])
-        tool_poses = np.stack([self._reachable_roll(side, MIRROR @ pose @ MIRROR)
-                               for side, pose in zip(ARM_SIDES, sample.tool_poses[::-1])])
+        tool_poses = np.stack([self._grasp_like(side, MIRROR @ pose @ MIRROR, reference)
+                               for side, pose, reference in zip(ARM_SIDES, sample.tool_poses[::-1], sample.tool_poses)])
         # A label the demonstration decided is mirrored with it; a tie's default is the default there too.
         primary = sample.primary if sample.role_source == "default" else 1 - sample.primary
         primary_pose, auxiliary_pose = tool_poses[primary], tool_poses[1 - primary]

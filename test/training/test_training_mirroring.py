@@ -109,6 +109,22 @@ def test_a_wrist_roll_out_of_the_mirrored_range_becomes_the_same_grasp_turned_by
     assert ArmIK(kinematics, "left").solve(mirrored.tool_poses[0], cell.home).success
 
 
+def test_a_mirrored_grasp_keeps_the_demonstrations_roll_convention(cell, kinematics, mirror):
+    """A symmetric scene whose two grasps share one roll convention that the reflection does not keep
+    (the tool x axis along +y for both arms, as the lift_tray expert grasps) mirrors onto itself,
+    not onto the same grasps turned half a turn, although the arms could take those too."""
+    q_left = np.array([0.3, 0.4, 0.5, 0.3, 2.0, 0.0])
+    q_right = mirror.joint_signs * q_left
+    q_right[4] += np.pi  # the reflected grasp turned by pi: wrist roll pi - 2.0
+    tool_poses = np.stack([kinematics.tool_pose("left", q_left), kinematics.tool_pose("right", q_right)])
+    sample = dataclasses.replace(reachable_sample(cell, kinematics, 5), tool_poses=tool_poses, primary=0,
+                                 auxiliary_pose_pc=auxiliary_pose_in_primary(tool_poses[0], tool_poses[1]))
+    reflected_onto_left = MIRROR @ tool_poses[1] @ MIRROR
+    assert ArmIK(kinematics, "left").solve(reflected_onto_left, cell.home).success  # reachable as reflected
+    mirrored = mirror.mirror(sample)
+    np.testing.assert_allclose(mirrored.tool_poses, sample.tool_poses, atol=1e-9)
+
+
 def test_an_asymmetric_cell_is_refused_naming_why(cell):
     camera_name, camera = next(iter(cell.cameras.items()))
     pose = camera.pose_in_cell.copy()
