@@ -13,6 +13,7 @@ second inference_node beside the first.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -160,12 +161,12 @@ def wait_for_keyframes(count: int, *observed: Outputs, idle_s: float = 20.0) -> 
 
 @pytest.fixture
 def load_the_cores():
-    """Starts two processes that each keep a core busy until the test ends (a loaded robot laptop;
-    this machine has two cores); killed in teardown."""
+    """Starts one process per core that keeps it busy (a loaded robot laptop) until the test ends;
+    killed in teardown."""
     hogs = []
 
     def start() -> None:
-        hogs.extend(subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2))
+        hogs.extend(subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2))
 
     yield start
     for hog in hogs:
@@ -173,13 +174,19 @@ def load_the_cores():
         hog.wait(timeout=10)
 
 
-@pytest.mark.parametrize("task", ["handover_item", "lift_tray"])
+# The longer bag plays with every core kept busy by other processes (the load that once made the
+# control stack refuse its own motions); the second, another task through the same chain, plays on
+# whatever load the rest of the run puts on the machine: busy loops there cost the run's other tests
+# CPU time (7 of the test's 26 CPU seconds) and proved nothing the first does not.
+@pytest.mark.parametrize("task, loaded", [pytest.param("handover_item", True, id="handover_item"),
+                                          pytest.param("lift_tray", False, id="lift_tray")])
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
-    task, cell, ros_node, start_node, start_cli, load_the_cores
+    task, loaded, cell, ros_node, start_node, start_cli, load_the_cores
 ):
-    """With both cores kept busy by other processes while the bag plays, nothing is refused; and a
-    second inference_node, started afresh beside the first (on a keyframe topic of its own, which
-    nothing executes), answers with the same keyframes: they are a function of the bag alone."""
+    """Nothing is refused, with every core kept busy by other processes while the bag plays where
+    `loaded`; and a second inference_node, started afresh beside the first (on a keyframe topic of
+    its own, which nothing executes), answers with the same keyframes: they are a function of the bag
+    alone."""
     recording = read_recording(REPLAY / task / "episode_0000")
     assert len(recording.trigger_stamps_ns) >= 5  # the bag is a whole episode
     outputs = Outputs(ros_node)
@@ -193,7 +200,8 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
     start_inference(start_node, node_name="inference_node_twin", **twin_topics)
     outputs.wait(lambda o: o.inference_ready and ("idle", "") in o.statuses, 60, "inference_node and trajectory_node")
     twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
-    load_the_cores()  # once the nodes are up: loading them slower would prove nothing
+    if loaded:
+        load_the_cores()  # once the nodes are up: loading them slower would prove nothing
     replay(start_cli, recording)
     wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, twin)
     assert_same_keyframes(outputs.keyframes, twin.keyframes)
