@@ -1,6 +1,7 @@
-# The shipped checkpoint's recipe: the deployable `cpu` model on a 2-core CPU in about 15 minutes
-# (models/pa_bicoop_cpu.md). Far short of the paper's 100k iterations at batch 64: a first policy
-# for the simulated cell and the closed-loop demo, not a result to cite. Longer: config/train/cpu.yaml.
+# A quick budget: the deployable `cpu` model on a 2-core CPU in about 15 minutes. Far short of the
+# paper's 100k iterations at batch 64: a first policy for a quick look, not a result to cite. The
+# shipped checkpoint was trained with config/train/suite.yaml (models/pa_bicoop_cpu.md); longer:
+# config/train/cpu.yaml.
 model: cpu
 batch_size: 8
 iterations: 1200
