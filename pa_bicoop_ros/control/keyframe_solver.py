@@ -6,8 +6,10 @@ in closed form from the arm's current joints. If that exact approach pitch canno
 that position (the DoFbot reaches a top-down grasp only 0.12-0.16 m from its base, so a policy a
 few centimetres off asks for the impossible), the approach is tilted within the arm's plane by
 the smallest angle, in 5-degree steps up to `max_pitch_change_deg`, that makes it reachable; the
-position is never changed. The solution reports the tilt used. Grippers map to the configured open / closed joint
-angles. Both arms must solve, or the keyframe is refused as a whole: a keyframe is atomic.
+position is never changed. The solution reports the tilt used. A roll the wrist cannot take (its range,
+-1.54 .. 3.14 rad, leaves a 92-degree gap) is taken turned by pi about the approach axis, last: the
+two-finger gripper grasps the same way either way round. Grippers map to the configured open / closed
+joint angles. Both arms must solve, or the keyframe is refused as a whole: a keyframe is atomic.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pa_bicoop_ros.geometry.rotations import quaternion_to_matrix
 from pa_bicoop_ros.geometry.se3 import transform_from_pose
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.kinematics.ik import ArmIK, IKResult
+from pa_bicoop_ros.kinematics.ik import HALF_TURN_ABOUT_APPROACH, ArmIK, IKResult
 
 _JOINTS_PER_ARM = len(ARM_JOINTS)
 DEFAULT_MAX_PITCH_CHANGE_DEG = 30.0
@@ -81,6 +83,10 @@ class KeyframeSolver:
             ik = self._ik[side]
             pose = ik.reachable_pose(transform_from_pose(request.position, request.quaternion_xyzw), q_current[arm])
             result, tilt = self._solve_nearest_pitch(side, pose, q_current[arm])
+            if not result.success:
+                turned, turned_tilt = self._solve_nearest_pitch(side, pose @ HALF_TURN_ABOUT_APPROACH, q_current[arm])
+                if turned.success:
+                    result, tilt = turned, turned_tilt
             if not result.success:
                 raise KeyframeRefused(f"{side} arm: {result.reason}")
             target[arm] = result.q

@@ -45,6 +45,10 @@ _LIMIT_TOLERANCE = 1e-9  # radians a closed-form angle may stray past a limit th
 _ON_AXIS_TOLERANCE = 1e-9  # metres (target) or unit-vector length (approach axis) taken as zero
 _ROTATION_TOLERANCE = 1e-6  # how far a target's rotation block may be from orthonormal
 
+# The two-finger gripper grasps the same way turned by pi about its approach axis (the tool z axis):
+# a tool pose T and T @ HALF_TURN_ABOUT_APPROACH are one grasp.
+HALF_TURN_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])
+
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 _IDENTITY = np.eye(3)
 

@@ -44,14 +44,13 @@ from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_primary, auxiliary_pose_in_primary
 from pa_bicoop_ros.geometry.rotations import matrix_to_euler
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.kinematics.ik import ArmIK
+from pa_bicoop_ros.kinematics.ik import HALF_TURN_ABOUT_APPROACH, ArmIK
 
 MIRROR = np.diag([1.0, -1.0, 1.0, 1.0])  # the reflection y -> -y, homogeneous
 _SIDE_WORDS = re.compile(r"\b(left|right)\b", re.IGNORECASE)
 _CHECK_CONFIGURATIONS = 32
 _TOLERANCE_M = 1e-6
 _CAMERA_TOLERANCE_M = 0.005  # a camera this close to the mirror plane counts as on it
-_HALF_TURN_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # Rz(pi) in the tool frame
 
 
 class CellNotSymmetric(InputError):
@@ -86,7 +85,7 @@ class CellMirror:
     def _grasp_like(self, side: str, pose: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """Of `pose` and the same grasp turned by pi about its approach axis, the reachable one nearer
         in rotation to `reference` (this arm's unmirrored target); `pose` if neither is reachable."""
-        candidates = [candidate for candidate in (pose, pose @ _HALF_TURN_ABOUT_APPROACH)
+        candidates = [candidate for candidate in (pose, pose @ HALF_TURN_ABOUT_APPROACH)
                       if self._ik[side].solve(candidate, self._home).success]
         # trace(R_ref^T R) grows as the angle between the rotations shrinks.
         return max(candidates, key=lambda candidate: np.trace(reference[:3, :3].T @ candidate[:3, :3]), default=pose)

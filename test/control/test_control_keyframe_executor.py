@@ -186,6 +186,20 @@ def test_an_unreachable_approach_pitch_is_tilted_to_the_nearest_reachable_one(ce
     assert abs(reached[1, 2]) < 1e-9
 
 
+def test_a_wrist_roll_the_arm_cannot_take_is_grasped_turned_by_pi(cell, kinematics):
+    # The left tool where REACH_LEFT (wrist roll 1.0 rad) puts it, asked for turned by pi about its
+    # approach axis: roll 1.0 + pi lies in the wrist's gap (-1.54 .. 3.14 rad is its range).
+    q_left = REACH_LEFT.copy()
+    q_left[4] = 1.0
+    reachable = kinematics.tool_pose("left", q_left)
+    position, quaternion = pose_from_transform(reachable @ np.diag([-1.0, -1.0, 1.0, 1.0]))
+    targets = target_from_joints(kinematics, {"left": q_left, "right": REACH_RIGHT})
+    targets["left"] = ArmTarget(position, quaternion, False, False)
+    q_home = np.concatenate([cell.home, cell.home])
+    solution = KeyframeSolver(cell, kinematics, max_pitch_change_deg=0.0).solve(keyframe(targets), q_home)
+    np.testing.assert_allclose(kinematics.tool_pose("left", solution.target[:6]), reachable, atol=1e-6)
+
+
 def test_a_late_first_cycle_starts_the_motion_instead_of_skipping_into_it(cell, kinematics, executor):
     executor.observe_joint_state(np.concatenate([cell.home, cell.home]), 0.0)
     executor.on_keyframe(keyframe(target_from_joints(kinematics, {"left": REACH_LEFT, "right": REACH_RIGHT})), 0.0)
