@@ -20,14 +20,15 @@ with FK_right(s * q) = M FK_left(q) M on random configurations, and refuses (nam
 symmetry) when no sign pattern holds or when a camera is off the mirror plane.
 
 The two-finger gripper grasps the same way turned by pi about its approach axis (the tool z axis),
-so each mirrored target may take either of its two half-turns, and the mirror picks the one the
-demonstrations would have used: the one nearer (in rotation angle) to the target of the same arm
-in the unmirrored sample. The experts' roll conventions are not mirror-symmetric: on lift_tray
-both arms grasp with the tool x axis along +y, so the plain reflection gave the right arm's
-mirrored targets rolls half a turn from every recorded one (81 of ds5's 100 lift_tray samples),
-and the same scene two labels 180 deg apart. A half-turn the arm's wrist cannot take (its range
-is -1.54 .. 3.14 rad, not symmetric) is never picked; a target reachable neither way stays as
-reflected. The mirrored proprioception may leave that joint's range; it is an input only.
+so each mirrored target may take either of its two half-turns. The mirror takes the one nearer (in
+rotation angle) to the target of the same arm in the unmirrored sample: on a symmetric task that is
+the roll the demonstrations give that arm in that scene. The experts' roll conventions are not
+mirror-symmetric: on lift_tray both arms grasp with the tool x axis along +y, so the plain
+reflection gave the right arm's mirrored targets rolls half a turn from every recorded one (81 of
+ds5's 100 lift_tray samples), and the same scene two labels 180 deg apart. A half-turn the arm's
+wrist cannot take (its range is -1.54 .. 3.14 rad, not symmetric) is never picked; a target
+reachable neither way stays as reflected. The mirrored proprioception may leave that joint's
+range; it is an input only.
 """
 
 from __future__ import annotations
