@@ -82,11 +82,7 @@ class KeyframeSolver:
             request = keyframe.arm(side)
             ik = self._ik[side]
             pose = ik.reachable_pose(transform_from_pose(request.position, request.quaternion_xyzw), q_current[arm])
-            result, tilt = self._solve_nearest_pitch(side, pose, q_current[arm])
-            if not result.success:
-                turned, turned_tilt = self._solve_nearest_pitch(side, pose @ HALF_TURN_ABOUT_APPROACH, q_current[arm])
-                if turned.success:
-                    result, tilt = turned, turned_tilt
+            result, tilt = self._solve_nearest_approach(side, pose, q_current[arm])
             if not result.success:
                 raise KeyframeRefused(f"{side} arm: {result.reason}")
             target[arm] = result.q
@@ -97,8 +93,10 @@ class KeyframeSolver:
             results[side] = result
         return KeyframeSolution(target=target, ik=results, pitch_change_deg=tilts)
 
-    def _solve_nearest_pitch(self, side: str, pose: np.ndarray, q_arm: np.ndarray) -> tuple[IKResult, float]:
-        """The first solvable approach among the requested one and ever larger in-plane tilts."""
+    def _solve_nearest_approach(self, side: str, pose: np.ndarray, q_arm: np.ndarray) -> tuple[IKResult, float]:
+        """The first solvable approach among the requested one and ever larger in-plane tilts; then,
+        only where the wrist roll's range alone stood in the way, the same among the grasp turned by
+        pi (the turn changes that joint only). A failure is the requested approach's."""
         base = self._bases[side]
         radial = pose[:3, 3] - base[:3, 3]
         radial -= base[:3, 2] * (radial @ base[:3, 2])  # its horizontal part, in the base's frame
@@ -106,15 +104,19 @@ class KeyframeSolver:
         length = np.linalg.norm(normal)
         # A target on the base axis has no plane to tilt in: only the requested approach is tried.
         changes = self._pitch_changes if length > 1e-6 else [0.0]
-        first = None
-        for change in changes:
-            tilted = pose.copy()
-            if change:
-                tilted[:3, :3] = _rotation_about(normal / length, np.radians(change)) @ pose[:3, :3]
-            result = self._ik[side].solve(tilted, q_arm)
-            if result.success:
-                return result, change
-            first = first or result
+        first, roll_blocked = None, False
+        for grasp in (pose, pose @ HALF_TURN_ABOUT_APPROACH):
+            for change in changes:
+                tilted = grasp.copy()
+                if change:
+                    tilted[:3, :3] = _rotation_about(normal / length, np.radians(change)) @ grasp[:3, :3]
+                result = self._ik[side].solve(tilted, q_arm)
+                if result.success:
+                    return result, change
+                first = first or result
+                roll_blocked |= result.wrist_roll_out_of_range
+            if not roll_blocked:
+                break
         return first, 0.0
 
 

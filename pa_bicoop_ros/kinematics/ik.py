@@ -67,6 +67,9 @@ class IKResult:
     orientation_error_deg: float  # angle between FK rotation and the reachable target rotation
     unreachable_orientation_deg: float  # angle between requested and reachable rotation (not an error)
     reason: str = ""
+    # Failed on the wrist roll's range alone (some branch has every other joint inside its limits):
+    # the same grasp turned by pi about the approach axis differs in that joint only.
+    wrist_roll_out_of_range: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,7 +200,8 @@ class ArmIK:
         excess = np.maximum(chain.lower - candidates, candidates - chain.upper)  # > 0: outside a limit
         inside = np.all(excess <= _LIMIT_TOLERANCE, axis=1)
         if not inside.any():
-            return _failure(unreachable_deg, self._limit_reason(candidates, excess))
+            roll_alone = np.all(excess[:, :-1] <= _LIMIT_TOLERANCE, axis=1) & (excess[:, -1] > _LIMIT_TOLERANCE)
+            return _failure(unreachable_deg, self._limit_reason(candidates, excess), bool(roll_alone.any()))
         distances = np.sum((candidates - q_current[: len(IK_JOINTS)]) ** 2, axis=1)
         best = int(np.argmin(np.where(inside, distances, np.inf)))
         q = np.append(np.clip(candidates[best], chain.lower, chain.upper), q_current[-1])
@@ -289,8 +293,8 @@ def _axial_offset(name: str, placement: pin.SE3) -> float:
     return float(placement.translation[2])
 
 
-def _failure(unreachable_deg: float, reason: str) -> IKResult:
-    return IKResult(False, None, math.inf, math.inf, unreachable_deg, reason)
+def _failure(unreachable_deg: float, reason: str, wrist_roll_out_of_range: bool = False) -> IKResult:
+    return IKResult(False, None, math.inf, math.inf, unreachable_deg, reason, wrist_roll_out_of_range)
 
 
 def _checked_pose(target: np.ndarray) -> np.ndarray:
