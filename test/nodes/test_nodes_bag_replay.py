@@ -177,7 +177,7 @@ def load_the_cores():
 # The longer bag plays with every core kept busy by other processes (the load that once made the
 # control stack refuse its own motions); the second, another task through the same chain, plays on
 # whatever load the rest of the run puts on the machine: busy loops there cost the run's other tests
-# CPU time (7 of the test's 26 CPU seconds) and proved nothing the first does not.
+# CPU time and proved nothing the first does not.
 @pytest.mark.parametrize("task, loaded", [pytest.param("handover_item", True, id="handover_item"),
                                           pytest.param("lift_tray", False, id="lift_tray")])
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
