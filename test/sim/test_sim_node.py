@@ -65,6 +65,15 @@ class Latest:
             time.sleep(0.05)
         raise AssertionError(f"timed out waiting for {keys}; have {sorted(self.values)}")
 
+    def sleep_simulated(self, seconds, timeout_s=60):
+        """Until the simulated clock has advanced by `seconds`: on a loaded machine the simulator runs
+        slower than the wall clock, and a wall-clock wait ended motions before they had."""
+        end_ns = self.clock_ns() + int(seconds * 1e9)
+        deadline = time.monotonic() + timeout_s
+        while self.clock_ns() < end_ns:
+            assert time.monotonic() < deadline, f"the simulated clock did not advance {seconds} s in {timeout_s} s"
+            time.sleep(0.01)
+
 
 def test_sim_node_publishes_cameras_and_follows_commands(cell, ros_node, start_node, tmp_path):
     camera = next(iter(cell.cameras.values()))
@@ -104,7 +113,7 @@ def test_sim_node_publishes_cameras_and_follows_commands(cell, ros_node, start_n
             commands.publish(arms_to_joint_state(target[:6], target[6:], *NAMES, stamp=stamp))
             last_ns = now_ns
         time.sleep(0.005)
-    time.sleep(0.5)
+    latest.sleep_simulated(0.5)
     moved = latest.joints()
     assert abs(moved[0] - (home[0] + amplitude)) < 0.02, (moved, node.poll(), log())
     np.testing.assert_allclose(moved[6:], home[6:], atol=0.02)  # the other arm held still
@@ -120,7 +129,7 @@ def test_sim_node_publishes_cameras_and_follows_commands(cell, ros_node, start_n
         for side in ("left", "right")}
     for side, trajectory in zip(("left", "right"), arm_joint_trajectories(times, positions, zeros, zeros, NAMES)):
         publishers[side].publish(trajectory)
-    time.sleep(3.0)
+    latest.sleep_simulated(times[-1] + 1.5)
     final = latest.joints()
     assert abs(final[6] - (home[6] - 0.3)) < 0.02, (final, node.poll(), log())
     assert abs(final[0] - (home[0] + amplitude)) < 0.02
