@@ -23,7 +23,8 @@ interval holds, and velocity, acceleration and jerk are divided differences over
 After a longer gap (a stalled producer, a hold, a refusal) the next command is judged as a
 motion from rest: at the last accepted command, or at the measured position (a stop where the
 arms are is never unsafe), whichever it is nearer; so a motion re-planned from rest passes and
-one that resumes at speed is refused.
+one that resumes at speed is refused. From a measured position only the step and its speed over
+one period are judged (a motion planned from one reading starts a servo count from the next).
 
 Rules, in order: shape, finite values, joint limits (clamped within `limit_tolerance_rad`, refused
 beyond), the step over the interval, velocity, acceleration and jerk (limits from the cell plus
@@ -564,9 +565,10 @@ class SafetyLayer:
         limits = self.limits
         history = self._history
         interval = stamp_s - history[-1].stamp_s if history else math.inf
+        from_measured = False
         if interval > p.command_timeout_s:
             # A motion from rest, at the last accepted command or where the arms are measured.
-            history = self._rest_before(positions, stamp_s)
+            history, from_measured = self._rest_before(positions, stamp_s)
             interval = period
         elif interval <= 0:
             # Seen before (a consumer whose cycle is not in step with its producer, a re-check):
@@ -587,6 +589,13 @@ class SafetyLayer:
         max_velocity = limits.velocity * scale
         if velocities is not None:
             checks.append((SafetyReason.VELOCITY_LIMIT, velocities, max_velocity, "is commanded at", "rad/s"))
+        if from_measured:
+            # A measurement is no commanded sample: from it the step is judged, and its speed over
+            # one period, but not as acceleration and jerk, where one count of servo noise (or a
+            # reading newer than the one the motion was planned from) is hundreds of rad/s^3. The
+            # motion's dynamics are judged from rest at this command on.
+            checks.append((SafetyReason.VELOCITY_LIMIT, step / period, max_velocity, "would move at", "rad/s"))
+            history = [_Sample(positions, sample.stamp_s) for sample in history]
         # Divided differences over the commands' own stamps: a cycle that runs late does not read
         # as a burst of acceleration.
         new_history = (history + [_Sample(positions, stamp_s)])[-4:]
@@ -605,14 +614,16 @@ class SafetyLayer:
                 return SafetyRefusal(reason, message)
         return new_history[-3:]
 
-    def _rest_before(self, positions: np.ndarray, stamp_s: float) -> list[_Sample]:
+    def _rest_before(self, positions: np.ndarray, stamp_s: float) -> tuple[list[_Sample], bool]:
         """Samples at rest in the three periods before `stamp_s`, at whichever of the last accepted
-        command (or the latched hold position) and the measured position `positions` is nearer."""
-        candidates = [c for c in (self._history[-1].positions if self._history else self._latched_measured,
-                                  self._measured) if c is not None]
-        nearest = min(candidates, key=lambda c: float(np.max(np.abs(positions - c) / self._max_step)))
+        command (or the latched hold position) and the measured position `positions` is nearer (the
+        command on a tie); and whether that is a measurement (the latched hold position is one)."""
+        commanded = self._history[-1].positions if self._history else None
+        candidates = [(c, c is not commanded) for c in (commanded if commanded is not None else self._latched_measured,
+                                                        self._measured) if c is not None]
+        nearest, measured = min(candidates, key=lambda c: float(np.max(np.abs(positions - c[0]) / self._max_step)))
         period = self.parameters.control_period_s
-        return [_Sample(nearest, stamp_s - k * period) for k in (3, 2, 1)]
+        return [_Sample(nearest, stamp_s - k * period) for k in (3, 2, 1)], measured
 
     def _measure_geometry(self, positions: np.ndarray) -> _Geometry:
         """The geometry rules' quantities for (k, 12) in-limit configurations, all at once."""

@@ -334,6 +334,35 @@ def test_the_hold_target_is_latched_and_motion_resumes_only_from_it(layer):
     assert layer.check(JointCommand(drifted, 0.04), 0.04).accepted
 
 
+def test_a_motion_from_rest_a_servo_count_from_the_measured_position_is_no_jerk(layer, cell):
+    """A motion planned from one joint-state reading starts a count or so from the next one (servo
+    noise, quantisation, an arm still settling): from a measurement the step and its speed over one
+    period are judged, not acceleration and jerk (a 0.1 mrad offset read as 12.5 rad/s^3 and
+    refused the stack's own restart). The motion then goes on judged from rest at its first command."""
+    planner = CellTrajectoryPlanner(cell)
+    reading = both([0.2, 0.3, 0.3, 0.3, 0, 0.1], [-0.2, 0.3, 0.3, 0.3, 0, 0.1])
+    count = np.radians(0.1)  # about one count of a bus servo
+    for run, offset in enumerate((1e-4, count, 3 * count)):
+        layer.forget_commands()
+        layer.observe_joint_state(reading, 10.0 * run)
+        start = reading.copy()
+        start[6] += offset
+        plan = planner.plan(MotionState.at_rest(start), start + both([0.3, -0.2, 0, 0, 0, 0]))
+        for k in range(int(plan.duration / DT) + 1):
+            now = 10.0 * run + k * DT
+            command = plan.state_at(k * DT).position
+            verdict = layer.check(JointCommand(command, now), now)
+            assert verdict.accepted, (offset, k, verdict.message)
+            layer.observe_joint_state(command, now)
+    # Faster than the velocity limit over one period, or beyond the step limit: still refused.
+    for offset, reason in ((0.03, SafetyReason.VELOCITY_LIMIT), (0.08, SafetyReason.STEP_LIMIT)):
+        layer.forget_commands()
+        layer.observe_joint_state(reading, 50.0)
+        jumped = reading.copy()
+        jumped[6] += offset
+        assert layer.check(JointCommand(jumped, 50.0), 50.0).reason is reason
+
+
 def test_hold_target_is_clamped_into_the_limits(layer, cell):
     measured = both([cell.joint_limits[0].upper + 0.01, 0, 0, 0, 0, 0])
     layer.observe_joint_state(measured, 0.0)
@@ -355,8 +384,9 @@ def test_estop_stops_both_arms_in_the_next_verdict_until_released(layer):
         np.testing.assert_array_equal(verdict.target, start + 0.01)  # all twelve joints hold
     layer.release_estop()
     assert not layer.estopped
-    # The next motion starts from rest where the arms are.
-    assert layer.check(JointCommand(start + 0.02, 0.1), 0.1).reason is SafetyReason.ACCELERATION_LIMIT
+    # The next motion starts from rest where the arms are: 0.03 rad from there in one period is
+    # 1.5 rad/s, beyond the limit of 1 rad/s + 10 %.
+    assert layer.check(JointCommand(start + 0.04, 0.1), 0.1).reason is SafetyReason.VELOCITY_LIMIT
     assert layer.check(JointCommand(start + 0.01, 0.12), 0.12).accepted
 
 
