@@ -59,19 +59,23 @@ def unit(module: str) -> str:
     return module.split(".")[1]
 
 
-GRAPH = {module_name(path): imported_modules(path) for path in sorted(ROOT.rglob("*.py"))}
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    """Every module's imports of the package (read in the worker that runs these tests, not at
+    collection: each xdist worker collects every test module)."""
+    return {module_name(path): imported_modules(path) for path in sorted(ROOT.rglob("*.py"))}
 
 
-def test_every_unit_has_a_floor():
-    units = {unit(module) for module in GRAPH if module != PACKAGE}
+def test_every_unit_has_a_floor(graph):
+    units = {unit(module) for module in graph if module != PACKAGE}
     assert units - FLOOR.keys() == set(), "give these a floor in FLOORS and docs/architecture.md"
     assert FLOOR.keys() - units == set(), "these units no longer exist"
 
 
-def test_imports_only_go_down():
+def test_imports_only_go_down(graph):
     upward = sorted(
         f"{module} imports {target} (floor {FLOOR[unit(module)]} -> {FLOOR[unit(target)]})"
-        for module, targets in GRAPH.items() if module != PACKAGE
+        for module, targets in graph.items() if module != PACKAGE
         for target in targets
         if unit(target) != unit(module) and FLOOR[unit(target)] >= FLOOR[unit(module)]
     )
@@ -118,8 +122,8 @@ def test_the_cycle_finder_finds_a_cycle():
     assert strongly_connected(graph) == [["a", "b", "c"]]
 
 
-def test_no_modules_import_each_other_in_a_circle():
-    assert strongly_connected(GRAPH) == []
+def test_no_modules_import_each_other_in_a_circle(graph):
+    assert strongly_connected(graph) == []
 
 
 @pytest.mark.parametrize("source, expected", [

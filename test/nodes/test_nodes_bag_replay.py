@@ -7,8 +7,8 @@ recorded joint states and statuses to inference_node under other names, so each 
 triggers one prediction from the frames seen from that moment on, while trajectory_node and the
 driver move the simulated arms from the predicted keyframes. The outputs are held against the
 recording: one keyframe per trigger, targets inside the workspace, both arms' trajectories of equal
-duration, nothing refused, the demonstration's keyframes reproduced, and the same keyframes from a
-second inference_node beside the first.
+duration, nothing refused, the demonstration's keyframes reproduced, and (in the loaded replay) the same
+keyframes from a second inference_node beside the first.
 """
 
 from __future__ import annotations
@@ -177,34 +177,38 @@ def load_the_cores():
 # The longer bag plays with every core kept busy by other processes (the load that once made the
 # control stack refuse its own motions); the second, another task through the same chain, plays on
 # whatever load the rest of the run puts on the machine: busy loops there cost the run's other tests
-# CPU time and proved nothing the first does not.
+# CPU time and proved nothing the first does not. The loaded replay also runs a second
+# inference_node, started afresh beside the first (on a keyframe topic of its own, which nothing
+# executes): the same keyframes from both, under that load, show they are a function of the bag
+# alone; a twin in the unloaded replay would only repeat that, at an inference_node's CPU time.
 @pytest.mark.parametrize("task, loaded", [pytest.param("handover_item", True, id="handover_item"),
                                           pytest.param("lift_tray", False, id="lift_tray")])
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
     task, loaded, cell, ros_node, start_node, start_cli, load_the_cores
 ):
     """Nothing is refused, with every core kept busy by other processes while the bag plays where
-    `loaded`; and a second inference_node, started afresh beside the first (on a keyframe topic of
-    its own, which nothing executes), answers with the same keyframes: they are a function of the bag
-    alone."""
+    `loaded`; there a second inference_node answers with the same keyframes."""
     recording = read_recording(REPLAY / task / "episode_0000")
     assert len(recording.trigger_stamps_ns) >= 5  # the bag is a whole episode
     outputs = Outputs(ros_node)
     twin_topics = {"keyframe_topic": "/replay_twin/keyframe", "diagnostics_topic": "/replay_twin/status"}
-    twin = Outputs(ros_node, twin_topics["keyframe_topic"], twin_topics["diagnostics_topic"])
+    twins = [Outputs(ros_node, twin_topics["keyframe_topic"], twin_topics["diagnostics_topic"])] if loaded else []
     start_node("dofbot_driver", backend="simulated")
     start_node("trajectory_node", publish_controller_trajectories="true",
                left_controller_topic="/replay_check/left_trajectory",
                right_controller_topic="/replay_check/right_trajectory")
     start_inference(start_node)
-    start_inference(start_node, node_name="inference_node_twin", **twin_topics)
+    for twin in twins:
+        start_inference(start_node, node_name="inference_node_twin", **twin_topics)
     outputs.wait(lambda o: o.inference_ready and ("idle", "") in o.statuses, 60, "inference_node and trajectory_node")
-    twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
+    for twin in twins:
+        twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
     if loaded:
         load_the_cores()  # once the nodes are up: loading them slower would prove nothing
     replay(start_cli, recording)
-    wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, twin)
-    assert_same_keyframes(outputs.keyframes, twin.keyframes)
+    wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, *twins)
+    for twin in twins:
+        assert_same_keyframes(outputs.keyframes, twin.keyframes)
 
     with outputs.lock:
         keyframes, statuses = list(outputs.keyframes), list(outputs.statuses)
