@@ -51,8 +51,13 @@ def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
     arm = [index for index, name in enumerate(cell.joint_names) if "grip" not in name]
     assert np.ptp(joints[:, arm], axis=0).max() > 0.3  # the arms moved
     camera = next(iter(cell.cameras.values()))
-    assert counts[camera.topics.color] == counts[camera.topics.depth] == counts[camera.topics.camera_info]
-    # Every frame from the recorder's start on: colour and depth share stamps, 0.1 s of simulated time apart.
-    color_stamps = np.array(image_stamps[camera.topics.color])
-    np.testing.assert_array_equal(color_stamps, image_stamps[camera.topics.depth])
-    np.testing.assert_allclose(np.diff(color_stamps) * 1e-9, 0.1, atol=1e-6)
+    # Every frame from the recorder's start on: colour and depth share stamps, 0.1 s of simulated time
+    # apart. The recording starts and stops between messages, not frames: on a loaded machine the
+    # first or last frame's colour and depth may fall on either side of it (one once came 145 to 146).
+    color, depth = (np.array(image_stamps[topic]) for topic in (camera.topics.color, camera.topics.depth))
+    paired = np.intersect1d(color, depth)
+    for stamps in (color, depth):
+        unpaired = np.setdiff1d(stamps, paired)
+        assert np.all((unpaired < paired[0]) | (unpaired > paired[-1])) and unpaired.size <= 2, unpaired
+    assert abs(counts[camera.topics.camera_info] - paired.size) <= 2
+    np.testing.assert_allclose(np.diff(paired) * 1e-9, 0.1, atol=1e-6)
