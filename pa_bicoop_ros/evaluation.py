@@ -91,6 +91,7 @@ class TaskScore:
             "failures": failures,
             "refusals": sum(len(result.refusals) for result in self.results),
             "projections": sum(len(result.projections) for result in self.results),
+            "roles": [result.roles for result in self.results],
             **({"open_loop": {group: self.open_loop[group].summary() for group in OPEN_LOOP_GROUPS
                               if group in self.open_loop}} if self.open_loop else {}),
         }

@@ -7,7 +7,8 @@ and Y deg per arm) or `--policy mean-keyframes --train-seeds 0-19` (the per-inde
 expert keyframes of those seeds, replayed blind). `--no-projection`: near-miss targets are
 refused instead of projected. One line per episode on stderr; the last line of stdout is one JSON
 object: {"tasks": {NAME: {"success_rate", "episodes", "ci95", "seeds", "failures", "refusals",
-"projections"}}, "average_success", "policy": {"kind", ...}, "projection", "seed_base"}.
+"projections", "roles"}}, "average_success", "policy": {"kind", ...}, "projection", "seed_base"}.
+"roles": per episode, the primary arm of each proposed keyframe ("L"/"R"; lower case: refused).
 Seeds the checkpoint was trained on (or the mean-keyframes' training seeds) are refused.
 `--open-loop`: the clean expert drives and the policy only predicts, at each expert keyframe, from
 the same state; each task then also has "open_loop": {"all", "first_keyframe", "later_keyframes"}
@@ -102,7 +103,8 @@ def run_eval(args: argparse.Namespace) -> int:
     def report(result, wall_s: float) -> None:
         status = "success" if result.success else f"failure: {result.failure or 'success condition not met'}"
         print(f"{result.task} seed {result.seed}: {status} ({len(result.keyframes)} keyframes, "
-              f"{len(result.refusals)} refused, {len(result.projections)} projected, {wall_s:.1f} s)", file=sys.stderr)
+              f"{len(result.refusals)} refused, {len(result.projections)} projected, roles {result.roles or '-'}, "
+              f"{wall_s:.1f} s)", file=sys.stderr)
 
     projection = not args.no_projection
     scores = evaluate(spec, cell, tasks, args.episodes, args.seed_base, (args.camera_width, args.camera_height),

@@ -57,6 +57,9 @@ class EpisodeResult:
     failure: str | None = None  # why the episode stopped early, if it did
     refusals: list[str] = field(default_factory=list)  # every refusal's reason, in order
     projections: list[str] = field(default_factory=list)  # "projected: ..." of every projected keyframe
+    # The primary arm of every keyframe the policy proposed, in order: "L"/"R", lower case where the
+    # keyframe was refused. Where the roles flip shows in one line beside the expert's for the seed.
+    roles: str = ""
 
 
 def start_episode(task: Task, sim: CellSimulation, seed: int) -> str:
@@ -109,12 +112,15 @@ def run_episode(
                 break
             if keyframe is None:
                 break
+            role = keyframe.primary_arm[0].upper()
             try:
                 projected = controller.execute(keyframe, sim.time)
             except KeyframeRefused as error:
+                result.roles += role.lower()
                 if refused(f"keyframe {len(result.keyframes) + len(result.refusals)} refused: {error}", keyframe):
                     break
             else:
+                result.roles += role
                 in_a_row = 0
                 result.keyframes.append(keyframe)
                 if projected:

@@ -61,6 +61,9 @@ def test_the_episode_survives_a_refusal_and_the_policy_is_asked_again(scene, cel
     assert len(result.refusals) == 1 and "refused" in result.refusals[0] and "out of reach" in result.refusals[0]
     assert policy.told == result.refusals
     assert len(result.keyframes) == 5  # every expert keyframe was executed, none lost to the refusal
+    # The roles trace: the refused proposal in lower case, then each executed keyframe's primary arm.
+    executed = "".join(keyframe.primary_arm[0].upper() for keyframe in result.keyframes)
+    assert result.roles == executed[0].lower() + executed
 
 
 def test_the_episode_fails_after_three_refusals_in_a_row(scene, cell, kinematics):
@@ -68,6 +71,6 @@ def test_the_episode_fails_after_three_refusals_in_a_row(scene, cell, kinematics
     assert not result.success
     assert len(result.refusals) == MAX_REFUSALS_IN_A_ROW == 3
     assert result.failure.startswith("3 refusals in a row, the last: keyframe 2 refused")
-    assert result.keyframes == []
+    assert result.keyframes == [] and len(result.roles) == 3 and result.roles.islower()
     # The arms held where they were (at home) meanwhile.
     np.testing.assert_allclose(scene[1].joint_positions(), cell.home.tolist() * 2, atol=0.02)
