@@ -174,15 +174,16 @@ def load_the_cores():
         hog.wait(timeout=10)
 
 
-# The longer bag plays with every core kept busy by other processes (the load that once made the
-# control stack refuse its own motions); the second, another task through the same chain, plays on
-# whatever load the rest of the run puts on the machine: busy loops there cost the run's other tests
-# CPU time and proved nothing the first does not. The loaded replay also runs a second
-# inference_node, started afresh beside the first (on a keyframe topic of its own, which nothing
-# executes): the same keyframes from both, under that load, show they are a function of the bag
-# alone; a twin in the unloaded replay would only repeat that, at an inference_node's CPU time.
-@pytest.mark.parametrize("task, loaded", [pytest.param("handover_item", True, id="handover_item"),
-                                          pytest.param("lift_tray", False, id="lift_tray")])
+# The shorter bag (lift_tray, 8 s) plays with every core kept busy by other processes (the load that
+# once made the control stack refuse its own motions); the longer (handover_item, 18 s), another task
+# through the same chain, plays on whatever load the rest of the run puts on the machine: busy loops
+# cost the run's other tests CPU time for as long as their bag plays, so they go with the shorter one.
+# The loaded replay also runs a second inference_node, started afresh beside the first (on a keyframe
+# topic of its own, which nothing executes): the same keyframes from both, under that load, show
+# they are a function of the bag alone; a twin in the unloaded replay would only repeat that, at an
+# inference_node's CPU time.
+@pytest.mark.parametrize("task, loaded", [pytest.param("lift_tray", True, id="lift_tray"),
+                                          pytest.param("handover_item", False, id="handover_item")])
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
     task, loaded, cell, ros_node, start_node, start_cli, load_the_cores
 ):
