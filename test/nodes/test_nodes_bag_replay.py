@@ -1,4 +1,4 @@
-"""Bag replay through the real nodes under real rclpy: recorded simulator episodes drive inference_node
+"""Bag replay through the real nodes under real rclpy: a recorded simulator episode drives inference_node
 (with the checkpoint fitted to them) + trajectory_node + dofbot_driver's simulated servos.
 
 The bags (test/data/replay, made by tools/make_replay_fixtures.sh) hold the recorded RGB-D, joint
@@ -7,8 +7,8 @@ recorded joint states and statuses to inference_node under other names, so each 
 triggers one prediction from the frames seen from that moment on, while trajectory_node and the
 driver move the simulated arms from the predicted keyframes. The outputs are held against the
 recording: one keyframe per trigger, targets inside the workspace, both arms' trajectories of equal
-duration, nothing refused, the demonstration's keyframes reproduced, and (in the loaded replay) the same
-keyframes from a second inference_node beside the first.
+duration, nothing refused with every core kept busy, the demonstration's keyframes reproduced, and
+the same keyframes from a second inference_node beside the first.
 """
 
 from __future__ import annotations
@@ -174,42 +174,36 @@ def load_the_cores():
         hog.wait(timeout=10)
 
 
-# The shorter bag (lift_tray, 8 s) plays with every core kept busy by other processes (the load that
-# once made the control stack refuse its own motions); the longer (handover_item, 18 s), another task
-# through the same chain, plays on whatever load the rest of the run puts on the machine: busy loops
-# cost the run's other tests CPU time for as long as their bag plays, so they go with the shorter one.
-# The loaded replay also runs a second inference_node, started afresh beside the first (on a keyframe
-# topic of its own, which nothing executes): the same keyframes from both, under that load, show
-# they are a function of the bag alone; a twin in the unloaded replay would only repeat that, at an
-# inference_node's CPU time.
-@pytest.mark.parametrize("task, loaded", [pytest.param("lift_tray", True, id="lift_tray"),
-                                          pytest.param("handover_item", False, id="handover_item")])
+# The lift_tray bag plays with every core kept busy by other processes (the load that once made the
+# control stack refuse its own motions), and a second inference_node, started afresh beside the
+# first on a keyframe topic of its own (which nothing executes), answers the same triggers: the same
+# keyframes from both, under that load, show they are a function of the bag alone. The busy loops
+# cost the run's other tests their CPU for as long as the bag plays, so it is the shorter bag (8 s,
+# the handover's is 18 s); below inference_node the chain knows no roles, and the fitted checkpoint
+# reproducing the role-switching handover is held open loop, without the nodes, in
+# test/tools/test_tools_fit_report.py.
 def test_replayed_demonstration_through_inference_trajectory_and_driver(
-    task, loaded, cell, ros_node, start_node, start_cli, load_the_cores
+    cell, ros_node, start_node, start_cli, load_the_cores
 ):
-    """Nothing is refused, with every core kept busy by other processes while the bag plays where
-    `loaded`; there a second inference_node answers with the same keyframes."""
-    recording = read_recording(REPLAY / task / "episode_0000")
+    """Nothing is refused with every core kept busy by other processes while the bag plays, and a
+    second inference_node answers with the same keyframes."""
+    recording = read_recording(REPLAY / "lift_tray" / "episode_0000")
     assert len(recording.trigger_stamps_ns) >= 5  # the bag is a whole episode
     outputs = Outputs(ros_node)
     twin_topics = {"keyframe_topic": "/replay_twin/keyframe", "diagnostics_topic": "/replay_twin/status"}
-    twins = [Outputs(ros_node, twin_topics["keyframe_topic"], twin_topics["diagnostics_topic"])] if loaded else []
+    twin = Outputs(ros_node, twin_topics["keyframe_topic"], twin_topics["diagnostics_topic"])
     start_node("dofbot_driver", backend="simulated")
     start_node("trajectory_node", publish_controller_trajectories="true",
                left_controller_topic="/replay_check/left_trajectory",
                right_controller_topic="/replay_check/right_trajectory")
     start_inference(start_node)
-    for twin in twins:
-        start_inference(start_node, node_name="inference_node_twin", **twin_topics)
+    start_inference(start_node, node_name="inference_node_twin", **twin_topics)
     outputs.wait(lambda o: o.inference_ready and ("idle", "") in o.statuses, 60, "inference_node and trajectory_node")
-    for twin in twins:
-        twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
-    if loaded:
-        load_the_cores()  # once the nodes are up: loading them slower would prove nothing
+    twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
+    load_the_cores()  # once the nodes are up: loading them slower would prove nothing
     replay(start_cli, recording)
-    wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, *twins)
-    for twin in twins:
-        assert_same_keyframes(outputs.keyframes, twin.keyframes)
+    wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, twin)
+    assert_same_keyframes(outputs.keyframes, twin.keyframes)
 
     with outputs.lock:
         keyframes, statuses = list(outputs.keyframes), list(outputs.statuses)

@@ -1,48 +1,64 @@
-"""tools/fit_report.py: the open-loop fit of a checkpoint on its samples, and its probe of the role
-against the instruction's arm word."""
+"""tools/fit_report.py on the replay fixtures: the checkpoint fitted to them reproduces the
+role-switching handover open loop (the chain replay in test/nodes plays the lift_tray bag), and the
+role is probed against the instruction's arm word only where an instruction names an arm."""
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 from pathlib import Path
 
-from pa_bicoop_ros.model.checkpoint import load_checkpoint
-from pa_bicoop_ros.training.config import load_training_config
-from pa_bicoop_ros.training.synthetic_samples import synthetic_samples
-from pa_bicoop_ros.training.trainer import train
+import pytest
 
-_TOOL = Path(__file__).resolve().parents[2] / "tools" / "fit_report.py"
-_spec = importlib.util.spec_from_file_location("fit_report", _TOOL)
+from pa_bicoop_ros.data.dataset import build_dataset, load_dataset
+from pa_bicoop_ros.model.checkpoint import load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[2]
+REPLAY = ROOT / "test" / "data" / "replay"
+_spec = importlib.util.spec_from_file_location("fit_report", ROOT / "tools" / "fit_report.py")
 fit_report = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(fit_report)
+
+
+@pytest.fixture(scope="module")
+def fixtures(cell, tmp_path_factory):
+    """(the fixtures' samples, fit_report's errors of the fitted checkpoint on them)."""
+    out = tmp_path_factory.mktemp("fit") / "dataset"
+    build_dataset([REPLAY / "handover_item" / "episode_0000", REPLAY / "lift_tray" / "episode_0000"], out, cell,
+                  progress=lambda line: None)
+    samples = load_dataset(out)
+    return samples, fit_report.fit_errors(load_checkpoint(REPLAY / "fitted.pt", expected_cell=cell), samples)
 
 
 def test_the_arm_words_swap_and_nothing_else_changes():
     swap = fit_report.swap_arm_words
     assert swap("hand the bar from the left arm to the right arm") == "hand the bar from the right arm to the left arm"
-    assert swap("Right arm holds, left arm picks") == "Right arm holds, right arm picks"  # the tokeniser lowercases
+    assert swap("right arm holds, left arm picks") == "left arm holds, right arm picks"
     assert swap("lift the bin and drop the cube into it") == "lift the bin and drop the cube into it"
     assert swap("the leftmost cube, then rightwards") == "the leftmost cube, then rightwards"
 
 
-def test_the_report_probes_the_role_only_where_an_instruction_names_an_arm(cell, tmp_path):
-    samples = synthetic_samples(cell, episodes=3, keyframes=2, points=512, seed=1)
-    named = [dataclasses.replace(sample, task="named", instruction=sample.instruction + " with the left arm")
-             for sample in samples[:4]]
-    samples = named + samples[4:]
-    config = load_training_config("tiny").changed(batch_size=2, iterations=1, checkpoint_interval=1,
-                                                  schedule=dict(warmup_iterations=0), validation=dict(fraction=0.0))
-    train(config, samples, cell, tmp_path / "run", show_progress=False)
-    errors = fit_report.fit_errors(load_checkpoint(tmp_path / "run" / "checkpoints" / "last.pt"), samples)
+def test_the_fitted_checkpoint_reproduces_the_role_switching_handover(fixtures):
+    samples, errors = fixtures
+    handover = [sample for sample in samples if sample.task == "handover_item"]
+    assert {sample.primary for sample in handover} == {0, 1}  # the demonstration switches roles
+    rows = {(row["task"], row["role"]): row for row in fit_report.summarise(errors)}
+    assert set(rows) == {(task, role) for task in ("handover_item", "lift_tray") for role in ("primary", "auxiliary")}
+    assert sum(row["samples"] for row in rows.values()) == 2 * len(samples)  # each arm of each sample once
+    for role in ("primary", "auxiliary"):
+        row = rows[("handover_item", role)]
+        # As the chain replay holds it: 64 px views of the workspace, about 1 cm a pixel.
+        assert row["translation_cm_median"] < 2.0, row
+        assert row["gripper_accuracy"] >= 0.8 and row["xi_accuracy"] >= 0.8, row
 
-    rows = fit_report.summarise(errors)
-    assert {(row["task"], row["role"]) for row in rows} == {
-        (task, role) for task in ("named", "synthetic") for role in ("primary", "auxiliary")}
-    assert sum(row["samples"] for row in rows) == 2 * len(samples)  # each arm of each sample once
-    arm_words = {row["keyframes"]: row for row in fit_report.summarise_arm_words(errors)}
-    assert {row["task"] for row in arm_words.values()} == {"named"}
-    assert arm_words["all"]["samples"] == 4 and arm_words["first"]["samples"] == 2  # two episodes named
-    for row in arm_words.values():
-        assert 0.0 <= row["xi_accuracy"] <= 1.0 and 0.0 <= row["xi_accuracy_word_swapped"] <= 1.0
-    assert "arm word swapped" in fit_report.arm_word_markdown(list(arm_words.values()))
+
+def test_the_role_is_probed_against_the_arm_word_only_where_one_is_named(fixtures):
+    samples, errors = fixtures
+    assert "left arm" in samples[0].instruction or "right arm" in samples[0].instruction  # the handover names both
+    named = [sample for sample in samples if fit_report.swap_arm_words(sample.instruction) != sample.instruction]
+    probes = {(row["task"], row["keyframes"]): row for row in fit_report.summarise_arm_words(errors)}
+    assert set(probes) == {("handover_item", "all"), ("handover_item", "first")}  # lift_tray's names no arm
+    assert probes[("handover_item", "all")]["samples"] == len(named)
+    assert probes[("handover_item", "first")]["samples"] == 1
+    for row in probes.values():
+        assert 0.0 <= row["xi_accuracy_word_swapped"] <= 1.0
+    assert "arm word swapped" in fit_report.arm_word_markdown(list(probes.values()))
