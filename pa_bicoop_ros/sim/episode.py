@@ -62,11 +62,23 @@ class EpisodeResult:
     roles: str = ""
 
 
+MAX_SCENE_DRAWS = 20
+
+
 def start_episode(task: Task, sim: CellSimulation, seed: int) -> str:
-    """Reset the simulation to the seed's scene; returns the seed's instruction."""
+    """Reset the simulation to the seed's scene; returns the seed's instruction.
+
+    A draw that is already solved (handover_item's bar can land within reach of its mark) is drawn
+    again from the same generator: a seed's scene stays the same, and no episode succeeds before
+    anything moved (handover_item seeds 23, 100037, 200024 did)."""
     rng = np.random.default_rng(seed)
     sim.reset()
-    task.randomise(sim, rng)
+    for _ in range(MAX_SCENE_DRAWS):
+        task.randomise(sim, rng)
+        if not task.success(sim):
+            break
+    else:
+        raise RuntimeError(f"{task.name} seed {seed}: {MAX_SCENE_DRAWS} scenes drawn, every one already solved")
     instructions = task.episode_instructions(sim)
     return str(instructions[int(rng.integers(len(instructions)))])
 

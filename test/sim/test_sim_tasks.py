@@ -79,6 +79,15 @@ def test_randomisation_is_seeded_wide_and_inside_its_region(scene):
         assert inside[0] or (task.draws_roles and inside[1])
 
 
+def test_no_seed_starts_with_the_task_already_solved(scene):
+    # handover_item's bar region comes within 2.5 cm of its mark's, inside the mark's 4 cm radius:
+    # its seeds 23, 100037 and 200024 once drew solved scenes, and the expert "succeeded" at once.
+    task, sim = scene
+    for seed in (*range(40), 100037, 100089, 200024, 200036):
+        start_episode(task, sim, seed)
+        assert not task.success(sim), f"{task.name} seed {seed} starts solved"
+
+
 def test_asymmetric_tasks_draw_both_roles_and_say_so(cell):
     for name, role in (("handover_item", "giver"), ("put_item_in_bin", "picker")):
         task = make_task(name)
