@@ -237,11 +237,14 @@ def _matching_qos(publishers) -> QoSProfile:
 
 
 def format_status(status: RecorderStatus, previous: RecorderStatus, elapsed_s: float) -> str:
-    """One line: what is being recorded, each topic's rate since the last line, drops."""
+    """One line: what is being recorded, each topic's rate since the last line, drops.
+
+    The counts start again at each episode, so across an episode's start the rate counts only the
+    new episode's messages (before, it went negative)."""
     head = f"recording {status.episode.name}" if status.recording else "idle"
     parts = []
     for topic, counts in status.topics.items():
-        before = previous.topics.get(topic)
+        before = previous.topics.get(topic) if previous.episode == status.episode else None
         rate = (counts.received - (before.received if before else 0)) / elapsed_s if elapsed_s > 0 else 0.0
         limited = f" {counts.rate_limited} rate-limited" if counts.rate_limited else ""
         parts.append(f"{topic} {rate:.1f} Hz {counts.recorded} rec {counts.dropped} drop{limited}")

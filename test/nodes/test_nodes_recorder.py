@@ -1,11 +1,14 @@
 """recorder_node under real rclpy: a recorder that falls behind loses nothing of a reliable stream."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from pa_bicoop_ros.data.recorder import RecorderStatus, TopicCounts
 from pa_bicoop_ros.messages.joint_state import ArmJointNames, arms_to_joint_state
+from pa_bicoop_ros.nodes.recorder_node import format_status
 
 TOPIC = "/recorder_test/joint_states"
 BURST = 300  # three times the subscription's depth
@@ -100,3 +103,14 @@ def test_a_stop_signal_keeps_every_message_published_before_it(tmp_path, rclpy_c
     first = min(recorded)  # the recorder subscribes a moment after the publisher appears
     missing = set(range(first, signalled_at)) - recorded
     assert not missing, f"{len(missing)} messages published before SIGINT are not in the bag: {sorted(missing)[:10]}"
+
+
+def test_the_status_line_rate_starts_again_with_each_episode():
+    def status(episode, received):
+        return RecorderStatus(True, Path(episode), 0, {"/joint_states": TopicCounts(received, received)})
+
+    # 2 s apart: 200 more messages in the same episode is 100 Hz; 30 in a new one, counted from 0.
+    same_episode = format_status(status("episode_0000", 400), status("episode_0000", 200), 2.0)
+    assert "/joint_states 100.0 Hz 400 rec" in same_episode
+    next_episode = format_status(status("episode_0001", 30), status("episode_0000", 400), 2.0)
+    assert "/joint_states 15.0 Hz 30 rec" in next_episode
