@@ -7,7 +7,9 @@ first frame for j = 0) to the keyframe's own frame. The primary arm is, in this 
    releases: it acts on the object);
 2. ``motion``: when both or neither gripper changed, the arm whose tool travelled the longer path
    (the sum of its tool position steps, frame by frame, from forward kinematics), if the two paths
-   differ by more than ``path_tie_m``;
+   differ by more than ``path_tie_m`` and by more than ``path_tie_fraction`` of the longer one (two
+   arms lifting a tray together travel 50 cm each and differ by 1-2 cm with the tray's placement:
+   that says nothing about which arm leads);
 3. ``previous``: otherwise the previous keyframe's primary arm; ``default`` (``first_primary``)
    while no keyframe of the episode has been decided by steps 1-2 or an override. A ``default``
    label says only that the demonstration did not tell: the left-right mirror
@@ -42,15 +44,21 @@ ROLE_SOURCES = ("gripper", "motion", "previous", "default", "override")
 @dataclass(frozen=True)
 class RoleSettings:
     """path_tie_m: tool path lengths closer than this are a tie (1 cm: below any deliberate motion).
+    path_tie_fraction: and so are paths closer than this fraction of the longer one. At 10 %, the
+    symmetric tasks' joint motions tie (1.2-1.7 cm apart on 50-54 cm paths in the simulator's
+    demonstrations), while a handover's motions stay decided (the closest pair: 3.2 cm against 0).
     first_primary: the primary arm when keyframe 0 is a tie (the right arm: most demonstrators'
     dominant hand)."""
 
     path_tie_m: float = 0.01
+    path_tie_fraction: float = 0.1
     first_primary: str = "right"
 
     def __post_init__(self) -> None:
         if not self.path_tie_m >= 0:
             raise ValueError(f"path_tie_m must be >= 0, got {self.path_tie_m}")
+        if not 0 <= self.path_tie_fraction < 1:
+            raise ValueError(f"path_tie_fraction must be in [0, 1), got {self.path_tie_fraction}")
         if self.first_primary not in ARM_SIDES:
             raise ValueError(f"first_primary must be one of {', '.join(ARM_SIDES)}, got {self.first_primary!r}")
 
@@ -122,7 +130,7 @@ def label_roles(
             role, source = overrides[index], "override"
         elif changed.sum() == 1:
             role, source = int(np.argmax(changed)), "gripper"
-        elif abs(path[0] - path[1]) > settings.path_tie_m:
+        elif abs(path[0] - path[1]) > max(settings.path_tie_m, settings.path_tie_fraction * path.max()):
             role, source = int(np.argmax(path)), "motion"
         else:
             role, source = previous, "previous" if decided else "default"

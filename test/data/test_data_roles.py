@@ -75,8 +75,21 @@ def test_a_tie_keeps_the_previous_primary_and_the_first_tie_takes_the_default():
     assert labels.sources == ("default", "motion", "previous")
     first_left = demo.label([tie, left_moves, still], RoleSettings(first_primary="left"))
     assert first_left.primary.tolist() == [LEFT, LEFT, LEFT]
-    strict = demo.label([tie, left_moves, still], RoleSettings(path_tie_m=0.001))
+    strict = demo.label([tie, left_moves, still], RoleSettings(path_tie_m=0.001, path_tie_fraction=0.0))
     assert strict.primary.tolist() == [RIGHT, LEFT, LEFT] and strict.sources[0] == "motion"
+
+
+def test_long_joint_motions_a_few_percent_apart_are_a_tie():
+    # As the symmetric tasks' first motion: both tools 50 cm, 1.5 cm apart (3 %); the mirror then
+    # keeps the default instead of flipping a label the demonstration never decided.
+    demo = Demo()
+    together = demo.move(10, left=(0.3, 0, 0.4), right=(0.3, 0, 0.381))  # 50.0 and 48.5 cm
+    left_leads = demo.move(4, left=(0.032, 0, 0))  # 3.2 cm against 0: decided
+    labels = demo.label([together, left_leads])
+    assert labels.sources == ("default", "motion")
+    assert labels.primary.tolist() == [RIGHT, LEFT]
+    absolute_only = demo.label([together, left_leads], RoleSettings(path_tie_fraction=0.0))
+    assert absolute_only.sources == ("motion", "motion")
 
 
 def test_the_override_file_wins(tmp_path):
@@ -118,5 +131,7 @@ def test_a_malformed_override_file_is_refused_naming_file_and_key(tmp_path, text
 def test_bad_settings_and_frames_are_refused():
     with pytest.raises(ValueError, match="first_primary"):
         RoleSettings(first_primary="middle")
+    with pytest.raises(ValueError, match="path_tie_fraction"):
+        RoleSettings(path_tie_fraction=1.0)
     with pytest.raises(ValueError, match="observation frame before it"):
         label_roles([3], [3], np.zeros((4, 2), bool), np.zeros((4, 2, 3)))
