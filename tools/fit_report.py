@@ -55,12 +55,15 @@ def fit_errors(checkpoint: LoadedCheckpoint, dataset: Sequence[KeyframeSample]) 
         samples = [dataset[i] for i in range(first, min(first + BATCH, len(dataset)))]
         batch = collate_samples(samples)
         keyframes = decode_keyframes(network(*network_inputs(batch, views, network.tokenize)), views, network.config)
-        swapped_batch = dataclasses.replace(batch, instructions=[swap_arm_words(text) for text in batch.instructions])
-        swapped = decode_keyframes(network(*network_inputs(swapped_batch, views, network.tokenize)), views,
-                                   network.config)
-        for sample, keyframe, other in zip(samples, keyframes, swapped):
+        swapped_texts = [swap_arm_words(text) for text in batch.instructions]
+        swapped = keyframes  # a batch whose instructions name no arm needs no second pass
+        if swapped_texts != batch.instructions:
+            swapped_batch = dataclasses.replace(batch, instructions=swapped_texts)
+            swapped = decode_keyframes(network(*network_inputs(swapped_batch, views, network.tokenize)), views,
+                                       network.config)
+        for sample, keyframe, other, swapped_text in zip(samples, keyframes, swapped, swapped_texts):
             true_arm = ARM_SIDES[sample.primary]
-            if swap_arm_words(sample.instruction) != sample.instruction:
+            if swapped_text != sample.instruction:
                 for scope in ("all", "first") if sample.keyframe_index == 0 else ("all",):
                     row = errors[(sample.task, f"xi_{scope}")]
                     row["xi"].append(float(keyframe.primary_arm == true_arm))

@@ -618,9 +618,12 @@ class SafetyLayer:
         """Samples at rest in the three periods before `stamp_s`, at whichever of the last accepted
         command (or the latched hold position) and the measured position `positions` is nearer (the
         command on a tie); and whether that is a measurement (the latched hold position is one)."""
-        commanded = self._history[-1].positions if self._history else None
-        candidates = [(c, c is not commanded) for c in (commanded if commanded is not None else self._latched_measured,
-                                                        self._measured) if c is not None]
+        # (positions, whether they were measured), the command first so that it wins a tie.
+        if self._history:
+            candidates = [(self._history[-1].positions, False)]
+        else:
+            candidates = [(self._latched_measured, True)]
+        candidates = [(q, measured) for q, measured in [*candidates, (self._measured, True)] if q is not None]
         nearest, measured = min(candidates, key=lambda c: float(np.max(np.abs(positions - c[0]) / self._max_step)))
         period = self.parameters.control_period_s
         return [_Sample(nearest, stamp_s - k * period) for k in (3, 2, 1)], measured

@@ -59,6 +59,6 @@ def test_the_role_is_probed_against_the_arm_word_only_where_one_is_named(fixture
     assert set(probes) == {("handover_item", "all"), ("handover_item", "first")}  # lift_tray's names no arm
     assert probes[("handover_item", "all")]["samples"] == len(named)
     assert probes[("handover_item", "first")]["samples"] == 1
-    for row in probes.values():
-        assert 0.0 <= row["xi_accuracy_word_swapped"] <= 1.0
+    # Unswapped, the probe scores the very roles the fit rows score: the fitted handover's.
+    assert probes[("handover_item", "all")]["xi_accuracy"] >= 0.8
     assert "arm word swapped" in fit_report.arm_word_markdown(list(probes.values()))
