@@ -140,6 +140,15 @@ def save_checkpoint(
         raise
 
 
+def save_deployable_copy(source: str | Path, destination: str | Path) -> LoadedCheckpoint:
+    """Write `source` to `destination` without its training state (the optimizer's moments are
+    two thirds of a run's last.pt): the same weights, configuration and provenance, checked by
+    load_checkpoint on the way. Returns the copy as loaded."""
+    loaded = load_checkpoint(source)
+    save_checkpoint(destination, loaded.network, loaded.scene, provenance=loaded.provenance)
+    return load_checkpoint(destination)
+
+
 def load_checkpoint(path: str | Path, expected_cell: CellConfig | None = None) -> LoadedCheckpoint:
     """Read and check a checkpoint; with `expected_cell`, also check it fits that cell."""
     path = Path(path)

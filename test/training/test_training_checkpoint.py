@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from pa_bicoop_ros.model.checkpoint import CheckpointError, SceneSpec, load_checkpoint, save_checkpoint
+from pa_bicoop_ros.model.checkpoint import (
+    CheckpointError,
+    SceneSpec,
+    load_checkpoint,
+    save_checkpoint,
+    save_deployable_copy,
+)
 from pa_bicoop_ros.model.config import load_model_config
 from pa_bicoop_ros.model.decoding import decode_keyframes
 from pa_bicoop_ros.model.network import PABiCoopNetwork
@@ -93,6 +99,9 @@ def test_the_instructions_trained_on_travel_and_old_checkpoints_still_load(saved
     save_checkpoint(listed, network, scene, provenance={"instructions": ["lift the tray", "push the box"]})
     assert load_checkpoint(listed).trained_instructions == ("lift the tray", "push the box")
     assert load_checkpoint(path).trained_instructions is None
+    # A checkpoint written before provenance listed its instructions.
+    legacy = rewrite(listed, tmp_path / "legacy.pt", lambda content: content["provenance"].pop("instructions"))
+    assert load_checkpoint(legacy).trained_instructions is None
     assert load_checkpoint(default_checkpoint_file(), expected_cell=cell).trained_instructions is None  # shipped
     bad = rewrite(listed, tmp_path / "bad.pt", lambda content: content["provenance"].update(instructions="lift"))
     with pytest.raises(CheckpointError, match="provenance.instructions must be a list of strings"):
@@ -138,3 +147,21 @@ def test_saving_is_atomic_and_leaves_no_temporary_files(saved, tmp_path):
     save_checkpoint(target, network, scene)
     assert [p.name for p in tmp_path.iterdir()] == ["again.pt"]
     assert load_checkpoint(target).training is None
+
+
+def test_a_deployable_copy_keeps_everything_but_the_training_state(saved, tmp_path, samples):
+    path, network, scene = saved
+    listed = tmp_path / "listed.pt"
+    save_checkpoint(listed, network, scene, training={"iteration": 7, "moments": torch.ones(20000)},
+                    provenance={"instructions": ["lift the tray"], "episode_seeds": {"lift_tray": [0, 1]}})
+    copy = save_deployable_copy(listed, tmp_path / "shipped.pt")
+    assert copy.training is None
+    assert copy.provenance == load_checkpoint(listed).provenance
+    assert copy.config == network.config and copy.scene == scene
+    assert (tmp_path / "shipped.pt").stat().st_size < listed.stat().st_size - 60_000
+    before, _ = predictions(network, scene.renderer(network.config), samples)
+    after, _ = predictions(copy.network, copy.renderer, samples)
+    torch.testing.assert_close(after.primary.heatmap_logits, before.primary.heatmap_logits, rtol=0, atol=0)
+    with pytest.raises(CheckpointError, match="no such file"):
+        save_deployable_copy(tmp_path / "missing.pt", tmp_path / "never.pt")
+    assert not (tmp_path / "never.pt").exists()
