@@ -30,6 +30,6 @@ loss:
   auxiliary_point_unit_px: 4.0  # the 2D-point MSE in 4 px units: at the start it weighs about what L_P does (#15)
 ablation:
   decoders: primary_auxiliary  # or primary_primary (then auxiliary_frame must be base)
-  auxiliary_frame: primary     # C_pc (the paper) or base (C_bc)
+  auxiliary_frame: primary     # C_pc (the paper), base (C_bc) or primary_mirrored (C_pc, mirrored for a left primary)
   role: learned                # or fixed_left / fixed_right
   primary_token: argmax        # the paper; soft: differentiable expectations (before #15)

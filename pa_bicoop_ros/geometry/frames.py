@@ -11,11 +11,15 @@ as a function of the first's:
   arrays shaped (..., V, 2).
 
 Their exact SE(3) counterpart, the full relative pose, is given alongside.
+
+The mirrored C_pc (auxiliary_frame primary_mirrored) writes a left primary's offsets and relative
+rotation as the cell's mirror y -> -y shows them, so that "the other arm's side" is one direction
+whichever arm is primary: :func:`mirrored_euler` is the rotation half of that reflection.
 """
 
 from __future__ import annotations
 
-from pa_bicoop_ros.geometry.array_namespace import Array, as_floats, require_trailing_shape
+from pa_bicoop_ros.geometry.array_namespace import Array, as_float, as_floats, namespace, require_trailing_shape
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix, matrix_to_euler
 from pa_bicoop_ros.geometry.se3 import compose, relative
 
@@ -31,6 +35,29 @@ def auxiliary_euler_to_primary(primary_euler_bc: Array, auxiliary_euler_bc: Arra
     primary_euler_bc, auxiliary_euler_bc = as_floats(primary_euler_bc, auxiliary_euler_bc)
     primary_rotation_transposed = euler_to_matrix(primary_euler_bc).swapaxes(-1, -2)
     return matrix_to_euler(primary_rotation_transposed @ euler_to_matrix(auxiliary_euler_bc))
+
+
+# (M R M)_ij = m_i m_j R_ij for M = diag(1, -1, 1): the entries pairing y with x or z change sign.
+_MIRROR_SIGNS = [[1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], [1.0, -1.0, 1.0]]
+
+
+def mirrored_euler(euler_deg: Array) -> Array:
+    """Euler angles (..., 3) of the rotation seen in the mirror y -> -y, M R M with M = diag(1, -1, 1)
+    (a rotation again, M being applied twice), in [0, 360). Its own inverse."""
+    matrix, signs = as_floats(euler_to_matrix(as_float(euler_deg)), _MIRROR_SIGNS)
+    return matrix_to_euler(matrix * signs)
+
+
+def mirrored_where(rows: Array, offsets: Array, euler_deg: Array, offset_signs: Array) -> tuple[Array, Array]:
+    """C_pc offsets (B, V, 2) and relative Euler angles (B, 3), with the rows where `rows` (B,) is
+    true as the mirror y -> -y shows them; offset_signs (V, 2) are the views' (a renderer's
+    mirrored_offset_signs). Its own inverse: the same call maps the mirrored C_pc back."""
+    offsets, euler_deg, offset_signs = as_floats(offsets, euler_deg, offset_signs)
+    require_trailing_shape(offsets, tuple(offset_signs.shape), "offsets")
+    xp = namespace(offsets)
+    rows = xp.asarray(rows) != 0
+    mirrored_offsets = xp.where(rows[:, None, None], offsets * offset_signs, offsets)
+    return mirrored_offsets, xp.where(rows[:, None], mirrored_euler(euler_deg), euler_deg)
 
 
 def offsets_from_points(primary_points_2d: Array, auxiliary_points_2d: Array) -> Array:

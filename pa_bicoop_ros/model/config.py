@@ -19,7 +19,7 @@ from pa_bicoop_ros.resources import shipped_config_path
 
 VIEW_NAMES = ("top", "front", "side", "back", "left", "right")
 DECODER_MODES = ("primary_auxiliary", "primary_primary")
-AUXILIARY_FRAMES = ("primary", "base")  # C_pc (the paper) or C_bc
+AUXILIARY_FRAMES = ("primary", "base", "primary_mirrored")  # C_pc (the paper), C_bc, C_pc mirrored for a left primary
 ROLE_MODES = ("learned", "fixed_left", "fixed_right")
 PRIMARY_TOKENS = ("argmax", "soft")  # the auxiliary decoder reads the primary's argmax (the paper) or expectations
 

@@ -6,7 +6,9 @@ Auxiliary, auxiliary_frame primary (the paper's coordinate transformation):
 R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, where V_P are the
 2D points of the decoded primary translation in every view (so the auxiliary is placed relative
 to where the primary arm will actually go).
-auxiliary_frame base: the auxiliary's own 2D points and angles, no transform. primary_primary:
+auxiliary_frame primary_mirrored: the same, after mirroring the prediction back where xi (or the
+fixed role) makes the left arm primary. auxiliary_frame base: the auxiliary's own 2D points and
+angles, no transform. primary_primary:
 the second decoder is decoded like the primary. Finally xi (or the fixed role) says which
 physical arm is the primary.
 """
@@ -18,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_base, points_from_offsets
+from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_base, mirrored_where, points_from_offsets
 from pa_bicoop_ros.geometry.rotations import bins_to_euler, euler_to_quaternion, wrap_degrees
 from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.outputs import (
@@ -86,13 +88,18 @@ def _primary_pose(
 def _auxiliary_pose(
     prediction: AuxiliaryPrediction,
     primary: _BatchPose,
+    roles: torch.Tensor,
     projection: ViewProjection,
     config: ModelConfig,
 ) -> _BatchPose:
     pixels = prediction.points * config.image_size
-    if config.ablation.auxiliary_frame == "primary":
+    if config.ablation.auxiliary_frame in ("primary", "primary_mirrored"):
+        euler = prediction.euler_deg
+        if config.ablation.auxiliary_frame == "primary_mirrored":  # back from the mirror, by the role read
+            signs = projection.mirrored_offset_signs().to(pixels)
+            pixels, euler = mirrored_where(roles == LEFT_PRIMARY, pixels, euler, signs)
         pixels = points_from_offsets(projection.points_to_pixels(primary.position), pixels)
-        euler = auxiliary_euler_to_base(primary.euler_deg, prediction.euler_deg)
+        euler = auxiliary_euler_to_base(primary.euler_deg, euler)
     else:
         euler = wrap_degrees(prediction.euler_deg)
     position = projection.pixels_to_points(pixels)
@@ -116,10 +123,6 @@ def decode_keyframes(
     output: NetworkOutput, projection: ViewProjection, config: ModelConfig
 ) -> list[KeyframePrediction]:
     primary = _primary_pose(output.primary, projection, config)
-    if isinstance(output.auxiliary, AuxiliaryPrediction):
-        auxiliary = _auxiliary_pose(output.auxiliary, primary, projection, config)
-    else:
-        auxiliary = _primary_pose(output.auxiliary, projection, config)
     batch = primary.position.shape[0]
     if output.role_logits is not None:
         role_probabilities = torch.softmax(output.role_logits, -1)
@@ -128,6 +131,10 @@ def decode_keyframes(
     else:
         roles = torch.full((batch,), fixed_role_class(config.ablation.role), dtype=torch.long)
         confidence = torch.ones(batch)
+    if isinstance(output.auxiliary, AuxiliaryPrediction):
+        auxiliary = _auxiliary_pose(output.auxiliary, primary, roles.to(primary.position.device), projection, config)
+    else:
+        auxiliary = _primary_pose(output.auxiliary, projection, config)
     primary, auxiliary = (
         _BatchPose(*(tensor.detach().float().cpu() for tensor in vars(pose).values()))
         for pose in (primary, auxiliary)

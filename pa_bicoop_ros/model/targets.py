@@ -7,6 +7,9 @@ then expressed in the configured auxiliary frame:
 * C_pc (auxiliary_frame primary, the paper): per-view 2D offsets = auxiliary pixels - primary
   pixels (geometry.frames.offsets_from_points) and Euler angles relative to the ground-truth
   primary rotation (geometry.frames.auxiliary_euler_to_primary);
+* mirrored C_pc (auxiliary_frame primary_mirrored): C_pc, and where the left arm is primary both
+  as the cell's mirror y -> -y shows them (geometry.frames.mirrored_where), so that the side the
+  auxiliary arm lies on is one direction whichever arm is primary;
 * C_bc (auxiliary_frame base): the auxiliary's own pixels and Euler angles.
 2D targets for the auxiliary decoder are in pixels divided by S, like its outputs. Heatmap targets
 are the renderer's Gaussians (sigma from the config) at the projected ground-truth points.
@@ -18,7 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
-from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_primary, offsets_from_points
+from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_primary, mirrored_where, offsets_from_points
 from pa_bicoop_ros.geometry.rotations import euler_to_bins, quaternion_to_euler
 from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.outputs import LEFT_PRIMARY, RIGHT_PRIMARY, fixed_role_class
@@ -108,9 +111,12 @@ def build_targets(
 
     primary = arm_targets(primary_arm)
     auxiliary = arm_targets(1 - primary_arm)
-    if config.ablation.auxiliary_frame == "primary":
+    if config.ablation.auxiliary_frame in ("primary", "primary_mirrored"):
         points = offsets_from_points(primary.pixels, auxiliary.pixels)
         euler = auxiliary_euler_to_primary(primary.euler_deg, auxiliary.euler_deg)
+        if config.ablation.auxiliary_frame == "primary_mirrored":
+            signs = projection.mirrored_offset_signs().to(points)
+            points, euler = mirrored_where(primary_arm == LEFT_PRIMARY, points, euler, signs)
     else:
         points, euler = auxiliary.pixels, auxiliary.euler_deg
     return LossTargets(

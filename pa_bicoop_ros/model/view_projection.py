@@ -28,5 +28,8 @@ class ViewProjection(Protocol):
     def soft_pixels(self, heatmaps: torch.Tensor) -> torch.Tensor:
         """(B, V, S, S) logits -> (B, V, 2) expected pixels under each view's softmax."""
 
+    def mirrored_offset_signs(self) -> torch.Tensor:
+        """(V, 2) per view and image axis: -1 where a 2D offset changes sign in the mirror y -> -y, else 1."""
+
     def gaussian_heatmaps(self, pixels: torch.Tensor, sigma_px: float) -> torch.Tensor:
         """(..., V, 2) pixels -> (..., V, S, S) Gaussians around them, each view summing to 1."""

@@ -160,6 +160,11 @@ class VirtualViews:
         )
 
     # ---------------------------------------------------------------- 3D -> 2D
+    def mirrored_offset_signs(self) -> torch.Tensor:
+        """(V, 2): the factors a 2D offset between two points takes, per view and image axis, when
+        the scene is seen in the mirror y -> -y: -1 where the image axis runs along y, else 1."""
+        return torch.as_tensor(np.where(self._axes[:, :2] == _AXIS_INDEX["y"], -1.0, 1.0), dtype=torch.float32)
+
     def points_to_pixels(self, points: torch.Tensor) -> torch.Tensor:
         """Continuous pixel coordinates (..., V, 2) as (u, v) = (column, row) of points (..., 3).
 

@@ -1,4 +1,4 @@
-"""The paper's C_pc <-> C_bc conversions for the auxiliary arm."""
+"""The paper's C_pc <-> C_bc conversions for the auxiliary arm, and the mirrored C_pc."""
 
 import numpy as np
 import pytest
@@ -11,6 +11,8 @@ from pa_bicoop_ros.geometry.frames import (
     auxiliary_euler_to_primary,
     auxiliary_pose_in_base,
     auxiliary_pose_in_primary,
+    mirrored_euler,
+    mirrored_where,
     offsets_from_points,
     points_from_offsets,
 )
@@ -106,3 +108,38 @@ def test_torch_matches_numpy():
     points = rng.uniform(0.0, 224.0, size=(16, 3, 2))
     offsets = offsets_from_points(torch.from_numpy(points), torch.from_numpy(points[::-1].copy()))
     assert isinstance(offsets, torch.Tensor)
+
+
+MIRROR = np.diag([1.0, -1.0, 1.0])
+
+
+@PROPERTY
+@given(eulers)
+def test_the_mirrored_rotation_is_m_r_m_and_its_own_inverse(euler):
+    mirrored = mirrored_euler(euler)
+    assert_allclose(euler_to_matrix(mirrored), MIRROR @ euler_to_matrix(euler) @ MIRROR, atol=1e-9)
+    assert_allclose(euler_to_matrix(mirrored_euler(mirrored)), euler_to_matrix(euler), atol=1e-9)
+
+
+def test_mirrored_where_mirrors_only_the_rows_asked_for_and_undoes_itself():
+    import torch
+
+    rng = np.random.default_rng(4)
+    offsets, euler = rng.normal(size=(3, 2, 2)), rng.uniform(0, 360, size=(3, 3))
+    signs = np.array([[-1.0, 1.0], [1.0, 1.0]])  # a view whose u runs along y, and one that shows no y
+    rows = np.array([True, False, True])
+    mirrored_offsets, mirrored = mirrored_where(rows, offsets, euler, signs)
+    assert_array_equal(mirrored_offsets[1], offsets[1])
+    assert_array_equal(mirrored[1], euler[1])
+    assert_array_equal(mirrored_offsets[0], offsets[0] * signs)
+    assert_allclose(euler_to_matrix(mirrored[2]), MIRROR @ euler_to_matrix(euler[2]) @ MIRROR, atol=1e-9)
+    back_offsets, back = mirrored_where(rows, mirrored_offsets, mirrored, signs)
+    assert_allclose(back_offsets, offsets)
+    assert_allclose(euler_to_matrix(back), euler_to_matrix(euler), atol=1e-9)
+    # The same on tensors, the model's kind.
+    as_tensors = mirrored_where(torch.as_tensor(rows), torch.as_tensor(offsets), torch.as_tensor(euler),
+                                torch.as_tensor(signs))
+    assert_allclose(as_tensors[0].numpy(), mirrored_offsets)
+    assert_allclose(as_tensors[1].numpy(), mirrored)
+    with pytest.raises(ValueError, match="offsets must have shape"):
+        mirrored_where(rows, offsets[:, :1], euler, signs)

@@ -5,7 +5,7 @@ import pytest
 import torch
 from model_support import make_views, perfect_output
 
-from pa_bicoop_ros.geometry.rotations import euler_to_quaternion, quaternion_to_matrix
+from pa_bicoop_ros.geometry.rotations import euler_to_matrix, euler_to_quaternion, quaternion_to_matrix
 from pa_bicoop_ros.model.decoding import decode_keyframes
 from pa_bicoop_ros.model.targets import KeyframeLabels, build_targets
 
@@ -36,7 +36,9 @@ def _rotation_error_deg(quaternion: np.ndarray, euler: torch.Tensor) -> float:
 
 
 @pytest.mark.parametrize(
-    "decoders, frame", [("primary_auxiliary", "primary"), ("primary_auxiliary", "base"), ("primary_primary", "base")]
+    "decoders, frame",
+    [("primary_auxiliary", "primary"), ("primary_auxiliary", "primary_mirrored"), ("primary_auxiliary", "base"),
+     ("primary_primary", "base")],
 )
 def test_perfect_outputs_decode_to_the_ground_truth_of_each_physical_arm(tiny_config, decoders, frame):
     config = tiny_config.changed(ablation=dict(decoders=decoders, auxiliary_frame=frame))
@@ -83,3 +85,31 @@ def test_arm_lookup_refuses_an_unknown_side(tiny_config):
     keyframe = decode_keyframes(output, views, tiny_config)[0]
     with pytest.raises(ValueError, match="arm side must be one of"):
         keyframe.arm("middle")
+
+
+def test_the_mirrored_frame_gives_a_scene_and_its_mirror_one_auxiliary_target(tiny_config):
+    """The mirror y -> -y swaps the arms (so the roles): in C_pc the auxiliary's offset then points
+    the other way along y, in the mirrored C_pc it is the same target, rotation included."""
+    labels = _labels()
+    mirror = torch.tensor([1.0, -1.0, 1.0])
+    quaternion_mirror = torch.tensor([-1.0, 1.0, -1.0, 1.0])  # M R M for M = diag(1, -1, 1)
+    seen_in_the_mirror = KeyframeLabels(
+        positions=labels.positions.flip(1) * mirror,
+        quaternions=labels.quaternions.flip(1) * quaternion_mirror,
+        gripper_closed=labels.gripper_closed.flip(1),
+        ignore_collisions=labels.ignore_collisions.flip(1),
+        primary_arm=1 - labels.primary_arm,
+    )
+    views = make_views(tiny_config)
+    paper = [build_targets(each, views, tiny_config) for each in (labels, seen_in_the_mirror)]
+    y_axis = views.mirrored_offset_signs() < 0
+    torch.testing.assert_close(paper[1].auxiliary_points[:, y_axis], -paper[0].auxiliary_points[:, y_axis])
+    assert not torch.allclose(paper[1].auxiliary_points, paper[0].auxiliary_points)
+    config = tiny_config.changed(ablation=dict(auxiliary_frame="primary_mirrored"))
+    mirrored = [build_targets(each, views, config) for each in (labels, seen_in_the_mirror)]
+    torch.testing.assert_close(mirrored[1].auxiliary_points, mirrored[0].auxiliary_points, atol=1e-6, rtol=0)
+    rotations = [euler_to_matrix(targets.auxiliary_euler_deg.double()) for targets in mirrored]
+    torch.testing.assert_close(rotations[1], rotations[0], atol=1e-5, rtol=0)
+    # The right primary's targets are the paper's C_pc unchanged.
+    right = labels.primary_arm == 1
+    torch.testing.assert_close(mirrored[0].auxiliary_points[right], paper[0].auxiliary_points[right])

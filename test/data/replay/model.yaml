@@ -29,5 +29,5 @@ loss:
   kappa: 0.002777777777777778  # 1 / 360
 ablation:
   decoders: primary_auxiliary  # or primary_primary (then auxiliary_frame must be base)
-  auxiliary_frame: primary     # C_pc (the paper) or base (C_bc)
+  auxiliary_frame: primary     # C_pc (the paper), base (C_bc) or primary_mirrored (C_pc, mirrored for a left primary)
   role: learned                # or fixed_left / fixed_right
