@@ -102,7 +102,9 @@ def test_the_instructions_trained_on_travel_and_old_checkpoints_still_load(saved
     # A checkpoint written before provenance listed its instructions.
     legacy = rewrite(listed, tmp_path / "legacy.pt", lambda content: content["provenance"].pop("instructions"))
     assert load_checkpoint(legacy).trained_instructions is None
-    assert load_checkpoint(default_checkpoint_file(), expected_cell=cell).trained_instructions is None  # shipped
+    shipped = load_checkpoint(default_checkpoint_file(), expected_cell=cell)
+    assert "lift the tray with both arms" in shipped.trained_instructions
+    assert shipped.training is None  # the shipped file carries no optimizer state
     bad = rewrite(listed, tmp_path / "bad.pt", lambda content: content["provenance"].update(instructions="lift"))
     with pytest.raises(CheckpointError, match="provenance.instructions must be a list of strings"):
         load_checkpoint(bad)
