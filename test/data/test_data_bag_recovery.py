@@ -20,6 +20,7 @@ from pa_bicoop_ros.data.mcap_storage import DurableWriter
 KILLS = 10
 DRIVER = Path(__file__).with_name("recording_to_kill.py")
 STORE = get_typestore(Stores.ROS2_JAZZY)
+TOPICS = {"/camera/color/image_raw", "/joint_states"}  # what recording_to_kill.py records
 
 
 def read_all(bag):
@@ -33,11 +34,14 @@ def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp
     drivers = [subprocess.Popen([sys.executable, str(DRIVER), str(tmp_path / f"run{attempt}")], stdout=subprocess.PIPE,
                                 text=True) for attempt in range(KILLS)]
     try:
-        episodes, kill_at = [], []
+        episodes, kill_at, early_lines = [], [], []
         for driver in drivers:
             first = driver.stdout.readline()
             assert first.startswith("started"), first
             episodes.append(Path(first.split()[1]))
+            # The kill falls 1.1-2 s after the recorder has acknowledged both topics: on a loaded
+            # machine its first messages may come well after "started".
+            early_lines.append(lines_until_each_topic_acknowledged(driver))
             kill_at.append(time.monotonic() + rng.uniform(1.1, 2.0))
         killed_ns = [0] * KILLS
         for attempt in sorted(range(KILLS), key=kill_at.__getitem__):
@@ -50,13 +54,13 @@ def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp
     for attempt, (driver, episode) in enumerate(zip(drivers, episodes)):
         out = tmp_path / f"run{attempt}"
         # What follows the last newline is a line the kill cut off: not acknowledged.
-        acknowledged = [line.split() for line in driver.communicate()[0].split("\n")[:-1]]
+        acknowledged = [line.split() for line in early_lines[attempt] + driver.communicate()[0].split("\n")[:-1]]
         assert unfinished_bags(out) == [episode]
         report = recover_bag(episode)
         recorded = set(read_all(episode))
         must_have = {(topic, int(stamp)) for topic, stamp in acknowledged
                      if int(stamp) < killed_ns[attempt] - 1_000_000_000}
-        assert {topic for topic, _ in must_have} == {"/camera/color/image_raw", "/joint_states"}
+        assert {topic for topic, _ in must_have} == TOPICS
         missing = must_have - recorded
         assert not missing, f"kill {attempt}: {len(missing)} messages older than 1 s lost ({report.summary()})"
         assert recorded <= {(topic, int(stamp)) for topic, stamp in acknowledged}
@@ -66,6 +70,17 @@ def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp
         custom = yaml.safe_load((episode / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
         assert (custom["task"], custom["seed"], custom["recovered"]) == ("lift_tray", "7", "true")
         assert unfinished_bags(out) == []
+
+
+def lines_until_each_topic_acknowledged(driver) -> list[str]:
+    """The driver's `TOPIC STAMP_NS` lines up to its first acknowledgement of every topic."""
+    lines, seen = [], set()
+    while seen != TOPICS:
+        line = driver.stdout.readline()
+        assert line.endswith("\n"), f"the recording ended before acknowledging {sorted(TOPICS - seen)}"
+        lines.append(line[:-1])
+        seen.add(line.split()[0])
+    return lines
 
 
 def write_bag(path, count, chunk_bytes):
