@@ -19,7 +19,7 @@ whichever arm is primary: :func:`mirrored_euler` is the rotation half of that re
 
 from __future__ import annotations
 
-from pa_bicoop_ros.geometry.array_namespace import Array, as_float, as_floats, namespace, require_trailing_shape
+from pa_bicoop_ros.geometry.array_namespace import Array, as_floats, namespace, require_trailing_shape
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix, matrix_to_euler
 from pa_bicoop_ros.geometry.se3 import compose, relative
 
@@ -44,7 +44,7 @@ _MIRROR_SIGNS = [[1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], [1.0, -1.0, 1.0]]
 def mirrored_euler(euler_deg: Array) -> Array:
     """Euler angles (..., 3) of the rotation seen in the mirror y -> -y, M R M with M = diag(1, -1, 1)
     (a rotation again, M being applied twice), in [0, 360). Its own inverse."""
-    matrix, signs = as_floats(euler_to_matrix(as_float(euler_deg)), _MIRROR_SIGNS)
+    matrix, signs = as_floats(euler_to_matrix(euler_deg), _MIRROR_SIGNS)
     return matrix_to_euler(matrix * signs)
 
 

@@ -45,9 +45,14 @@ class AblationSwitches(ConfigSchema):
     role: Literal[ROLE_MODES]
     primary_token: Literal[PRIMARY_TOKENS]
 
+    @property
+    def relative_to_primary(self) -> bool:
+        """Whether the auxiliary is predicted in a C_pc (the paper's or the mirrored one), not in C_bc."""
+        return self.auxiliary_frame != "base"
+
     @model_validator(mode="after")
     def _frame_fits_the_decoders(self) -> AblationSwitches:
-        if self.decoders == "primary_primary" and self.auxiliary_frame != "base":
+        if self.decoders == "primary_primary" and self.relative_to_primary:
             # Two primary decoders both predict heatmaps in C_bc: there is no C_pc prediction to switch.
             raise key_error("primary_primary decoders predict in C_bc: set it to base", "auxiliary_frame")
         return self

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_base, mirrored_where, points_from_offsets
+from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_base, points_from_offsets
 from pa_bicoop_ros.geometry.rotations import bins_to_euler, euler_to_quaternion, wrap_degrees
 from pa_bicoop_ros.model.config import ModelConfig
 from pa_bicoop_ros.model.outputs import (
@@ -33,6 +33,7 @@ from pa_bicoop_ros.model.outputs import (
     PrimaryPrediction,
     fixed_role_class,
 )
+from pa_bicoop_ros.model.targets import left_primary_in_the_mirror
 from pa_bicoop_ros.model.view_projection import ViewProjection
 
 
@@ -93,11 +94,10 @@ def _auxiliary_pose(
     config: ModelConfig,
 ) -> _BatchPose:
     pixels = prediction.points * config.image_size
-    if config.ablation.auxiliary_frame in ("primary", "primary_mirrored"):
+    if config.ablation.relative_to_primary:
         euler = prediction.euler_deg
         if config.ablation.auxiliary_frame == "primary_mirrored":  # back from the mirror, by the role read
-            signs = projection.mirrored_offset_signs().to(pixels)
-            pixels, euler = mirrored_where(roles == LEFT_PRIMARY, pixels, euler, signs)
+            pixels, euler = left_primary_in_the_mirror(pixels, euler, roles, projection)
         pixels = points_from_offsets(projection.points_to_pixels(primary.position), pixels)
         euler = auxiliary_euler_to_base(primary.euler_deg, euler)
     else:

@@ -82,6 +82,15 @@ class LossTargets:
     primary_arm: torch.Tensor  # (B,) int64: the role class the targets were mapped with
 
 
+def left_primary_in_the_mirror(
+    offsets: torch.Tensor, euler_deg: torch.Tensor, roles: torch.Tensor, projection: ViewProjection
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """C_pc offsets (B, V, 2, any unit) and relative Euler angles (B, 3), the rows whose role (B,)
+    is LEFT_PRIMARY as the mirror y -> -y shows them: the mirrored C_pc. Its own inverse, so
+    decoding maps a prediction back with it."""
+    return mirrored_where(roles == LEFT_PRIMARY, offsets, euler_deg, projection.mirrored_offset_signs().to(offsets))
+
+
 def role_classes(labels: KeyframeLabels, config: ModelConfig) -> torch.Tensor:
     """(B,) the primary arm per sample: the label when the role is learned, else the fixed arm."""
     if config.ablation.role == "learned":
@@ -111,12 +120,11 @@ def build_targets(
 
     primary = arm_targets(primary_arm)
     auxiliary = arm_targets(1 - primary_arm)
-    if config.ablation.auxiliary_frame in ("primary", "primary_mirrored"):
+    if config.ablation.relative_to_primary:
         points = offsets_from_points(primary.pixels, auxiliary.pixels)
         euler = auxiliary_euler_to_primary(primary.euler_deg, auxiliary.euler_deg)
         if config.ablation.auxiliary_frame == "primary_mirrored":
-            signs = projection.mirrored_offset_signs().to(points)
-            points, euler = mirrored_where(primary_arm == LEFT_PRIMARY, points, euler, signs)
+            points, euler = left_primary_in_the_mirror(points, euler, primary_arm, projection)
     else:
         points, euler = auxiliary.pixels, auxiliary.euler_deg
     return LossTargets(

@@ -128,6 +128,8 @@ class VirtualViews:
         votes = np.zeros((len(image_axes), 3))
         votes[np.arange(len(image_axes)), image_axes] = 1.0
         self._vote_weights = votes / votes.sum(0)  # (2V, 3)
+        self._mirrored_offset_signs = torch.as_tensor(np.where(self._axes[:, :2] == _AXIS_INDEX["y"], -1.0, 1.0),
+                                                      dtype=torch.float32)
         self._constants: dict[tuple[torch.device, torch.dtype], dict[str, torch.Tensor]] = {}
 
     @classmethod
@@ -163,7 +165,7 @@ class VirtualViews:
     def mirrored_offset_signs(self) -> torch.Tensor:
         """(V, 2): the factors a 2D offset between two points takes, per view and image axis, when
         the scene is seen in the mirror y -> -y: -1 where the image axis runs along y, else 1."""
-        return torch.as_tensor(np.where(self._axes[:, :2] == _AXIS_INDEX["y"], -1.0, 1.0), dtype=torch.float32)
+        return self._mirrored_offset_signs
 
     def points_to_pixels(self, points: torch.Tensor) -> torch.Tensor:
         """Continuous pixel coordinates (..., V, 2) as (u, v) = (column, row) of points (..., 3).
