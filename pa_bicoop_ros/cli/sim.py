@@ -58,7 +58,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     record.add_argument("--camera-width", type=_positive_int, default=640)
     record.add_argument("--camera-height", type=_positive_int, default=360)
     record.add_argument("--camera-rate", type=float, default=10.0, metavar="HZ")
-    record.add_argument("--rate-factor", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    record.add_argument("--rate-factor", type=float, default=1.0,
+                        help="simulated seconds per wall second at most (default 1); above 1 the simulator slows "
+                             "down to real time while the nodes it drives lag")
     record.add_argument("--compression", choices=("lz4", "zstd"), help="MCAP chunk compression of the bags")
     record.set_defaults(handler=run_record)
 

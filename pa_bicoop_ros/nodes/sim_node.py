@@ -4,7 +4,10 @@ It IS the dofbot_driver node (same subscriptions, services, /joint_states and di
 safety layer) built over simulated arms (sim.sim_arm), plus:
 - physics: each control cycle (one CONTROL_PERIOD_S of simulated time) the driver commands the
   servos, then the simulation steps; cycles run every CONTROL_PERIOD_S / rate_factor of wall time
-  (as fast as the CPU allows when it cannot keep up: the simulated clock then runs slower).
+  (as fast as the CPU allows when it cannot keep up: the simulated clock then runs slower). Above
+  rate_factor 1 they slow down to real time while the nodes it drives are behind (sim.pacing:
+  the trajectory node's streamed commands older than half the driver's command timeout, or the
+  expert waiting for its report), so a loaded machine records more slowly, not differently.
 - /clock (rosgraph_msgs/Clock): the simulated time, monotonic across resets. Joint states, images
   and the driver's checks use it; run trajectory_node and the recorder with use_sim_time:=true.
 - the cell's cameras rendered at camera_width x camera_height (intrinsics scaled by
@@ -20,7 +23,8 @@ safety layer) built over simulated arms (sim.sim_arm), plus:
   the expert's first keyframe (so a recorder started just after the reset has it).
 - /pa_bicoop/sim/task_status (diagnostic_msgs/DiagnosticStatus, latched, status_rate_hz and on
   every change): message running | done | no episode; values task, seed, episode, instruction,
-  success, done, reason, keyframes, sim_time (the episode's, at its end once done).
+  success, done, reason, keyframes, sim_time (the episode's, at its end once done), held_cycles
+  (timer firings the pacing skipped since the start).
 - expert mode (expert: true): the task's scripted expert publishes its keyframes on
   /pa_bicoop/keyframe, paced by /pa_bicoop/trajectory_status (sim.live_episode says how).
 The arms start at home with the model's own object placement until the first ~/reset.
@@ -30,6 +34,8 @@ from __future__ import annotations
 
 from functools import partial
 from typing import Sequence
+
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -51,6 +57,7 @@ from pa_bicoop_ros.nodes.dofbot_driver import DofbotDriverNode
 from pa_bicoop_ros.nodes.parameters import ParameterError, declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, run_node
 from pa_bicoop_ros.sim.live_episode import LiveEpisode, TrajectoryReport
+from pa_bicoop_ros.sim.pacing import ChainLag, CyclePacing
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.sim_arm import SimArm, SimServos
 from pa_bicoop_ros.sim.simulation import CONTROL_PERIOD_S, CellSimulation, compile_cell_model
@@ -69,6 +76,9 @@ class SimNode(DofbotDriverNode):
         # The driver's cycle, re-timed: one control period of simulated time per rate_factor of it in wall time.
         self.destroy_timer(self.control_timer)
         self.control_timer = self.create_timer(CONTROL_PERIOD_S / self.rate_factor, self._on_cycle)
+        self.pacing = CyclePacing(self.rate_factor, CONTROL_PERIOD_S)
+        # Commands this late are about to make the driver hold: the chain is behind.
+        self.command_lag_allowance_s = 0.5 * self.driver.safety.parameters.command_timeout_s
 
         parameter = partial(declare, self)
         self.clock_publisher = self.create_publisher(Clock, "/clock", SENSOR_QOS)
@@ -98,6 +108,7 @@ class SimNode(DofbotDriverNode):
         self._time_offset_s = 0.0  # simulated time of the episodes before this one
         self._trajectory_report: TrajectoryReport | None = None
         self._streamed_command: np.ndarray | None = None
+        self._streamed_command_stamp_s: float | None = None  # its header stamp, on the simulated clock
         self._cycles = 0  # control cycles since the start or the last reset
         self._published_done: bool | None = None
         self.clock_publisher.publish(Clock(clock=self.ros_time().to_msg()))
@@ -137,16 +148,15 @@ class SimNode(DofbotDriverNode):
     # --- the control cycle -------------------------------------------------------------------
 
     def _on_cycle(self) -> None:
+        if not self.pacing.cycle_due(time.monotonic(), self._chain_lag().behind(self.command_lag_allowance_s)):
+            return
         super()._on_cycle()  # read back, safety check, servo command, /joint_states
         self.sim.step()
         now = self.ros_time()
         self.clock_publisher.publish(Clock(clock=now.to_msg()))
         if self.episode is not None:
             first = self.episode.keyframes == 0
-            # A keyframe published before the trajectory node's subscription matched would be lost.
-            listening = self.keyframe_publisher.get_subscription_count() > 0
-            report = self._trajectory_report if listening else None
-            keyframe = self.episode.step(report, self._streamed_command, now.nanoseconds)
+            keyframe = self.episode.step(self._listened_report(), self._streamed_command, now.nanoseconds)
             if keyframe is not None:
                 self.keyframe_publisher.publish(keyframe_to_message(keyframe))
                 if first:
@@ -156,6 +166,20 @@ class SimNode(DofbotDriverNode):
         if self._cycles % self.cycles_per_frame == 0:
             self._publish_frames(now)
         self._cycles += 1
+
+    def _chain_lag(self) -> ChainLag:
+        report = self._listened_report()
+        stamp = self._streamed_command_stamp_s
+        return ChainLag(
+            waiting_for_report=self.episode is not None and self.episode.waiting_for_report(report),
+            trajectory_state=None if report is None else report.state,
+            command_age_s=None if stamp is None else self.now_s() - stamp,
+        )
+
+    def _listened_report(self) -> TrajectoryReport | None:
+        """The trajectory node's latest status, once it listens: a keyframe published before its
+        subscription matched would be lost."""
+        return self._trajectory_report if self.keyframe_publisher.get_subscription_count() > 0 else None
 
     def _publish_frames(self, now: Time) -> None:
         stamp = now.to_msg()
@@ -184,6 +208,7 @@ class SimNode(DofbotDriverNode):
         except JointStateError:
             return  # the driver's own subscription reports and counts it
         self._streamed_command = np.concatenate([state.left.position, state.right.position])
+        self._streamed_command_stamp_s = state.stamp_ns * 1e-9 if state.stamp_ns else self.now_s()
 
     def _on_reset(self, _request, response):
         task, seed = self.task.name, self.get_parameter("seed").value
@@ -192,7 +217,7 @@ class SimNode(DofbotDriverNode):
         self.episode_count += 1
         self.servos.resync()
         self.restart_driver()  # the arms jumped: no command or hold position of before may apply
-        self._streamed_command = None
+        self._streamed_command = self._streamed_command_stamp_s = None
         self._trajectory_report = None  # the expert waits for the trajectory node to report on the new scene
         self._cycles = 0
         self.set_parameters([Parameter("seed", value=seed + 1)])
@@ -214,6 +239,7 @@ class SimNode(DofbotDriverNode):
                 "instruction": episode.instruction, "success": episode.success, "done": episode.done,
                 "reason": episode.reason, "keyframes": episode.keyframes,
                 "sim_time": f"{episode.duration_s if episode.done else self.sim.time:.3f}",
+                "held_cycles": self.pacing.held_cycles,
             }
         self._published_done = None if episode is None else episode.done
         failed = episode is not None and episode.done and not episode.success

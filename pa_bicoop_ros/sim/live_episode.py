@@ -115,6 +115,15 @@ class LiveEpisode:
         self.keyframes += 1
         return keyframe
 
+    def waiting_for_report(self, report: TrajectoryReport | None) -> bool:
+        """The expert waits on the trajectory node: no report on the new scene yet, or none on the
+        keyframe it sent (what sim.pacing slows the simulator for)."""
+        if self.expert is None or self.done:
+            return False
+        if report is None:
+            return True
+        return self._sent_stamp_ns is not None and report.keyframe_stamp_ns != self._sent_stamp_ns
+
     def _follow_policy(self, report: TrajectoryReport | None) -> None:
         """A policy drives (another node sends the keyframes): count them, end on a refusal or stop."""
         if report is None or report.keyframe_stamp_ns < self._started_ns:

@@ -29,3 +29,17 @@ def test_a_refused_keyframe_asks_the_policy_again_and_three_in_a_row_end_it(cell
     episode.step(TrajectoryReport("refused", "out of reach", 20), None, stamp_ns=20)
     assert episode.done and not episode.success
     assert f"{MAX_REFUSALS_IN_A_ROW} keyframes refused in a row" in episode.reason and episode.keyframes == 1
+
+
+def test_the_expert_waits_for_a_report_on_the_scene_and_on_each_keyframe_it_sends(cell):
+    task = make_task("lift_tray")
+    sim = CellSimulation(cell, compile_cell_model(cell, task), task.graspables)
+    episode = LiveEpisode(task, sim, CellKinematics(cell), seed=0, expert=True, start_delay_s=0.0)
+    assert episode.waiting_for_report(None)  # nothing heard since the reset
+    idle = TrajectoryReport("idle", "", 0)
+    assert not episode.waiting_for_report(idle)
+    sent = episode.step(idle, None, stamp_ns=5)
+    assert sent is not None and sent.stamp_ns == 5
+    assert episode.waiting_for_report(idle)  # the report is still about no keyframe
+    assert not episode.waiting_for_report(TrajectoryReport("moving", "", 5))
+    assert not policy_episode(cell).waiting_for_report(None)  # a policy's keyframes are not the simulator's

@@ -1,7 +1,10 @@
 """`pa-bicoop sim record`: one lift_tray expert episode through sim_node, trajectory_node and the recorder.
 
-The simulator runs at three times real time: every node of the chain is on the simulated clock, so the
-messages' stamps, the frame spacing and the keyframes are those of a real-time run."""
+The simulator is asked for ten times real time, more than the chain keeps up with on any 2-core machine:
+sim_node slows down to real time while the trajectory node lags (sim.pacing), and every node of the chain is on
+the simulated clock, so the episode, the messages' stamps, the frame spacing and the keyframes are those of a
+real-time run. Without the pacing, a run of this episode and the next (seeds 3 and 4) at this rate failed both
+on their 20 s time limit, the second after 3 of its 5 keyframes."""
 
 import numpy as np
 from rosbags.rosbag2 import Reader
@@ -14,7 +17,7 @@ from pa_bicoop_ros.orchestration.expert_recording import recorded_topics
 def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
     out = tmp_path / "demos"
     process = start_cli("sim", "record", "--task", "lift_tray", "--episodes", "1", "--seed", "3", "--out", str(out),
-                        "--camera-width", "32", "--camera-height", "24", "--compression", "zstd", "--rate-factor", "3")
+                        "--camera-width", "32", "--camera-height", "24", "--compression", "zstd", "--rate-factor", "10")
     stdout, stderr = process.communicate(timeout=150)
     logs = "\n".join(f"== {log.name}\n{log.read_text()[-3000:]}" for log in sorted((out / "logs").glob("*.log")))
     assert process.returncode == 0, f"{stdout}\n{stderr}\n{logs}"
