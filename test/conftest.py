@@ -34,6 +34,7 @@ import yaml
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from xdist_order import dealt_to_workers  # test/, on sys.path as this file's folder
 
 
 @pytest.fixture(scope="session")
@@ -181,6 +182,4 @@ def pytest_collection_modifyitems(config, items):
                module in modules.items() for name in SLOW_TESTS[path] if not hasattr(module, name)]
     if missing:
         raise pytest.UsageError(f"test/conftest.py SLOW_TESTS names tests that do not exist: {', '.join(missing)}")
-    # The slowest first (the order is otherwise kept): the workers then end on short tests, not one
-    # of them on a 30-second test while the other idles.
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    items[:] = dealt_to_workers(items, getattr(config, "workerinput", {}).get("workercount", 1))
