@@ -30,6 +30,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--stop-after", type=int, metavar="N",
                         help="stop with a checkpoint once N iterations are done (resume later with --resume)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--iterations", type=int, metavar="N",
+                        help="train for N iterations instead of the config's (the schedule spans them)")
     parser.add_argument("--ablation", action="append", default=[], metavar="KEY=VALUE",
                         help="change one of the model's ablation switches (decoders, auxiliary_frame, role, "
                              "primary_token), "
@@ -52,6 +54,8 @@ def run_train(args: argparse.Namespace) -> int:
             raise InputError(f"--ablation expects KEY=VALUE, got {item!r}")
         overrides[key.strip()] = value.strip()
     config = with_ablation(load_training_config(args.config), overrides)  # a bad switch is a ConfigError
+    if args.iterations is not None:  # a bad count is a ConfigError too, naming the key
+        config = config.changed(f"{config.source} for --iterations {args.iterations}", iterations=args.iterations)
     cell = load_cell(args.cell)
     dataset = load_dataset(args.data)
     joint_order = dataset.manifest.get("joint_order")

@@ -96,16 +96,18 @@ def test_loss_weight_overrides_reach_the_model_config(tmp_path):
 
 
 def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, capsys):
-    config = write_config(tmp_path, iterations=1)
+    config = write_config(tmp_path)
     run = tmp_path / "run"
     arguments = ["train", "--config", config, "--data", str(dataset), "--out", str(run), "--no-progress"]
-    assert main(arguments + ["--ablation", "decoders=primary_primary", "--ablation", "auxiliary_frame=base"]) == 0
+    assert main(arguments + ["--ablation", "decoders=primary_primary", "--ablation", "auxiliary_frame=base",
+                             "--iterations", "1"]) == 0
     recipe = json.loads((run / "run.json").read_text())["recipe"]
     assert recipe["model"]["ablation"] == {"decoders": "primary_primary", "auxiliary_frame": "base",
                                                   "role": "learned", "primary_token": "argmax"}
     full = load_training_config(config).recipe()
     full["model"].pop("ablation")
     recipe["model"].pop("ablation")
+    assert (recipe.pop("iterations"), full.pop("iterations")) == (1, 4)
     assert recipe == full
     assert load_checkpoint(run / "checkpoints" / "last.pt", load_cell()).config.ablation.decoders == "primary_primary"
     capsys.readouterr()
@@ -114,6 +116,9 @@ def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, 
     assert "primary_primary decoders predict in C_bc" in capsys.readouterr().err
     assert main(arguments[:-3] + ["--out", str(tmp_path / "bad"), "--ablation", "role"]) == 2
     assert "--ablation expects KEY=VALUE" in capsys.readouterr().err
+    # So is an iteration count the config refuses, naming the key.
+    assert main(arguments[:-3] + ["--out", str(tmp_path / "bad"), "--iterations", "0"]) == 2
+    assert "train.yaml for --iterations 0: iterations: must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_torchrun_runs_two_gloo_processes_as_one_ddp_run(dataset, tmp_path):
