@@ -12,7 +12,8 @@ is recorded reliably and a best-effort one is still received.
 
 On SIGINT or SIGTERM the node goes on receiving for `_DRAIN_S` before it closes the episode: the
 messages DDS already carries (published before the signal) still reach the bag, where rclpy's own
-handler would drop them with the context (the last ~170 ms of a 100 Hz stream).
+handler would drop them with the context (the last ~170 ms of a 100 Hz stream). Then it takes
+whatever is still queued on its subscriptions (a stalled process has a backlog), and closes.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from pa_bicoop_ros.data.recorder import STORAGE_PLUGINS, EpisodeRecorder, Record
 from pa_bicoop_ros.messages.types import message_class
 from pa_bicoop_ros.nodes.diagnostics import Diagnostics
 from pa_bicoop_ros.nodes.parameters import ParameterError, declare
-from pa_bicoop_ros.nodes.ros_io import run_node
+from pa_bicoop_ros.nodes.ros_io import drain_subscription, run_node
 
 _TYPE_DISCOVERY_TIMEOUT_S = 10.0
 _SUBSCRIBE_POLL_S = 0.1
@@ -83,6 +84,7 @@ class RecorderNode(Node):
                                         compression=settings.compression, max_rates=parse_max_rates(settings.max_rates),
                                         depth_millimetres=settings.depth_millimetres)
         self._unsubscribed = dict(topic_types)
+        self._recorded_subscriptions: list = []  # (subscription, its callback), for the last drain
         self._subscribe_to_published_topics()
         self.create_timer(_SUBSCRIBE_POLL_S, self._poll)
         self._stop_signal_at: float | None = None
@@ -132,6 +134,10 @@ class RecorderNode(Node):
 
     def _poll(self) -> None:
         if self._stop_signal_at is not None and time.monotonic() - self._stop_signal_at >= _DRAIN_S:
+            # rclpy runs a due timer before the subscriptions that queued up while the process
+            # stalled: what is already queued goes into the bag before the episode closes.
+            for subscription, callback in self._recorded_subscriptions:
+                drain_subscription(subscription, callback)
             raise KeyboardInterrupt  # run_node's orderly exit: close() runs, then teardown
         self._subscribe_to_published_topics()
 
@@ -141,13 +147,12 @@ class RecorderNode(Node):
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
                 continue
-            self.create_subscription(
-                message_class(type_name),
-                topic,
-                lambda data, topic=topic: self.recorder.on_message(topic, data, self.get_clock().now().nanoseconds),
-                _matching_qos(publishers),
-                raw=True,
-            )
+            def record(data, topic=topic) -> None:
+                self.recorder.on_message(topic, data, self.get_clock().now().nanoseconds)
+
+            subscription = self.create_subscription(
+                message_class(type_name), topic, record, _matching_qos(publishers), raw=True)
+            self._recorded_subscriptions.append((subscription, record))
             if any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in publishers):
                 self.recorder.latched_topics.add(topic)
             if any(info.qos_profile.reliability != ReliabilityPolicy.RELIABLE for info in publishers):
