@@ -6,8 +6,8 @@ safety layer) built over simulated arms (sim.sim_arm), plus:
   servos, then the simulation steps; cycles run every CONTROL_PERIOD_S / rate_factor of wall time
   (as fast as the CPU allows when it cannot keep up: the simulated clock then runs slower). Above
   rate_factor 1 they slow down to real time while the nodes it drives are behind (sim.pacing:
-  the trajectory node's streamed commands older than half the driver's command timeout, or the
-  expert waiting for its report), so a loaded machine records more slowly, not differently.
+  the commands trajectory_node streams during a motion older than half the driver's command
+  timeout, or the expert waiting for its report), so a loaded machine records more slowly, not differently.
 - /clock (rosgraph_msgs/Clock): the simulated time, monotonic across resets. Joint states, images
   and the driver's checks use it; run trajectory_node and the recorder with use_sim_time:=true.
 - the cell's cameras rendered at camera_width x camera_height (intrinsics scaled by
@@ -32,10 +32,9 @@ The arms start at home with the model's own object placement until the first ~/r
 
 from __future__ import annotations
 
+import time
 from functools import partial
 from typing import Sequence
-
-import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -148,7 +147,7 @@ class SimNode(DofbotDriverNode):
     # --- the control cycle -------------------------------------------------------------------
 
     def _on_cycle(self) -> None:
-        if not self.pacing.cycle_due(time.monotonic(), self._chain_lag().behind(self.command_lag_allowance_s)):
+        if not self.pacing.cycle_due(time.monotonic(), self._chain_behind):
             return
         super()._on_cycle()  # read back, safety check, servo command, /joint_states
         self.sim.step()
@@ -167,14 +166,14 @@ class SimNode(DofbotDriverNode):
             self._publish_frames(now)
         self._cycles += 1
 
-    def _chain_lag(self) -> ChainLag:
+    def _chain_behind(self) -> bool:
         report = self._listened_report()
         stamp = self._streamed_command_stamp_s
         return ChainLag(
             waiting_for_report=self.episode is not None and self.episode.waiting_for_report(report),
             trajectory_state=None if report is None else report.state,
             command_age_s=None if stamp is None else self.now_s() - stamp,
-        )
+        ).behind(self.command_lag_allowance_s)
 
     def _listened_report(self) -> TrajectoryReport | None:
         """The trajectory node's latest status, once it listens: a keyframe published before its

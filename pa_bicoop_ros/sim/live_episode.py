@@ -93,8 +93,8 @@ class LiveEpisode:
         if now < self.start_delay_s or report is None:
             return None
         if self._sent_stamp_ns is not None:
-            if report.keyframe_stamp_ns != self._sent_stamp_ns:
-                return None  # the trajectory node has not reported on this keyframe yet
+            if self._keyframe_unreported(report):
+                return None
             if report.state in ("refused", "stopped"):
                 return self._finish(False, f"keyframe {self.keyframes - 1} {report.state}: {report.reason}")
             if report.state not in ("arrived", "aborted") or not self._settled(now, command):
@@ -120,8 +120,10 @@ class LiveEpisode:
         keyframe it sent (what sim.pacing slows the simulator for)."""
         if self.expert is None or self.done:
             return False
-        if report is None:
-            return True
+        return report is None or self._keyframe_unreported(report)
+
+    def _keyframe_unreported(self, report: TrajectoryReport) -> bool:
+        """A keyframe was sent and the trajectory node's report is not about it yet."""
         return self._sent_stamp_ns is not None and report.keyframe_stamp_ns != self._sent_stamp_ns
 
     def _follow_policy(self, report: TrajectoryReport | None) -> None:

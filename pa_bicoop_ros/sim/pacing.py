@@ -12,6 +12,7 @@ once the chain has caught up: a slow machine makes a recording slower, not diffe
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 # trajectory_node states in which it streams a command every control cycle.
@@ -43,15 +44,16 @@ class CyclePacing:
         if not rate_factor > 0.0 or not period_s > 0.0:
             raise ValueError(f"rate_factor and period_s must be positive, got {rate_factor}, {period_s}")
         self.rate_factor = rate_factor
-        self.period_s = period_s
         # Half a timer tick of slack, so timer jitter does not skip a real-time cycle.
         self._real_time_spacing_s = period_s - 0.5 * period_s / rate_factor
         self._last_cycle_s: float | None = None
         self.held_cycles = 0  # timer firings skipped while the chain was behind
 
-    def cycle_due(self, wall_s: float, chain_behind: bool) -> bool:
-        slowed = chain_behind and self.rate_factor > 1.0 and self._last_cycle_s is not None
-        if slowed and wall_s - self._last_cycle_s < self._real_time_spacing_s:
+    def cycle_due(self, wall_s: float, chain_behind: Callable[[], bool]) -> bool:
+        """`chain_behind` is asked only when the answer matters: above real time, within a
+        real-time period of the last cycle (so at rate_factor <= 1, never)."""
+        early = self._last_cycle_s is not None and wall_s - self._last_cycle_s < self._real_time_spacing_s
+        if self.rate_factor > 1.0 and early and chain_behind():
             self.held_cycles += 1
             return False
         self._last_cycle_s = wall_s

@@ -10,7 +10,8 @@ PERIOD = 0.02
 def firings(pacing: CyclePacing, seconds: float, behind) -> int:
     """Cycles run over `seconds` of wall time of timer firings; behind(t) says whether the chain lags."""
     tick = PERIOD / pacing.rate_factor
-    return sum(pacing.cycle_due(index * tick, behind(index * tick)) for index in range(round(seconds / tick)))
+    times = [index * tick for index in range(round(seconds / tick))]
+    return sum(pacing.cycle_due(t, lambda t=t: behind(t)) for t in times)
 
 
 @pytest.mark.parametrize("rate_factor", [3.0, 30.0])
@@ -31,8 +32,9 @@ def test_the_simulator_speeds_up_again_once_the_chain_caught_up():
 def test_at_real_time_or_slower_the_simulator_never_waits():
     for rate_factor in (1.0, 0.5):
         pacing = CyclePacing(rate_factor, PERIOD)
-        assert firings(pacing, 1.0, lambda t: True) == round(rate_factor / PERIOD)
-        assert pacing.held_cycles == 0
+        asked = []
+        assert firings(pacing, 1.0, lambda t: asked.append(t) or True) == round(rate_factor / PERIOD)
+        assert pacing.held_cycles == 0 and not asked  # nor is the chain asked about: no work per cycle
 
 
 def test_the_chain_is_behind_on_a_pending_report_or_late_commands_of_a_motion():
