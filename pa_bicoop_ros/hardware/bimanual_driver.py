@@ -3,11 +3,18 @@
 Each control cycle reads both arms back, feeds the safety layer, forms the command of this
 instant and sends the safety layer's verdict target (accepted, or the hold position) to the
 servos. Commands come either streamed (the trajectory node's joint commands, all twelve joints)
-or as a JointTrajectory per arm, followed here by linear interpolation between its points as a
-JointTrajectoryController would (from where the arm was commanded to be when it arrived; after its
-last point the arm keeps that point). The newest of the two wins for each arm. Send densely
-sampled trajectories (trajectory_node samples at the control period): between coarse points the
-linear interpolation's velocity jumps, and the safety layer refuses such an acceleration.
+or as a JointTrajectory per arm, followed from where the arm was commanded to be when it arrived
+(after its last point the arm keeps that point). The newest of the two wins for each arm.
+
+A JointTrajectoryController joins points that carry positions only by straight lines. Here they
+are joined by a natural cubic spline, whose acceleration is continuous: the safety layer differences
+the commands of the cycles at their own, uneven, instants, and a straight-line velocity that
+jumps at every point reads as hundreds of rad/s^3 of jerk over the 5 ms between a late cycle and
+the next (a loaded machine made the driver refuse a dense minimum-jerk trajectory that way). The
+spline's divided differences never exceed its own velocity, acceleration and jerk. Send densely
+sampled trajectories (trajectory_node samples at the control period), where the spline is the
+motion sampled: between coarse points it bends (and may overshoot a point), and the safety layer
+judges what it does.
 
 Streamed commands are queued as they are received and judged in order at the next cycle (after
 the node has drained its subscription), each against the one before over their own stamps, so a
@@ -41,13 +48,15 @@ _JOINTS = len(ARM_JOINTS)
 GRIPPER_TOGGLE_MOVE_TIME_S = 0.5
 
 
-@dataclass(frozen=True, eq=False)
 class FollowedTrajectory:
-    """One arm's positions (k, 6) at knot times (k,) seconds after start_s, linearly interpolated."""
+    """One arm's positions (k, 6) at knot times (k,) seconds after start_s, joined by a natural
+    cubic spline (zero acceleration at the first and last knot); outside the knots, the nearest one."""
 
-    start_s: float
-    knot_times: np.ndarray
-    knot_positions: np.ndarray
+    def __init__(self, start_s: float, knot_times: np.ndarray, knot_positions: np.ndarray) -> None:
+        self.start_s = start_s
+        self.knot_times = np.asarray(knot_times, dtype=np.float64)
+        self.knot_positions = np.asarray(knot_positions, dtype=np.float64)
+        self._knot_accelerations = natural_spline_accelerations(self.knot_times, self.knot_positions)
 
     @classmethod
     def starting_from(cls, initial: np.ndarray, times: np.ndarray, positions: np.ndarray, start_s: float):
@@ -57,8 +66,40 @@ class FollowedTrajectory:
         return cls(start_s, times, positions)
 
     def at(self, now_s: float) -> np.ndarray:
-        t = now_s - self.start_s
-        return np.array([np.interp(t, self.knot_times, self.knot_positions[:, j]) for j in range(_JOINTS)])
+        times, positions, accelerations = self.knot_times, self.knot_positions, self._knot_accelerations
+        t = min(max(now_s - self.start_s, times[0]), times[-1])
+        if times.size == 1:
+            return positions[0].copy()
+        i = min(int(np.searchsorted(times, t, side="right")) - 1, times.size - 2)
+        h = times[i + 1] - times[i]
+        after = (t - times[i]) / h
+        before = 1.0 - after
+        return (before * positions[i] + after * positions[i + 1]
+                + ((before**3 - before) * accelerations[i] + (after**3 - after) * accelerations[i + 1]) * h * h / 6.0)
+
+
+def natural_spline_accelerations(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """The second derivatives (k, n) at the knots of the natural cubic spline through positions (k, n)
+    at strictly increasing times (k,): the tridiagonal system solved by the Thomas algorithm."""
+    accelerations = np.zeros_like(positions)
+    if times.size < 3:
+        return accelerations  # one point or a straight line
+    h = np.diff(times)
+    slopes = np.diff(positions, axis=0) / h[:, None]
+    lower, diagonal, upper = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
+    rhs = 6.0 * np.diff(slopes, axis=0)
+    n = diagonal.size
+    upper_prime, rhs_prime = np.empty(n), np.empty_like(rhs)
+    upper_prime[0], rhs_prime[0] = upper[0] / diagonal[0], rhs[0] / diagonal[0]
+    for i in range(1, n):
+        pivot = diagonal[i] - lower[i] * upper_prime[i - 1]
+        upper_prime[i] = upper[i] / pivot
+        rhs_prime[i] = (rhs[i] - lower[i] * rhs_prime[i - 1]) / pivot
+    inner = accelerations[1:-1]
+    inner[-1] = rhs_prime[-1]
+    for i in range(n - 2, -1, -1):
+        inner[i] = rhs_prime[i] - upper_prime[i] * inner[i + 1]
+    return accelerations
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,29 @@ def test_followed_trajectory_is_tracked_by_the_servos(rig):
     assert np.max(np.abs(midway.measured[:6] - midway.verdict.target[:6])) < np.radians(3.0)
 
 
+def test_a_followed_trajectory_is_never_refused_for_late_cycles(rig):
+    """A loaded machine: half the cycles come up to 18 ms late, and the next one on its tick, a few
+    ms after. Judged at those instants, the dense minimum-jerk trajectory is never refused (joined
+    by straight lines, it was: hundreds of rad/s^3 over a few ms), and the arm gets to its goal."""
+    cell, clock, buses, driver = rig
+    run(driver, clock, 0.1)
+    start = driver.read(clock.now)
+    goal = start[:6] + np.radians([15.0, 20.0, -10.0, 10.0, 25.0, 0.0])
+    times = np.arange(1, 126) * PERIOD
+    phase = times / times[-1]
+    blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
+    driver.follow_trajectory("left", times, start[:6] + blend[:, None] * (goal - start[:6]), clock.now)
+    rng = np.random.default_rng(7)
+    ticks = clock.now + np.arange(1, 176) * PERIOD
+    cycles = []
+    for tick in ticks:
+        clock.now = tick + (rng.uniform(0.0, 0.018) if rng.random() < 0.5 else 0.0)
+        cycles.append(driver.cycle(clock.now))
+    refused = [cycle.verdict.message for cycle in cycles if not cycle.verdict.accepted]
+    assert not refused, refused[0]
+    np.testing.assert_allclose(cycles[-1].measured[:6], goal, atol=np.radians(0.5))
+
+
 def test_unsafe_streamed_command_never_reaches_a_bus(rig):
     cell, clock, buses, driver = rig
     run(driver, clock, 0.1)
