@@ -62,5 +62,7 @@ def test_live_topics_calibrate_the_camera_and_feed_cell_check(ros_node, cell, bo
 
 def test_live_topics_without_camera_info_are_named(ros_node, cell, board_view, capsys):
     _publish_camera(ros_node, cell, board_view, camera_info=False)
-    assert main(["calibrate", "camera", "--live", "--frames", "2", "--timeout", "2"]) == 2
+    # Long enough for the capture node to discover the publishers on a loaded machine (with 2 s,
+    # a run beside two trainings heard nothing at all, and named every topic silent).
+    assert main(["calibrate", "camera", "--live", "--frames", "2", "--timeout", "6"]) == 2
     assert "nothing on /camera/color/camera_info" in capsys.readouterr().err
