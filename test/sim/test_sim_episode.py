@@ -60,7 +60,7 @@ def test_the_episode_survives_a_refusal_and_the_policy_is_asked_again(scene, cel
     assert result.success and result.failure is None
     assert len(result.refusals) == 1 and "refused" in result.refusals[0] and "out of reach" in result.refusals[0]
     assert policy.told == result.refusals
-    assert len(result.keyframes) == 5  # every expert keyframe was executed, none lost to the refusal
+    assert len(result.keyframes) == 4  # every expert keyframe was executed, none lost to the refusal
     # The roles trace: the refused proposal in lower case, then each executed keyframe's primary arm.
     executed = "".join(keyframe.primary_arm[0].upper() for keyframe in result.keyframes)
     assert result.roles == executed[0].lower() + executed

@@ -4,7 +4,7 @@ The simulator is asked for ten times real time, more than the chain keeps up wit
 sim_node slows down to real time while the trajectory node lags (sim.pacing), and every node of the chain is on
 the simulated clock, so the episode, the messages' stamps, the frame spacing and the keyframes are those of a
 real-time run. Without the pacing, a run of this episode and the next (seeds 3 and 4) at this rate failed both
-on their 20 s time limit, the second after 3 of its 5 keyframes."""
+on their 20 s time limit, the second after 3 of the 5 keyframes the expert had then."""
 
 import numpy as np
 from rosbags.rosbag2 import Reader
@@ -47,7 +47,7 @@ def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
                 stamp = image.header.stamp
                 image_stamps.setdefault(connection.topic, []).append(stamp.sec * 10**9 + stamp.nanosec)
     assert all(count > 0 for count in counts.values()), counts
-    assert counts["/pa_bicoop/keyframe"] == 5  # the lift_tray expert's keyframes
+    assert counts["/pa_bicoop/keyframe"] == 4  # the lift_tray expert's keyframes: approach, lower, close, lift
     assert instructions == [metadata.instruction]
     assert sizes == {(32, 24, "rgb8"), (32, 24, "32FC1")}
     joints = np.array(joints)

@@ -124,7 +124,7 @@ def test_the_scripted_expert_succeeds_through_ik_ruckig_and_safety(scene, cell, 
     assert result.success
     assert result.duration_s < task.time_limit_s
     primaries = [keyframe.primary_arm for keyframe in result.keyframes]
-    assert set(primaries) <= set(ARM_SIDES) and len(primaries) >= 4
+    assert set(primaries) <= set(ARM_SIDES) and len(primaries) >= 3  # at least an approach, a contact, an act
     if task.draws_roles:  # asymmetric: the roles switch
         assert set(primaries) == set(ARM_SIDES)
         switches = sum(a != b for a, b in zip(primaries, primaries[1:]))

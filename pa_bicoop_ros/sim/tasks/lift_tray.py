@@ -33,13 +33,14 @@ class LiftTrayExpert(ScriptedExpert):
             handle = self.sim.site_position(HANDLE_SITES[side])
             # The approach from above needs its own tilt only: the carried waypoints share one.
             above = self.reachable_pose(side, lifted(handle, 0.05), across_handle)
-            carried = [handle, lifted(handle, LIFT_HEIGHT / 2), lifted(handle, LIFT_HEIGHT)]
+            carried = [handle, lifted(handle, LIFT_HEIGHT)]
             poses[side] = [above, *self.reachable_poses(side, carried, across_handle)]
         yield self.keyframe("left", **both_arms(poses, 0, closed=False))
         yield self.keyframe("left", **both_arms(poses, 1, closed=False, ignore_collisions=True))
         yield self.keyframe("left", **both_arms(poses, 1, closed=True, ignore_collisions=True))
+        # One lift, not two halves of 2 cm: a step as large as a policy's error cannot be told
+        # from the one before it (#15, ninth pass).
         yield self.keyframe("left", **both_arms(poses, 2, closed=True, ignore_collisions=True))
-        yield self.keyframe("left", **both_arms(poses, 3, closed=True, ignore_collisions=True))
 
 
 class LiftTray(Task):

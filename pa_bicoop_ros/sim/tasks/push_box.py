@@ -48,20 +48,20 @@ class PushBoxExpert(ScriptedExpert):
         # The fingers start a gap behind the box: push that much further.
         gap = self.CLEARANCE - FingerGeometry().half_size[0]
         distance = float((target - box[:3, 3])[:2] @ push_axis[:2]) + gap
-        steps = (1.0 / 3.0, 2.0 / 3.0, 1.0)
         poses = {}
         for side, sign in (("left", 1.0), ("right", -1.0)):
             contact = box[:3, 3] + sign * PUSH_Y * length_axis - (BOX_HALF[0] + self.CLEARANCE) * push_axis
             contact[2] = self.TOOL_HEIGHT
-            waypoints = [lifted(contact, 0.03),
-                         contact] + [contact + fraction * distance * push_axis for fraction in steps]
-            waypoints.append(lifted(waypoints[-1], 0.05))
+            pushed = contact + distance * push_axis
+            waypoints = [lifted(contact, 0.03), contact, pushed, lifted(pushed, 0.05)]
             poses[side] = [self.reachable_pose(side, waypoint, length_axis) for waypoint in waypoints]
-        # The grippers close on the way down and push closed, side by side along the box.
+        # The grippers close on the way down and push closed, side by side along the box, in one
+        # push to the mark: a policy can aim at the mark it sees, where pushes of a third (2 cm each,
+        # as large as its error) left it unable to tell one from the next (#15, ninth pass).
         yield self.keyframe("left", **both_arms(poses, 0, closed=True))
-        for index in range(1, 2 + len(steps)):
+        for index in (1, 2):
             yield self.keyframe("left", **both_arms(poses, index, closed=True, ignore_collisions=True))
-        yield self.keyframe("left", **both_arms(poses, len(poses["left"]) - 1, closed=True))
+        yield self.keyframe("left", **both_arms(poses, 3, closed=True))
 
 
 class PushBox(Task):
