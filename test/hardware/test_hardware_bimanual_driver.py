@@ -47,6 +47,13 @@ def run(driver, clock, seconds):
     return cycles
 
 
+def minimum_jerk(start, goal, times, duration):
+    """Positions (n, 6) at times (n,) of the minimum-jerk motion from start to goal over `duration`,
+    held at its ends outside it."""
+    phase = np.clip(np.asarray(times) / duration, 0.0, 1.0)
+    return start + (10 * phase**3 - 15 * phase**4 + 6 * phase**5)[:, None] * (goal - start)
+
+
 def test_followed_trajectory_is_tracked_by_the_servos(rig):
     cell, clock, buses, driver = rig
     run(driver, clock, 0.1)  # joint states flowing before any command
@@ -54,9 +61,7 @@ def test_followed_trajectory_is_tracked_by_the_servos(rig):
     goal = start[:6] + np.radians([20.0, 15.0, -10.0, 10.0, 30.0, 20.0])
     # Densely sampled minimum-jerk motion (as trajectory_node publishes): smooth within every limit.
     times = np.arange(1, 151) * PERIOD
-    phase = times / times[-1]
-    blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
-    positions = start[:6] + blend[:, None] * (goal - start[:6])
+    positions = minimum_jerk(start[:6], goal, times, times[-1])
     driver.follow_trajectory("left", times, positions, clock.now)
     cycles = run(driver, clock, 3.5)
     refused = [cycle.verdict.message for cycle in cycles if not cycle.verdict.accepted]
@@ -78,9 +83,7 @@ def test_a_followed_trajectory_is_never_refused_for_late_cycles(rig):
     start = driver.read(clock.now)
     goal = start[:6] + np.radians([15.0, 20.0, -10.0, 10.0, 25.0, 0.0])
     times = np.arange(1, 126) * PERIOD
-    phase = times / times[-1]
-    blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
-    driver.follow_trajectory("left", times, start[:6] + blend[:, None] * (goal - start[:6]), clock.now)
+    driver.follow_trajectory("left", times, minimum_jerk(start[:6], goal, times, times[-1]), clock.now)
     rng = np.random.default_rng(7)
     ticks = clock.now + np.arange(1, 176) * PERIOD
     cycles = []
@@ -176,9 +179,7 @@ def test_full_speed_motion_on_the_timed_i2c_bus_keeps_its_planned_speed():
     # acceleration 1.6 rad/s^2 and jerk 9.4 rad/s^3 within theirs (2, 10). Knots every 5 ms.
     duration, distance = 1.8, np.array([0.912, 0.5, -0.4, 0.4, 0.6, 0.5])
     knots = np.arange(1, 361) * 0.005
-    phase = knots / duration
-    blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
-    driver.follow_trajectory("left", knots, start + blend[:, None] * distance, clock.now)
+    driver.follow_trajectory("left", knots, minimum_jerk(start, start + distance, knots, duration), clock.now)
     motion_start, before = clock.now, len(written_moves(buses["left"], arms["left"].servo_map))
     starts, cycles = run_timer(2.2)
     assert all(c.verdict.accepted for c in cycles), next(c.verdict.message for c in cycles if not c.verdict.accepted)
@@ -209,8 +210,7 @@ def test_full_speed_motion_on_the_timed_i2c_bus_keeps_its_planned_speed():
     # And the arm tracks the plan, behind it by the pipeline's delay: a target goes out a cycle after
     # it is formed, the servo's ramp takes another, its lag the time constant; the read is mid-cycle.
     delay = 2.5 * model_cycle + 0.03
-    delayed_phase = np.clip((starts - motion_start - delay) / duration, 0, 1)
-    delayed_plan = start + (10 * delayed_phase**3 - 15 * delayed_phase**4 + 6 * delayed_phase**5)[:, None] * distance
+    delayed_plan = minimum_jerk(start, start + distance, starts - motion_start - delay, duration)
     error = np.array([c.measured[:6] for c in cycles]) - delayed_plan
     assert np.abs(error).max() < np.radians(1.0)
     np.testing.assert_allclose(cycles[-1].measured[:6], start + distance, atol=np.radians(0.5))
