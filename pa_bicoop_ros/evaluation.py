@@ -11,10 +11,13 @@ on: `check_disjoint_seeds` refuses any overlap it can see.
 
 Open loop (`open_loop=True`): the clean scripted expert drives every episode, and at each of its
 keyframes the evaluated policy predicts from the same state (the same rendered cameras), without
-acting. Its errors against the expert's keyframe, per arm role (the expert's label) and for the
-first keyframe apart (both arms at home: the one keyframe that must be read from the scene alone),
-are the figures the training log gives on held-out episodes (training/metrics.py), here on
-evaluation seeds and on the observations the closed loop renders.
+acting. Its errors against the expert's keyframe, per arm role and for the first keyframe apart
+(both arms at home: the one keyframe that must be read from the scene alone), are the figures the
+training log gives on held-out episodes (training/metrics.py), here on evaluation seeds and on the
+observations the closed loop renders. The role of each keyframe is the one a demonstration of the
+expert's episode would be labelled with (data/roles.py, from the joints of every physics step),
+not the role the expert's plan names: a policy learns the dataset's labels, and the two differ
+where an arm holds still while the other travels, and where both arms move alike (a tie).
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ from typing import Callable, Iterable
 import numpy as np
 
 from pa_bicoop_ros.cell.config import ARM_SIDES, CellConfig
+from pa_bicoop_ros.data.keyframe_discovery import GRIPPER_COLUMNS, KeyframeSettings, gripper_closed_states
+from pa_bicoop_ros.data.labels import tool_poses_per_frame
+from pa_bicoop_ros.data.roles import label_roles
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.keyframe import BimanualKeyframe
 from pa_bicoop_ros.kinematics.cell_model import CellKinematics
@@ -54,8 +60,9 @@ class TaskScore:
     results: list[EpisodeResult] = field(default_factory=list)
     open_loop: dict[str, ValidationMetrics] = field(default_factory=dict)  # OPEN_LOOP_GROUPS -> errors
 
-    def add_open_loop(self, index: int, predicted: BimanualKeyframe, truth: BimanualKeyframe) -> None:
-        """The evaluated policy's keyframe against the expert's, the `index`-th of its episode."""
+    def add_open_loop(self, index: int, predicted: BimanualKeyframe, truth: BimanualKeyframe, primary: int) -> None:
+        """The evaluated policy's keyframe against the expert's, the `index`-th of its episode, whose
+        primary arm is ARM_SIDES[primary]."""
         groups = ("all", "first_keyframe" if index == 0 else "later_keyframes")
         arms = [truth.arm(side) for side in ARM_SIDES]
         for group in groups:
@@ -65,7 +72,7 @@ class TaskScore:
                 np.array([arm.position for arm in arms]),
                 np.array([arm.quaternion_xyzw for arm in arms]),
                 np.array([arm.gripper_closed for arm in arms]),
-                ARM_SIDES.index(truth.primary_arm),
+                primary,
             )
 
     @property
@@ -102,14 +109,18 @@ OPEN_LOOP_GROUPS = ("all", "first_keyframe", "later_keyframes")
 
 class ExpertLed:
     """Open loop: `expert` drives; at each of its keyframes `evaluated` predicts from the same
-    state first (it is never executed), and `record(index, predicted, truth)` keeps the pair."""
+    state first (it is never executed). `on_step` keeps the joints of every physics step, and
+    `score` labels each keyframe's role from them as a demonstration would be (data/roles.py)."""
 
-    def __init__(self, expert: KeyframePolicy, evaluated: KeyframePolicy,
-                 record: Callable[[int, BimanualKeyframe, BimanualKeyframe], None]) -> None:
+    def __init__(self, expert: KeyframePolicy, evaluated: KeyframePolicy) -> None:
         self.expert = expert
         self.evaluated = evaluated
-        self.record = record
-        self._index = 0
+        self._joints: list[np.ndarray] = []  # cell joint positions after each physics step
+        self._asked_at: list[int] = []  # the step at which each of the expert's keyframes was asked for
+        self._pairs: list[tuple[int, BimanualKeyframe, BimanualKeyframe]] = []  # (index, predicted, truth)
+
+    def on_step(self, sim: CellSimulation) -> None:
+        self._joints.append(sim.joint_positions())
 
     def next_keyframe(self, sim: CellSimulation) -> BimanualKeyframe | None:
         predicted = self.evaluated.next_keyframe(sim)
@@ -117,9 +128,24 @@ class ExpertLed:
         if truth is None:
             return None
         if predicted is not None:  # a replay shorter than the expert's episode has nothing more to score
-            self.record(self._index, predicted, truth)
-        self._index += 1
+            self._pairs.append((len(self._asked_at), predicted, truth))
+        self._asked_at.append(len(self._joints) - 1)
         return truth
+
+    def score(self, score: TaskScore, kinematics: CellKinematics) -> None:
+        """Adds every pair to `score`, with the role its keyframe's motion is labelled with: from the
+        state it was asked in to the state the next keyframe was asked in (the last: the episode's end)."""
+        joints = np.array(self._joints)
+        asked = np.array(self._asked_at)
+        reached = np.append(asked[1:], len(joints) - 1)
+        moved = asked < reached  # a keyframe asked for in the episode's last step never moved
+        closed = gripper_closed_states(joints[:, GRIPPER_COLUMNS], KeyframeSettings())
+        tools = tool_poses_per_frame(kinematics, joints)[:, :, :3, 3]
+        roles = label_roles(asked[moved], reached[moved], closed, tools).primary
+        primary = dict(zip(np.flatnonzero(moved), roles))
+        for index, predicted, truth in self._pairs:
+            if index in primary:
+                score.add_open_loop(index, predicted, truth, int(primary[index]))
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -201,6 +227,8 @@ def evaluate(
                 started = time.perf_counter()
                 made: list[KeyframePolicy] = []
 
+                led: list[ExpertLed] = []  # open loop: what drives the episode
+
                 def make_policy(sim_: CellSimulation, instruction: str) -> KeyframePolicy:
                     if spec.kind == "expert":
                         made.append(NoisyExpert(task, sim_, kinematics, spec.noise,
@@ -210,11 +238,15 @@ def evaluate(
                     else:
                         made.append(LearnedPolicy(spec.checkpoint, renderers, instruction))
                     if open_loop:
-                        return ExpertLed(make_expert(task, sim_, kinematics), made[-1], score.add_open_loop)
+                        led.append(ExpertLed(make_expert(task, sim_, kinematics), made[-1]))
+                        return led[-1]
                     return made[-1]
 
                 controller = KeyframeController(cell, kinematics, project_near_misses)
-                result = run_episode(task, sim, controller, seed, make_policy)
+                result = run_episode(task, sim, controller, seed, make_policy,
+                                     on_step=(lambda sim_: led[-1].on_step(sim_)) if open_loop else None)
+                if open_loop:
+                    led[-1].score(score, kinematics)
                 if failure_strips is not None and not result.success:
                     final = renderers[0].render(sim.data).rgb
                     seen = getattr(made[-1], "images", [])  # a checkpoint's camera at each keyframe

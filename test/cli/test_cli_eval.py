@@ -90,7 +90,10 @@ def test_open_loop_scores_the_expert_against_itself_as_exact(capsys):
         assert groups["all"][f"{role}_translation_cm"] < 1e-6
         assert groups["all"][f"{role}_rotation_deg"] < 1e-3
         assert groups["all"][f"{role}_gripper_accuracy"] == 1.0
-    assert groups["all"]["xi_accuracy"] == 1.0
+    # The role scored is the dataset's label of the expert's motion, not the one its plan names: the
+    # plan names the left arm, but both arms push alike, a tie a demonstration labels right (data/roles.py).
+    assert summary["tasks"]["push_box"]["roles"] == ["LLL"]
+    assert groups["all"]["xi_accuracy"] == 0.0
 
 
 def test_open_loop_measures_the_noise_and_the_blind_replay(capsys):
