@@ -15,7 +15,7 @@ acting. Its errors against the expert's keyframe, per arm role and for the first
 (both arms at home: the one keyframe that must be read from the scene alone), are the figures the
 training log gives on held-out episodes (training/metrics.py), here on evaluation seeds and on the
 observations the closed loop renders. The role of each keyframe is the one a demonstration of the
-expert's episode would be labelled with (data/roles.py, from the joints of every physics step),
+expert's episode would be labelled with (data/roles.py, from the joints at every control period),
 not the role the expert's plan names: a policy learns the dataset's labels, and the two differ
 where an arm holds still while the other travels, and where both arms move alike (a tie).
 """
@@ -109,14 +109,14 @@ OPEN_LOOP_GROUPS = ("all", "first_keyframe", "later_keyframes")
 
 class ExpertLed:
     """Open loop: `expert` drives; at each of its keyframes `evaluated` predicts from the same
-    state first (it is never executed). `on_step` keeps the joints of every physics step, and
+    state first (it is never executed). `on_step` keeps the joints at every control period, and
     `score` labels each keyframe's role from them as a demonstration would be (data/roles.py)."""
 
     def __init__(self, expert: KeyframePolicy, evaluated: KeyframePolicy) -> None:
         self.expert = expert
         self.evaluated = evaluated
-        self._joints: list[np.ndarray] = []  # cell joint positions after each physics step
-        self._asked_at: list[int] = []  # the step at which each of the expert's keyframes was asked for
+        self._joints: list[np.ndarray] = []  # cell joint positions after each control period
+        self._asked_at: list[int] = []  # the period at which each of the expert's keyframes was asked for
         self._pairs: list[tuple[int, BimanualKeyframe, BimanualKeyframe]] = []  # (index, predicted, truth)
 
     def on_step(self, sim: CellSimulation) -> None:
@@ -138,7 +138,7 @@ class ExpertLed:
         joints = np.array(self._joints)
         asked = np.array(self._asked_at)
         reached = np.append(asked[1:], len(joints) - 1)
-        moved = asked < reached  # a keyframe asked for in the episode's last step never moved
+        moved = asked < reached  # a keyframe asked for in the episode's last period never moved
         closed = gripper_closed_states(joints[:, GRIPPER_COLUMNS], KeyframeSettings())
         tools = tool_poses_per_frame(kinematics, joints)[:, :, :3, 3]
         roles = label_roles(asked[moved], reached[moved], closed, tools).primary
@@ -226,7 +226,6 @@ def evaluate(
             for seed in range(seed_base, seed_base + episodes):
                 started = time.perf_counter()
                 made: list[KeyframePolicy] = []
-
                 led: list[ExpertLed] = []  # open loop: what drives the episode
 
                 def make_policy(sim_: CellSimulation, instruction: str) -> KeyframePolicy:
