@@ -19,6 +19,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -132,16 +133,26 @@ def start_inference(start_node, **options):
                       trajectory_status_topic="/replay/trajectory_status", **options)
 
 
-def replay(start_cli, recording: Recording) -> None:
+# What `pa-bicoop replay` prints once its first messages are out (cli/replay.py's progress line).
+PLAYING = "messages, bag time"
+
+
+def replay(start_cli, recording: Recording, on_playing: Callable[[], None]) -> None:
     """Play the bag's camera topics, instruction, joint states and statuses (not the expert's
-    keyframes), the last two under the names inference_node listens on; wait until it ends."""
+    keyframes), the last two under the names inference_node listens on; call on_playing once the
+    first messages are out (after the player's start and its wait for subscribers) and wait until
+    it ends."""
     topics = [recording.color_topic, "/camera/depth/image_raw", "/camera/color/camera_info", "/instruction",
               "/joint_states", STATUS]
     arguments = [argument for topic in topics for argument in ("--topic", topic)]
     player = start_cli("replay", str(recording.bag), *arguments, "--remap", "/joint_states:=/replay/joint_states",
                        "--remap", f"{STATUS}:=/replay/trajectory_status", "--wait-for-subscribers", "30")
+    before = ""
+    while PLAYING not in before and (character := player.stderr.read(1)):
+        before += character
+    on_playing()
     _, errors = player.communicate(timeout=120)
-    assert player.returncode == 0, errors
+    assert player.returncode == 0, before + errors
 
 
 def wait_for_keyframes(count: int, *observed: Outputs, idle_s: float = 20.0) -> None:
@@ -200,8 +211,8 @@ def test_replayed_demonstration_through_inference_trajectory_and_driver(
     start_inference(start_node, node_name="inference_node_twin", **twin_topics)
     outputs.wait(lambda o: o.inference_ready and ("idle", "") in o.statuses, 60, "inference_node and trajectory_node")
     twin.wait(lambda o: o.inference_ready, 60, "the second inference_node")
-    load_the_cores()  # once the nodes are up: loading them slower would prove nothing
-    replay(start_cli, recording)
+    # The load starts with the playback: loading the nodes' or the player's start would prove nothing.
+    replay(start_cli, recording, on_playing=load_the_cores)
     wait_for_keyframes(len(recording.trigger_stamps_ns), outputs, twin)
     assert_same_keyframes(outputs.keyframes, twin.keyframes)
 
