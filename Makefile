@@ -10,8 +10,8 @@ PIP_VERSION := 26.3
 # Every ROS process started from here keeps DDS discovery on this host (docs/stack.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
-# The tests start some sixty Python processes: with bytecode caches each imports the package
-# compiled once, not from source; 40 CPU-s of a 350 CPU-s run (docs/testing.md).
+# The tests start some sixty Python processes: with bytecode caches written, each later run imports
+# the package and the tests compiled, not from source; 313 against 356 CPU-s (docs/testing.md).
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: test test-quick lint demo lock clean

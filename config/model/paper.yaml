@@ -33,3 +33,4 @@ ablation:
   auxiliary_frame: primary
   role: learned
   primary_token: argmax        # the paper; soft: differentiable expectations (before #15)
+  auxiliary_translation: points  # the paper; heatmap: in C_bc from the primary's pixel features (#15)

@@ -33,3 +33,4 @@ ablation:
   auxiliary_frame: primary     # C_pc (the paper), base (C_bc) or primary_mirrored (C_pc, mirrored for a left primary)
   role: learned                # or fixed_left / fixed_right
   primary_token: argmax        # the paper; soft: differentiable expectations (before #15)
+  auxiliary_translation: points  # the paper; heatmap: in C_bc from the primary's pixel features (#15)

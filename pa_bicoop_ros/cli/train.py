@@ -34,7 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="train for N iterations instead of the config's (the schedule spans them)")
     parser.add_argument("--ablation", action="append", default=[], metavar="KEY=VALUE",
                         help="change one of the model's ablation switches (decoders, auxiliary_frame, role, "
-                             "primary_token), "
+                             "primary_token, auxiliary_translation), "
                         "e.g. role=fixed_left; repeatable")
     parser.set_defaults(handler=run_train)
 

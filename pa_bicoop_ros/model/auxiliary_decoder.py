@@ -5,12 +5,20 @@ for the auxiliary action]. The image/language tokens go through their own MLP; t
 cross-attend to them (1 layer in the paper), then self-attend among themselves (6 layers), and an
 MLP on the query's token gives per-view 2D points (offsets in C_pc, or points in C_bc; in units
 of S), three continuous Euler angles (degrees) and gripper / collision logits.
+
+auxiliary_translation heatmap (a departure from the paper, #15): instead of the 2D points, the
+query's token scales and shifts a 1x1 conv of the primary decoder's full-resolution pixel
+features, and a 1x1 projection gives one auxiliary heatmap logit per pixel, in C_bc. A point
+regressed from one token is a weighted average, imprecise and placed between two modes where the
+data has two; a heatmap keeps the primary's pixel precision and picks a mode. The three 1x1 convs
+cost little beside the primary decoder's 3x3 convs at full resolution.
 """
 
 from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 from pa_bicoop_ros.model.action_token import PrimaryActionToken
 from pa_bicoop_ros.model.blocks import CrossAttentionBlock, FeedForward, SelfAttentionBlock
@@ -39,7 +47,14 @@ class AuxiliaryDecoder(nn.Module):
             SelfAttentionBlock(width, heads, ratio) for _ in range(config.auxiliary_self_layers)
         )
         self.norm = nn.LayerNorm(width)
-        self.head = FeedForward(width, width, 2 * config.view_count + 3 + 4)
+        self.heatmap_translation = config.ablation.auxiliary_translation == "heatmap"
+        point_outputs = 0 if self.heatmap_translation else 2 * config.view_count
+        self.head = FeedForward(width, width, point_outputs + 3 + 4)
+        if self.heatmap_translation:
+            channels = config.heatmap_channels
+            self.pixel_conv = nn.Conv2d(channels, channels, kernel_size=1)
+            self.query_modulation = nn.Linear(width, 2 * channels)  # per-channel scale and shift
+            self.heatmap_projection = nn.Conv2d(channels, 1, kernel_size=1)
 
     def forward(
         self, tokens: EncodedTokens, primary: PrimaryPrediction, projection: ViewProjection
@@ -57,11 +72,25 @@ class AuxiliaryDecoder(nn.Module):
             action = layer(action)
         action = self.norm(action)
         out = self.head(action[:, 1])
-        views = self.config.view_count
+        if self.heatmap_translation:
+            points, heatmap_logits = None, self._heatmap_logits(primary.pixel_features, action[:, 1])
+        else:
+            views = self.config.view_count
+            points, heatmap_logits = out[:, : 2 * views].reshape(batch, views, 2), None
+            out = out[:, 2 * views :]
         prediction = AuxiliaryPrediction(
-            points=out[:, : 2 * views].reshape(batch, views, 2),
-            euler_deg=out[:, 2 * views : 2 * views + 3] * _EULER_SCALE_DEG,
-            gripper_logits=out[:, 2 * views + 3 : 2 * views + 5],
-            collision_logits=out[:, 2 * views + 5 :],
+            points=points,
+            euler_deg=out[:, :3] * _EULER_SCALE_DEG,
+            gripper_logits=out[:, 3:5],
+            collision_logits=out[:, 5:],
+            heatmap_logits=heatmap_logits,
         )
         return prediction, action
+
+    def _heatmap_logits(self, pixel_features: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+        """pixel_features (B, V, C, S, S) from the primary decoder, query (B, D) -> (B, V, S, S)."""
+        batch, views, channels, size, _ = pixel_features.shape
+        features = self.pixel_conv(pixel_features.flatten(0, 1)).reshape(batch, views, channels, size, size)
+        scale, shift = self.query_modulation(query)[:, None, :, None, None].chunk(2, dim=2)
+        features = functional.gelu(features * (1 + scale) + shift)
+        return self.heatmap_projection(features.flatten(0, 1)).reshape(batch, views, size, size)

@@ -22,10 +22,14 @@ DECODER_MODES = ("primary_auxiliary", "primary_primary")
 AUXILIARY_FRAMES = ("primary", "base", "primary_mirrored")  # C_pc (the paper), C_bc, C_pc mirrored for a left primary
 ROLE_MODES = ("learned", "fixed_left", "fixed_right")
 PRIMARY_TOKENS = ("argmax", "soft")  # the auxiliary decoder reads the primary's argmax (the paper) or expectations
+# The auxiliary translation: regressed per-view 2D points (the paper; offsets in C_pc), or a heatmap in
+# C_bc drawn from the primary decoder's pixel features, modulated by the auxiliary query (#15).
+AUXILIARY_TRANSLATIONS = ("points", "heatmap")
 
 # What a config written before a key existed was trained with, in the file's layout: checkpoints keep
 # loading unchanged. A key added to ModelConfig gets its entry here (a YAML must still name it).
-_LEGACY_DEFAULTS = {"loss": {"auxiliary_point_unit_px": 1.0}, "ablation": {"primary_token": "soft"}}
+_LEGACY_DEFAULTS = {"loss": {"auxiliary_point_unit_px": 1.0},
+                    "ablation": {"primary_token": "soft", "auxiliary_translation": "points"}}
 
 Count = Annotated[Integer, Field(ge=0)]
 AtLeastOne = Annotated[Integer, Field(ge=1)]
@@ -44,6 +48,7 @@ class AblationSwitches(ConfigSchema):
     auxiliary_frame: Literal[AUXILIARY_FRAMES]
     role: Literal[ROLE_MODES]
     primary_token: Literal[PRIMARY_TOKENS]
+    auxiliary_translation: Literal[AUXILIARY_TRANSLATIONS]
 
     @property
     def relative_to_primary(self) -> bool:
@@ -55,6 +60,14 @@ class AblationSwitches(ConfigSchema):
         if self.decoders == "primary_primary" and self.relative_to_primary:
             # Two primary decoders both predict heatmaps in C_bc: there is no C_pc prediction to switch.
             raise key_error("primary_primary decoders predict in C_bc: set it to base", "auxiliary_frame")
+        if self.auxiliary_translation == "heatmap":
+            if self.decoders != "primary_auxiliary":
+                raise key_error("a heatmap is the auxiliary decoder's: decoders must be primary_auxiliary",
+                                "auxiliary_translation")
+            if self.auxiliary_frame == "primary_mirrored":
+                # The heatmap places the auxiliary in C_bc; the mirror is defined on C_pc offsets.
+                raise key_error("a heatmap translation is in C_bc: auxiliary_frame primary or base",
+                                "auxiliary_translation")
         return self
 
 

@@ -8,7 +8,8 @@ R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, w
 to where the primary arm will actually go).
 auxiliary_frame primary_mirrored: the same, after mirroring the prediction back where xi (or the
 fixed role) makes the left arm primary. auxiliary_frame base: the auxiliary's own 2D points and
-angles, no transform. primary_primary:
+angles, no transform. auxiliary_translation heatmap: the translation from the auxiliary's own
+heatmaps, as the primary's; the rotation as above. primary_primary:
 the second decoder is decoded like the primary. Finally xi (or the fixed role) says which
 physical arm is the primary.
 """
@@ -93,6 +94,12 @@ def _auxiliary_pose(
     projection: ViewProjection,
     config: ModelConfig,
 ) -> _BatchPose:
+    if prediction.heatmap_logits is not None:  # the frame is primary or base (ModelConfig)
+        position = projection.heatmaps_to_points(prediction.heatmap_logits)
+        relative = config.ablation.relative_to_primary
+        euler = auxiliary_euler_to_base(primary.euler_deg, prediction.euler_deg) if relative else \
+            wrap_degrees(prediction.euler_deg)
+        return _BatchPose(position, euler, *_binary_probabilities(prediction))
     pixels = prediction.points * config.image_size
     if config.ablation.relative_to_primary:
         euler = prediction.euler_deg

@@ -6,7 +6,8 @@ Reductions (batch means throughout):
   rotation term sums the three Euler axes' CEs (as RVT does).
 * L_A = MSE(2D points, in units of auxiliary_point_unit_px pixels, averaged over views and u, v)
   + CE(gripper) + CE(collision) + kappa * circular MSE(Euler angles, in degrees), the circular term
-  averaged over the three angles.
+  averaged over the three angles. With auxiliary_translation heatmap the 2D-point MSE is replaced
+  by the heatmap cross-entropy of L_P, against the auxiliary's Gaussians in C_bc.
   With decoders primary_primary the second decoder is a primary decoder and L_A is its L_P
   (both arms get primary losses; lambda_A still weights it).
 * L_xi = CE(role logits, primary-arm class); 0 when the role is fixed.
@@ -53,9 +54,13 @@ def primary_loss(prediction: PrimaryPrediction, targets: ArmTargets) -> torch.Te
     return sum(primary_terms(prediction, targets).values())
 
 
+def heatmap_cross_entropy(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """Each view's softmax (B, V, S, S logits) against its target distribution, averaged."""
+    return -(targets.flatten(2) * torch.log_softmax(logits.flatten(2), dim=-1)).sum(-1).mean()
+
+
 def primary_terms(prediction: PrimaryPrediction, targets: ArmTargets) -> dict[str, torch.Tensor]:
-    log_heatmaps = torch.log_softmax(prediction.heatmap_logits.flatten(2), dim=-1)
-    heatmap = -(targets.heatmaps.flatten(2) * log_heatmaps).sum(-1).mean()
+    heatmap = heatmap_cross_entropy(prediction.heatmap_logits, targets.heatmaps)
     rotation = functional.cross_entropy(
         prediction.rotation_logits.flatten(0, 1), targets.rotation_bins.flatten(), reduction="none"
     ).reshape(targets.rotation_bins.shape).sum(-1).mean()
@@ -77,12 +82,15 @@ def auxiliary_terms(
     # works in fractions of the image: an MSE in those is image_size^2 times weaker than the other
     # terms and the auxiliary translation barely learns (v1), one in pixels starts near 360 and
     # outweighs the rest (v3); the unit sets that balance (config: loss.auxiliary_point_unit_px).
-    scale = image_size / point_unit_px
-    points = functional.mse_loss(prediction.points * scale, targets.auxiliary_points * scale)
+    if prediction.heatmap_logits is not None:
+        translation = {"heatmap": heatmap_cross_entropy(prediction.heatmap_logits, targets.auxiliary.heatmaps)}
+    else:
+        scale = image_size / point_unit_px
+        translation = {"points": functional.mse_loss(prediction.points * scale, targets.auxiliary_points * scale)}
     rotation = circular_squared_error(prediction.euler_deg, targets.auxiliary_euler_deg).mean()
     gripper = functional.cross_entropy(prediction.gripper_logits, targets.auxiliary.gripper)
     collision = functional.cross_entropy(prediction.collision_logits, targets.auxiliary.collision)
-    return {"points": points, "gripper": gripper, "collision": collision, "rotation": kappa * rotation}
+    return {**translation, "gripper": gripper, "collision": collision, "rotation": kappa * rotation}
 
 
 def pabicoop_loss(

@@ -78,4 +78,5 @@ class PrimaryDecoder(nn.Module):
             rotation_logits=actions[:, : 3 * bins].reshape(batch, 3, bins),
             gripper_logits=actions[:, 3 * bins : 3 * bins + 2],
             collision_logits=actions[:, 3 * bins + 2 :],
+            pixel_features=features.reshape(batch, views, config.heatmap_channels, size, size),
         )

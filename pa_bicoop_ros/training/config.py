@@ -123,8 +123,9 @@ class TrainingConfig(ConfigSchema):
 
 
 def with_ablation(config: TrainingConfig, overrides: dict[str, str]) -> TrainingConfig:
-    """The same recipe with some of the model's ablation switches changed (decoders, auxiliary_frame, primary_token,
-    role), validated as a model YAML would be: an ablation run differs from the full one in nothing else."""
+    """The same recipe with some of the model's ablation switches changed (decoders, auxiliary_frame,
+    primary_token, role, auxiliary_translation), validated as a model YAML would be: an ablation run
+    differs from the full one in nothing else."""
     if not overrides:
         return config
     return config.changed(f"{config.source} with ablation {overrides}", model={"ablation": overrides})

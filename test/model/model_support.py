@@ -47,11 +47,13 @@ def perfect_output(targets: LossTargets, config: ModelConfig) -> NetworkOutput:
     if config.ablation.decoders == "primary_primary":
         auxiliary = _primary_from(targets.auxiliary)
     else:
+        heatmap = config.ablation.auxiliary_translation == "heatmap"
         auxiliary = AuxiliaryPrediction(
-            points=targets.auxiliary_points,
+            points=None if heatmap else targets.auxiliary_points,
             euler_deg=targets.auxiliary_euler_deg,
             gripper_logits=_logits(targets.auxiliary.gripper, 2),
             collision_logits=_logits(targets.auxiliary.collision, 2),
+            heatmap_logits=_primary_from(targets.auxiliary).heatmap_logits if heatmap else None,
         )
     role = _logits(targets.primary_arm, 2) if config.ablation.role == "learned" else None
     return NetworkOutput(_primary_from(targets.primary), auxiliary, role)

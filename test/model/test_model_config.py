@@ -15,14 +15,17 @@ def test_shipped_configs_load_and_round_trip_through_their_dump(name):
     ablation = config.ablation
     assert (ablation.decoders, ablation.auxiliary_frame, ablation.role) == ("primary_auxiliary", "primary", "learned")
     assert config.ablation.primary_token == "argmax"  # the paper
+    assert config.ablation.auxiliary_translation == "points"  # the paper
     assert ModelConfig.from_checkpoint(config.model_dump(mode="json")) == config
 
 
 def test_a_config_saved_before_the_token_switch_and_point_unit_keeps_what_it_was_trained_with(yaml_variant):
     data = load_model_config("cpu").model_dump(mode="json")
-    del data["ablation"]["primary_token"], data["loss"]["auxiliary_point_unit_px"]
+    del data["ablation"]["primary_token"], data["ablation"]["auxiliary_translation"]
+    del data["loss"]["auxiliary_point_unit_px"]
     old = ModelConfig.from_checkpoint(data)  # a checkpoint of before #15
     assert (old.ablation.primary_token, old.loss.auxiliary_point_unit_px) == ("soft", 1.0)
+    assert old.ablation.auxiliary_translation == "points"
     # A model YAML must say so: a missing switch is an error, never a silent choice.
     path = yaml_variant(model_config_file("tiny"), lambda d: d["ablation"].pop("primary_token"))
     with pytest.raises(ConfigError, match="primary_token"):
@@ -44,6 +47,11 @@ def test_paper_config_is_rvt_sized_with_the_paper_decoder_depths():
         (lambda d: d["ablation"].update(decoders="two_heads"), "ablation.decoders", "expected one of"),
         (lambda d: d["ablation"].update(role="random"), "ablation.role", "expected one of"),
         (lambda d: d["ablation"].update(decoders="primary_primary"), "ablation.auxiliary_frame", "set it to base"),
+        (lambda d: d["ablation"].update(decoders="primary_primary", auxiliary_frame="base",
+                                        auxiliary_translation="heatmap"),
+         "ablation.auxiliary_translation", "decoders must be primary_auxiliary"),
+        (lambda d: d["ablation"].update(auxiliary_frame="primary_mirrored", auxiliary_translation="heatmap"),
+         "ablation.auxiliary_translation", "auxiliary_frame primary or base"),
         (lambda d: d.update(patch_size=5), "patch_size", "does not divide"),
         (lambda d: d.update(rotation_resolution_deg=7), "rotation_resolution_deg", "does not divide 360"),
         (lambda d: d.update(views=["top", "below"]), "views", "expected distinct names"),

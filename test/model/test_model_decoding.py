@@ -36,12 +36,14 @@ def _rotation_error_deg(quaternion: np.ndarray, euler: torch.Tensor) -> float:
 
 
 @pytest.mark.parametrize(
-    "decoders, frame",
-    [("primary_auxiliary", "primary"), ("primary_auxiliary", "primary_mirrored"), ("primary_auxiliary", "base"),
-     ("primary_primary", "base")],
+    "decoders, frame, translation",
+    [("primary_auxiliary", "primary", "points"), ("primary_auxiliary", "primary_mirrored", "points"),
+     ("primary_auxiliary", "base", "points"), ("primary_auxiliary", "primary", "heatmap"),
+     ("primary_auxiliary", "base", "heatmap"), ("primary_primary", "base", "points")],
 )
-def test_perfect_outputs_decode_to_the_ground_truth_of_each_physical_arm(tiny_config, decoders, frame):
-    config = tiny_config.changed(ablation=dict(decoders=decoders, auxiliary_frame=frame))
+def test_perfect_outputs_decode_to_the_ground_truth_of_each_physical_arm(tiny_config, decoders, frame, translation):
+    config = tiny_config.changed(ablation=dict(decoders=decoders, auxiliary_frame=frame,
+                                               auxiliary_translation=translation))
     views = make_views(config)
     labels = _labels()
     output = perfect_output(build_targets(labels, views, config), config)

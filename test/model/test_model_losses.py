@@ -8,7 +8,7 @@ from model_support import make_views, perfect_output
 
 from pa_bicoop_ros.geometry.frames import auxiliary_euler_to_primary
 from pa_bicoop_ros.geometry.rotations import euler_to_quaternion
-from pa_bicoop_ros.model.losses import auxiliary_loss, circular_squared_error, pabicoop_loss
+from pa_bicoop_ros.model.losses import auxiliary_loss, auxiliary_terms, circular_squared_error, pabicoop_loss
 from pa_bicoop_ros.model.outputs import AuxiliaryPrediction
 from pa_bicoop_ros.model.targets import KeyframeLabels, build_targets
 
@@ -57,6 +57,26 @@ def test_auxiliary_points_term_is_the_mse_in_units_of_the_configured_pixels(tiny
     assert float(loss) == pytest.approx(3.0**2 / points.numel(), rel=1e-4)
     in_fours = auxiliary_loss(prediction, targets, kappa=1 / 360, image_size=tiny_config.image_size, point_unit_px=4.0)
     assert float(in_fours) == pytest.approx((3.0 / 4) ** 2 / points.numel(), rel=1e-4)
+
+
+def test_a_heatmap_translation_is_scored_against_the_auxiliarys_gaussians_in_the_base_frame(tiny_config):
+    config = tiny_config.changed(ablation=dict(auxiliary_translation="heatmap"))
+    targets = build_targets(_labels(), make_views(config), config)
+    confident = torch.nn.functional.one_hot(targets.auxiliary.gripper, 2).float() * 50
+    collision = torch.nn.functional.one_hot(targets.auxiliary.collision, 2).float() * 50
+    gaussians = targets.auxiliary.heatmaps
+    exact = torch.log(gaussians.clamp_min(1e-30))
+
+    def terms(logits):
+        prediction = AuxiliaryPrediction(None, targets.auxiliary_euler_deg.clone(), confident, collision, logits)
+        return auxiliary_terms(prediction, targets, kappa=1 / 360, image_size=config.image_size)
+
+    found = terms(exact)
+    assert "points" not in found
+    # At the target the cross-entropy is the Gaussians' own entropy; the primary's Gaussians score worse.
+    entropy = -(gaussians.flatten(2) * exact.flatten(2)).sum(-1).mean()
+    assert float(found["heatmap"]) == pytest.approx(float(entropy), rel=1e-5)
+    assert float(terms(torch.log(targets.primary.heatmaps.clamp_min(1e-30)))["heatmap"]) > float(entropy) + 1.0
 
 
 def test_heatmap_targets_are_gaussians_peaked_at_the_projected_ground_truth(tiny_config):

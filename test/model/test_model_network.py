@@ -103,7 +103,8 @@ def test_auxiliary_frame_base_skips_the_transform_on_identical_weights(tiny_conf
 
 
 def _auxiliary_loss_gradients(config):
-    """Back-propagate the auxiliary loss alone: (the primary heatmap's gradient, the encoder's)."""
+    """Back-propagate the auxiliary loss alone: (the primary heatmap's gradient, its projection's,
+    the encoder's and the primary decoder's pixel conv's absolute sums)."""
     network = _network(config)
     output = network(*_inputs(network))
     output.primary.heatmap_logits.retain_grad()
@@ -117,19 +118,36 @@ def _auxiliary_loss_gradients(config):
     targets = build_targets(labels, network.projection, config)
     auxiliary_loss(output.auxiliary, targets, config.loss.kappa, config.image_size).backward()
     encoder = sum(float(p.grad.abs().sum()) for p in network.encoder.parameters() if p.grad is not None)
-    return output.primary.heatmap_logits.grad, network.primary_decoder.heatmap_projection.weight.grad, encoder
+    decoder = network.primary_decoder
+    gradient = decoder.pixel_conv.weight.grad
+    pixel_conv = 0.0 if gradient is None else float(gradient.abs().sum())
+    return output.primary.heatmap_logits.grad, decoder.heatmap_projection.weight.grad, encoder, pixel_conv
 
 
 def test_the_auxiliary_loss_trains_the_encoder_but_not_the_primary_heads(tiny_config):
     # The paper's argmax token: the auxiliary decoder reads the primary prediction, detached.
     assert tiny_config.ablation.primary_token == "argmax"
-    heatmap, projection, encoder = _auxiliary_loss_gradients(tiny_config)
-    assert heatmap is None and projection is None
+    heatmap, projection, encoder, pixel_conv = _auxiliary_loss_gradients(tiny_config)
+    assert heatmap is None and projection is None and pixel_conv == 0.0
     assert encoder > 0
 
 
+def test_a_heatmap_translation_shares_the_primary_decoders_pixel_features_not_its_heads(tiny_config):
+    config = tiny_config.changed(ablation=dict(auxiliary_translation="heatmap"))
+    network = _network(config)
+    output = network(*_inputs(network))
+    assert output.auxiliary.points is None and output.auxiliary.heatmap_logits.shape == (2, config.view_count, 32, 32)
+    keyframes = decode_keyframes(output, network.projection, config)
+    positions = [keyframe.arm(side).position for keyframe in keyframes for side in ("left", "right")]
+    assert all(torch.isfinite(_tensor(position)).all() for position in positions)
+    # The auxiliary loss trains the pixel features both heatmaps are drawn from; the primary's own
+    # heatmap projection and its argmax token stay the primary loss's alone.
+    heatmap, projection, encoder, pixel_conv = _auxiliary_loss_gradients(config)
+    assert heatmap is None and projection is None and encoder > 0 and pixel_conv > 0
+
+
 def test_the_soft_token_ablation_lets_the_auxiliary_loss_reach_the_primary_heatmaps(tiny_config):
-    heatmap, projection, _ = _auxiliary_loss_gradients(tiny_config.changed(ablation=dict(primary_token="soft")))
+    heatmap, projection, _, _ = _auxiliary_loss_gradients(tiny_config.changed(ablation=dict(primary_token="soft")))
     assert heatmap is not None and float(heatmap.abs().sum()) > 0
     assert projection.abs().sum() > 0
 

@@ -103,7 +103,8 @@ def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, 
                              "--iterations", "1"]) == 0
     recipe = json.loads((run / "run.json").read_text())["recipe"]
     assert recipe["model"]["ablation"] == {"decoders": "primary_primary", "auxiliary_frame": "base",
-                                                  "role": "learned", "primary_token": "argmax"}
+                                                  "role": "learned", "primary_token": "argmax",
+                                                  "auxiliary_translation": "points"}
     full = load_training_config(config).recipe()
     full["model"].pop("ablation")
     recipe["model"].pop("ablation")
