@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -147,11 +148,14 @@ def replay(start_cli, recording: Recording, on_playing: Callable[[], None]) -> N
     arguments = [argument for topic in topics for argument in ("--topic", topic)]
     player = start_cli("replay", str(recording.bag), *arguments, "--remap", "/joint_states:=/replay/joint_states",
                        "--remap", f"{STATUS}:=/replay/trajectory_status", "--wait-for-subscribers", "30")
+    watchdog = threading.Timer(120, player.kill)  # a player that hangs ends the read below
+    watchdog.start()
     before = ""
     while PLAYING not in before and (character := player.stderr.read(1)):
         before += character
     on_playing()
     _, errors = player.communicate(timeout=120)
+    watchdog.cancel()
     assert player.returncode == 0, before + errors
 
 
