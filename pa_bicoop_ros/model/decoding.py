@@ -94,22 +94,18 @@ def _auxiliary_pose(
     projection: ViewProjection,
     config: ModelConfig,
 ) -> _BatchPose:
-    if prediction.heatmap_logits is not None:  # the frame is primary or base (ModelConfig)
+    euler = prediction.euler_deg
+    if prediction.heatmap_logits is not None:  # its own point in C_bc (the frame is primary or base)
         position = projection.heatmaps_to_points(prediction.heatmap_logits)
-        relative = config.ablation.relative_to_primary
-        euler = auxiliary_euler_to_base(primary.euler_deg, prediction.euler_deg) if relative else \
-            wrap_degrees(prediction.euler_deg)
-        return _BatchPose(position, euler, *_binary_probabilities(prediction))
-    pixels = prediction.points * config.image_size
-    if config.ablation.relative_to_primary:
-        euler = prediction.euler_deg
+    else:
+        pixels = prediction.points * config.image_size
         if config.ablation.auxiliary_frame == "primary_mirrored":  # back from the mirror, by the role read
             pixels, euler = left_primary_in_the_mirror(pixels, euler, roles, projection)
-        pixels = points_from_offsets(projection.points_to_pixels(primary.position), pixels)
-        euler = auxiliary_euler_to_base(primary.euler_deg, euler)
-    else:
-        euler = wrap_degrees(prediction.euler_deg)
-    position = projection.pixels_to_points(pixels)
+        if config.ablation.relative_to_primary:
+            pixels = points_from_offsets(projection.points_to_pixels(primary.position), pixels)
+        position = projection.pixels_to_points(pixels)
+    relative = config.ablation.relative_to_primary
+    euler = auxiliary_euler_to_base(primary.euler_deg, euler) if relative else wrap_degrees(euler)
     return _BatchPose(position, euler, *_binary_probabilities(prediction))
 
 
