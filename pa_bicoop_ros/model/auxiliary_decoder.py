@@ -6,12 +6,15 @@ cross-attend to them (1 layer in the paper), then self-attend among themselves (
 MLP on the query's token gives per-view 2D points (offsets in C_pc, or points in C_bc; in units
 of S), three continuous Euler angles (degrees) and gripper / collision logits.
 
-auxiliary_translation heatmap (a departure from the paper, #15): instead of the 2D points, the
-query's token scales and shifts a 1x1 conv of the primary decoder's full-resolution pixel
-features, and a 1x1 projection gives one auxiliary heatmap logit per pixel, in C_bc. A point
-regressed from one token is a weighted average, imprecise and placed between two modes where the
-data has two; a heatmap keeps the primary's pixel precision and picks a mode. The three 1x1 convs
-cost little beside the primary decoder's 3x3 convs at full resolution.
+auxiliary_translation heatmap (a departure from the paper, #15): the translation is decoded from
+a heatmap instead of the 2D points. The query's token scales and shifts a 1x1 conv of the primary
+decoder's full-resolution pixel features, and a 1x1 projection gives one auxiliary heatmap logit
+per pixel, in C_bc. A point regressed from one token is a weighted average, imprecise and placed
+between two modes where the data has two; a heatmap keeps the primary's pixel precision and picks
+a mode. The paper's points are still predicted and trained: without their loss the query's token
+no longer has to carry where the auxiliary is relative to the primary, and its rotation and the
+role both fit worse (model card, twelfth pass). The three 1x1 convs cost little beside the
+primary decoder's 3x3 convs at full resolution.
 """
 
 from __future__ import annotations
@@ -48,8 +51,7 @@ class AuxiliaryDecoder(nn.Module):
         )
         self.norm = nn.LayerNorm(width)
         self.heatmap_translation = config.ablation.auxiliary_translation == "heatmap"
-        point_outputs = 0 if self.heatmap_translation else 2 * config.view_count
-        self.head = FeedForward(width, width, point_outputs + 3 + 4)
+        self.head = FeedForward(width, width, 2 * config.view_count + 3 + 4)
         if self.heatmap_translation:
             channels = config.heatmap_channels
             self.pixel_conv = nn.Conv2d(channels, channels, kernel_size=1)
@@ -72,18 +74,15 @@ class AuxiliaryDecoder(nn.Module):
             action = layer(action)
         action = self.norm(action)
         out = self.head(action[:, 1])
-        if self.heatmap_translation:
-            points, heatmap_logits = None, self._heatmap_logits(primary.pixel_features, action[:, 1])
-        else:
-            views = self.config.view_count
-            points, heatmap_logits = out[:, : 2 * views].reshape(batch, views, 2), None
-            out = out[:, 2 * views :]
+        views = self.config.view_count
+        points, out = out[:, : 2 * views].reshape(batch, views, 2), out[:, 2 * views :]
         prediction = AuxiliaryPrediction(
             points=points,
             euler_deg=out[:, :3] * _EULER_SCALE_DEG,
             gripper_logits=out[:, 3:5],
             collision_logits=out[:, 5:],
-            heatmap_logits=heatmap_logits,
+            heatmap_logits=self._heatmap_logits(primary.pixel_features, action[:, 1])
+            if self.heatmap_translation else None,
         )
         return prediction, action
 

@@ -82,11 +82,11 @@ def auxiliary_terms(
     # works in fractions of the image: an MSE in those is image_size^2 times weaker than the other
     # terms and the auxiliary translation barely learns (v1), one in pixels starts near 360 and
     # outweighs the rest (v3); the unit sets that balance (config: loss.auxiliary_point_unit_px).
+    # auxiliary_translation heatmap adds the heatmap's CE and keeps the points' MSE (auxiliary_decoder.py).
+    scale = image_size / point_unit_px
+    translation = {"points": functional.mse_loss(prediction.points * scale, targets.auxiliary_points * scale)}
     if prediction.heatmap_logits is not None:
-        translation = {"heatmap": heatmap_cross_entropy(prediction.heatmap_logits, targets.auxiliary.heatmaps)}
-    else:
-        scale = image_size / point_unit_px
-        translation = {"points": functional.mse_loss(prediction.points * scale, targets.auxiliary_points * scale)}
+        translation["heatmap"] = heatmap_cross_entropy(prediction.heatmap_logits, targets.auxiliary.heatmaps)
     rotation = circular_squared_error(prediction.euler_deg, targets.auxiliary_euler_deg).mean()
     gripper = functional.cross_entropy(prediction.gripper_logits, targets.auxiliary.gripper)
     collision = functional.cross_entropy(prediction.collision_logits, targets.auxiliary.collision)

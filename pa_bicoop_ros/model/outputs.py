@@ -39,12 +39,12 @@ class AuxiliaryPrediction:
     primary's 2D points and ``euler_deg`` the rotation relative to the primary's, R_p^T R_a.
     auxiliary_frame "base" (C_bc): ``points`` are the auxiliary's own 2D points and ``euler_deg``
     its rotation in the cell frame. Points are in pixels divided by the image size S.
-    auxiliary_translation heatmap: ``points`` is None and ``heatmap_logits`` places the auxiliary
-    in C_bc as the primary's heatmaps do; ``euler_deg`` is in the auxiliary frame as above.
+    auxiliary_translation heatmap: ``heatmap_logits`` places the auxiliary in C_bc as the primary's
+    heatmaps do and is what decoding reads; ``points`` are still predicted (and trained) as above.
     ``euler_deg`` is unwrapped (any real number); decoding wraps it to [0, 360).
     """
 
-    points: torch.Tensor | None  # (B, V, 2), (u, v) / S
+    points: torch.Tensor  # (B, V, 2), (u, v) / S
     euler_deg: torch.Tensor  # (B, 3)
     gripper_logits: torch.Tensor  # (B, 2)
     collision_logits: torch.Tensor  # (B, 2)

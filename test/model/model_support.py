@@ -49,7 +49,7 @@ def perfect_output(targets: LossTargets, config: ModelConfig) -> NetworkOutput:
     else:
         heatmap = config.ablation.auxiliary_translation == "heatmap"
         auxiliary = AuxiliaryPrediction(
-            points=None if heatmap else targets.auxiliary_points,
+            points=targets.auxiliary_points,
             euler_deg=targets.auxiliary_euler_deg,
             gripper_logits=_logits(targets.auxiliary.gripper, 2),
             collision_logits=_logits(targets.auxiliary.collision, 2),

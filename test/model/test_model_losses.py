@@ -59,7 +59,7 @@ def test_auxiliary_points_term_is_the_mse_in_units_of_the_configured_pixels(tiny
     assert float(in_fours) == pytest.approx((3.0 / 4) ** 2 / points.numel(), rel=1e-4)
 
 
-def test_a_heatmap_translation_is_scored_against_the_auxiliarys_gaussians_in_the_base_frame(tiny_config):
+def test_a_heatmap_translation_is_scored_against_the_auxiliarys_gaussians_and_keeps_the_points(tiny_config):
     config = tiny_config.changed(ablation=dict(auxiliary_translation="heatmap"))
     targets = build_targets(_labels(), make_views(config), config)
     confident = torch.nn.functional.one_hot(targets.auxiliary.gripper, 2).float() * 50
@@ -67,12 +67,14 @@ def test_a_heatmap_translation_is_scored_against_the_auxiliarys_gaussians_in_the
     gaussians = targets.auxiliary.heatmaps
     exact = torch.log(gaussians.clamp_min(1e-30))
 
-    def terms(logits):
-        prediction = AuxiliaryPrediction(None, targets.auxiliary_euler_deg.clone(), confident, collision, logits)
+    def terms(logits, points=targets.auxiliary_points):
+        prediction = AuxiliaryPrediction(points, targets.auxiliary_euler_deg.clone(), confident, collision, logits)
         return auxiliary_terms(prediction, targets, kappa=1 / 360, image_size=config.image_size)
 
     found = terms(exact)
-    assert "points" not in found
+    # The paper's points MSE stays beside the heatmap (C_pc offsets, the primary frame): 3 px off is 9.
+    assert float(found["points"]) == pytest.approx(0.0, abs=1e-9)
+    assert float(terms(exact, targets.auxiliary_points + 3.0 / config.image_size)["points"]) == pytest.approx(9.0)
     # At the target the cross-entropy is the Gaussians' own entropy; the primary's Gaussians score worse.
     entropy = -(gaussians.flatten(2) * exact.flatten(2)).sum(-1).mean()
     assert float(found["heatmap"]) == pytest.approx(float(entropy), rel=1e-5)

@@ -136,7 +136,8 @@ def test_a_heatmap_translation_shares_the_primary_decoders_pixel_features_not_it
     config = tiny_config.changed(ablation=dict(auxiliary_translation="heatmap"))
     network = _network(config)
     output = network(*_inputs(network))
-    assert output.auxiliary.points is None and output.auxiliary.heatmap_logits.shape == (2, config.view_count, 32, 32)
+    assert output.auxiliary.points.shape == (2, config.view_count, 2)  # still trained, not decoded
+    assert output.auxiliary.heatmap_logits.shape == (2, config.view_count, 32, 32)
     keyframes = decode_keyframes(output, network.projection, config)
     positions = [keyframe.arm(side).position for keyframe in keyframes for side in ("left", "right")]
     assert all(torch.isfinite(_tensor(position)).all() for position in positions)
