@@ -9,9 +9,9 @@ motion, so a keyframe first goes through `TargetProjection.project`:
    `ProjectionLimits.floor_clearance_m`;
 2. reach: an arm whose target the keyframe solver cannot reach goes to the nearest reachable
    position within `max_reach_shift_m` (searched at growing distances, along the line to the arm's
-   shoulder first, then along the cell's axes); its orientation
-   is the requested one, so the turn is 0 deg, inside `max_reach_turn_deg` (turning the approach
-   within the arm's plane and dropping the yaw no DoFbot has is the solver's own job);
+   shoulder first, then along the cell's axes); its orientation is the requested one (turning the
+   approach within the arm's plane, up to the solver's max_pitch_change_deg, and dropping the yaw
+   no DoFbot has are the solver's own job, so a shift is tried only where no such turn reaches);
 3. arm distance: when the solved target brings the arms closer than the safety layer's minimum
    distance, it is shortened along the joint-space path from the start to the last safe point
    (with a margin of `shorten_backoff` of the path, since the planned motion does not follow the
@@ -48,13 +48,12 @@ _AXES = np.vstack([np.eye(3), -np.eye(3)])
 class ProjectionLimits:
     floor_clearance_m: float = 0.002  # a target under the table margin goes this far above it
     max_reach_shift_m: float = 0.02
-    max_reach_turn_deg: float = 15.0
     reach_step_m: float = 0.005  # the radius step of the reach search
     path_samples: int = 20  # joint-space path samples of the arm-distance check
     shorten_backoff: float = 0.1  # fraction of the path kept clear short of the first unsafe sample
 
     def __post_init__(self) -> None:
-        for name in ("floor_clearance_m", "max_reach_shift_m", "max_reach_turn_deg", "reach_step_m", "shorten_backoff"):
+        for name in ("floor_clearance_m", "max_reach_shift_m", "reach_step_m", "shorten_backoff"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"projection limit {name} must be >= 0, got {getattr(self, name)}")
         if self.path_samples < 2:
