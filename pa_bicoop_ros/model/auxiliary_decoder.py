@@ -76,13 +76,15 @@ class AuxiliaryDecoder(nn.Module):
         out = self.head(action[:, 1])
         views = self.config.view_count
         points, out = out[:, : 2 * views].reshape(batch, views, 2), out[:, 2 * views :]
+        heatmap_logits = None
+        if self.heatmap_translation:
+            heatmap_logits = self._heatmap_logits(primary.pixel_features, action[:, 1])
         prediction = AuxiliaryPrediction(
             points=points,
             euler_deg=out[:, :3] * _EULER_SCALE_DEG,
             gripper_logits=out[:, 3:5],
             collision_logits=out[:, 5:],
-            heatmap_logits=self._heatmap_logits(primary.pixel_features, action[:, 1])
-            if self.heatmap_translation else None,
+            heatmap_logits=heatmap_logits,
         )
         return prediction, action
 
