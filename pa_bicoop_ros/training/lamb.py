@@ -48,38 +48,47 @@ class Lamb(torch.optim.Optimizer):
             with torch.enable_grad():
                 loss = closure()
         for group in self.param_groups:
-            beta1, beta2 = group["betas"]
-            for parameter in group["params"]:
-                if parameter.grad is None:
-                    continue
-                gradient = parameter.grad
-                if gradient.is_sparse:
-                    raise RuntimeError("Lamb does not support sparse gradients")
-                state = self.state[parameter]
-                if not state:
-                    # step as a float tensor: stays in the state dict through weights_only loading.
-                    state["step"] = torch.zeros((), dtype=torch.float64)
-                    state["exp_avg"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
-                    state["exp_avg_sq"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
-                state["step"] += 1
-                step = float(state["step"])
-                exp_avg, exp_avg_sq = state["exp_avg"], state["exp_avg_sq"]
-                exp_avg.mul_(beta1).add_(gradient, alpha=1 - beta1)
-                exp_avg_sq.mul_(beta2).addcmul_(gradient, gradient, value=1 - beta2)
-                corrected_avg = exp_avg / (1 - beta1**step)
-                corrected_sq = exp_avg_sq / (1 - beta2**step)
-                update = corrected_avg / (corrected_sq.sqrt() + group["eps"])
-                if group["weight_decay"]:
-                    update = update + group["weight_decay"] * parameter
-                weight_norm = torch.linalg.vector_norm(parameter).clamp(max=group["max_trust_norm"])
-                update_norm = torch.linalg.vector_norm(update)
-                trust = torch.where(
-                    (weight_norm > 0) & (update_norm > 0),
-                    weight_norm / update_norm,
-                    torch.ones_like(weight_norm),
-                )
-                parameter.add_(update * trust, alpha=-group["lr"])
+            parameters = [parameter for parameter in group["params"] if parameter.grad is not None]
+            if parameters:
+                self._update(group, parameters)
         return loss
+
+    def _update(self, group: dict, parameters: list[torch.Tensor]) -> None:
+        """One step for a group's parameters, as multi-tensor (`_foreach`, what torch.optim's own
+        optimizers use) operations: a per-tensor loop of small ops cost about 15 % of a training
+        step on a 2-core CPU."""
+        gradients = [parameter.grad for parameter in parameters]
+        if any(gradient.is_sparse for gradient in gradients):
+            raise RuntimeError("Lamb does not support sparse gradients")
+        states = [self.state[parameter] for parameter in parameters]
+        for parameter, state in zip(parameters, states):
+            if not state:
+                # step as a float tensor: stays in the state dict through weights_only loading.
+                state["step"] = torch.zeros((), dtype=torch.float64)
+                state["exp_avg"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+                state["exp_avg_sq"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+        beta1, beta2 = group["betas"]
+        steps = [state["step"] for state in states]
+        torch._foreach_add_(steps, 1)
+        exp_avgs = [state["exp_avg"] for state in states]
+        exp_avg_sqs = [state["exp_avg_sq"] for state in states]
+        torch._foreach_mul_(exp_avgs, beta1)
+        torch._foreach_add_(exp_avgs, gradients, alpha=1 - beta1)
+        torch._foreach_mul_(exp_avg_sqs, beta2)
+        torch._foreach_addcmul_(exp_avg_sqs, gradients, gradients, value=1 - beta2)
+        counts = [float(step) for step in steps]
+        corrected_avgs = torch._foreach_div(exp_avgs, [1 - beta1**count for count in counts])
+        denominators = torch._foreach_sqrt(torch._foreach_div(exp_avg_sqs, [1 - beta2**count for count in counts]))
+        torch._foreach_add_(denominators, group["eps"])
+        updates = torch._foreach_div(corrected_avgs, denominators)
+        if group["weight_decay"]:
+            torch._foreach_add_(updates, torch._foreach_mul(parameters, group["weight_decay"]))
+        weight_norms = torch.stack(torch._foreach_norm(parameters)).clamp(max=group["max_trust_norm"])
+        update_norms = torch.stack(torch._foreach_norm(updates))
+        trusts = torch.where((weight_norms > 0) & (update_norms > 0), weight_norms / update_norms,
+                             torch.ones_like(weight_norms))
+        torch._foreach_mul_(updates, list(trusts.unbind()))
+        torch._foreach_add_(parameters, updates, alpha=-group["lr"])
 
 
 def lamb_parameter_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
