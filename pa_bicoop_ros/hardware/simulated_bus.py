@@ -44,6 +44,8 @@ from pa_bicoop_ros.hardware.servo_bus import BusWrite, ServoBusError
 VENDOR_HOME_DEG = (90.0, 90.0, 90.0, 90.0, 90.0, 50.0)
 SERVO_COUNT = len(JOINT_OF_SERVO)
 _SERVO_IDS = tuple(JOINT_OF_SERVO)
+# How near its still target a held servo is put there (wire degrees; a position count is 0.08).
+SETTLED_DEG = 1e-9
 
 
 class SteppedClock:
@@ -101,6 +103,7 @@ class SimulatedServoBus:
         self._ramp_start = np.full(SERVO_COUNT, self._time)
         self._ramp_duration = np.zeros(SERVO_COUNT)
         self._torque = np.ones(SERVO_COUNT, dtype=bool)
+        self._resting = True  # every held servo exactly at a target that no longer moves (`_settle`)
         self._requested: tuple[int, float] | None = None  # (servo id, when its request arrived)
         self._closed = False
 
@@ -192,6 +195,8 @@ class SimulatedServoBus:
         self._ramp_start[index] = self._time
         self._ramp_duration[index] = time_ms / 1000.0
         self._torque[index] = True
+        # A hold (the driver sends one every cycle) keeps the servos at rest.
+        self._resting = self._resting and self._ramp_to[index] == self._position[index]
 
     def _set_torque(self, on: bool) -> None:
         if on:
@@ -200,6 +205,7 @@ class SimulatedServoBus:
             self._ramp_to[:] = self._position
             self._ramp_duration[:] = 0.0
         self._torque[:] = on
+        self._resting = True  # held where they are, or all free
 
     def _reference(self, at: float) -> np.ndarray:
         """The moving target of every servo at time `at`."""
@@ -213,7 +219,8 @@ class SimulatedServoBus:
         elapsed = now - self._time
         if elapsed < 0:
             raise ValueError(f"the clock went backwards by {-elapsed:g} s")
-        if elapsed == 0:
+        if elapsed == 0 or self._resting:
+            self._time = now
             return
         tau = self.time_constant_s
         reference = self._reference(self._time)
@@ -230,6 +237,18 @@ class SimulatedServoBus:
         position = settled + (position - settled) * np.exp(-(elapsed - ramping) / tau)
         self._position = np.where(self._torque, position, self._position)
         self._time = now
+        self._resting = self._settle()
+
+    def _settle(self) -> bool:
+        """Once every held servo is within SETTLED_DEG of a target that no longer moves, put it
+        there: the lag's remainder would only shrink (e^(-t / tau)) far below a count, and a servo
+        at rest costs nothing to advance (the driver reads and holds every servo 50 times a second)."""
+        still = self._ramp_start + self._ramp_duration <= self._time
+        near = np.abs(self._position - self._ramp_to) <= SETTLED_DEG
+        if not np.all(~self._torque | (still & near)):
+            return False
+        self._position = np.where(self._torque, self._ramp_to, self._position)
+        return True
 
     def _require_length(self, transaction: BusWrite, length: int) -> None:
         if len(transaction.data) != length:

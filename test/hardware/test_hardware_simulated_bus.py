@@ -56,6 +56,23 @@ def test_ramped_target_matches_a_numerical_integration():
         assert bus.angles_deg[4] == pytest.approx(samples[checkpoint], abs=2e-3)
 
 
+def test_a_settled_servo_rests_on_its_target_and_moves_again_when_sent():
+    tau = 0.05
+    bus, clock = make_bus(time_constant_s=tau)
+    bus.write(protocol.write_servo(1, 150.0, 0))
+    target = protocol.count_to_angle(1, 2733)
+    clock.now = 100.0 + 0.2
+    assert 0 < target - bus.angles_deg[0] < 2  # still lagging: not put on its target early
+    clock.now = 100.0 + 28 * tau  # 60 deg e^-28 = 4e-11: below the settle tolerance, above a float step
+    assert bus.angles_deg[0] == target
+    bus.write(protocol.write_servo(1, 150.0, 0))  # a hold, as the driver sends every cycle
+    clock.now = 100.0 + 29 * tau
+    assert bus.angles_deg[0] == target
+    bus.write(protocol.write_servo(1, 90.0, 0))  # a new target: the lag starts again from rest
+    clock.now = 100.0 + 29 * tau + 0.05
+    assert bus.angles_deg[0] == pytest.approx(90.0 + (target - 90.0) * np.exp(-1.0), abs=1e-9)
+
+
 def test_read_back_is_quantised_to_counts():
     bus, clock = make_bus(time_constant_s=0.02)
     bus.write(protocol.write_servo(2, 45.04, 100))
