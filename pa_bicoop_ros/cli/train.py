@@ -25,6 +25,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, metavar="RUN",
                         help="the run folder (new or empty, or the run to resume)")
     parser.add_argument("--resume", action="store_true", help="continue RUN from RUN/checkpoints/last.pt")
+    parser.add_argument("--init", metavar="CHECKPOINT",
+                        help="fine-tune: start the network from this checkpoint's weights (the same model "
+                             "config and scene), with a fresh optimizer and schedule")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="training device (default cpu)")
     parser.add_argument("--cell", help="cell file (default: the shipped config/cell.yaml)")
     parser.add_argument("--stop-after", type=int, metavar="N",
@@ -68,7 +71,7 @@ def run_train(args: argparse.Namespace) -> int:
         config, dataset, cell, args.out,
         cameras=tuple(dataset.manifest.get("cameras", ())),
         device=args.device, resume=args.resume, stop_after=args.stop_after,
-        show_progress=not args.no_progress, data_source=str(args.data),
+        show_progress=not args.no_progress, data_source=str(args.data), init=args.init,
     )
     if result.rank != 0:
         return 0  # rank 0 reports for all processes

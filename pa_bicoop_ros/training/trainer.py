@@ -21,6 +21,10 @@ Exact resume: the batches and their augmentation are functions of (seed, iterati
 LAMB's moments, the schedule, the iteration, the global RNG states and the AMP scaler; so a run
 stopped at iteration k and resumed gives the same losses after k as an uninterrupted one (bit for
 bit on the CPU with the same thread count). A resume refuses a changed recipe.
+Fine-tuning (`init`): a new run whose network starts from a checkpoint's weights (the same model
+config and scene), with a fresh optimizer and schedule; its checkpoints' provenance adds the
+episode seeds and instructions the initial checkpoint was trained on, so an evaluation still
+refuses every seed the network has seen.
 AMP: only on CUDA, bf16 autocast where the GPU supports it, else fp16 with a GradScaler; the
 renderer and the targets stay float32.
 """
@@ -131,13 +135,17 @@ def train(
     stop_after: int | None = None,
     show_progress: bool = True,
     data_source: str = "",
+    init: str | Path | None = None,
 ) -> TrainingResult:
     """Train on `samples` (a KeyframeDataset or any sequence of KeyframeSample) for the cell
     `cell`, writing the RUN folder `out`. stop_after: stop (with a checkpoint) once that many
-    iterations are done, to be resumed later; the schedule still spans config.iterations."""
+    iterations are done, to be resumed later; the schedule still spans config.iterations. init: a
+    checkpoint whose weights the network starts from (a new run only: a resumed one has its own)."""
+    if init is not None and resume:
+        raise InputError("--init starts a run from a checkpoint's weights; --resume continues RUN from its own")
     context = start_processes(device)
     try:
-        return _Trainer(config, samples, cell, Path(out), cameras, context, data_source).run(
+        return _Trainer(config, samples, cell, Path(out), cameras, context, data_source, init).run(
             resume, stop_after, show_progress
         )
     finally:
@@ -145,7 +153,8 @@ def train(
 
 
 class _Trainer:
-    def __init__(self, config, samples, cell, out, cameras, context: ProcessContext, data_source: str) -> None:
+    def __init__(self, config, samples, cell, out, cameras, context: ProcessContext, data_source: str,
+                 init: str | Path | None = None) -> None:
         self.config = config
         self.model_config = config.model
         self.samples = samples
@@ -160,6 +169,7 @@ class _Trainer:
                                       [task for _, task, _ in labels])
         self.pool = training_pool(self.split.train, [index for _, _, index in labels], config.first_keyframe_repeats)
         self.provenance = training_provenance(samples, data_source)
+        self.init = None if init is None else Path(init)
         self.log_path = out / LOG_NAME
         self.checkpoints = out / "checkpoints"
 
@@ -186,10 +196,25 @@ class _Trainer:
         if device.type == "cuda":
             self.amp_dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp_dtype == torch.float16)
+        if self.init is not None:
+            self._start_from(self.init)
         self.model = self.network
         if self.context.distributed:
             ids = [device.index] if device.type == "cuda" else None
             self.model = DistributedDataParallel(self.network, device_ids=ids)
+
+    def _start_from(self, path: Path) -> None:
+        """The network's weights from checkpoint `path`, which must be of this run's model and scene."""
+        checkpoint = load_checkpoint(path, expected_cell=self.cell)
+        ours, theirs = self.model_config.model_dump(), checkpoint.config.model_dump()
+        changed = sorted(key for key in ours if ours[key] != theirs.get(key))
+        if changed:
+            raise InputError(f"--init {path}: the checkpoint's model config differs from the run's in "
+                             f"{', '.join(changed)}")
+        if checkpoint.scene != self.scene:
+            raise InputError(f"--init {path}: trained on scene {checkpoint.scene}, this run's is {self.scene}")
+        self.network.load_state_dict(checkpoint.network.state_dict())
+        self.provenance = provenance_with(self.provenance, checkpoint.provenance, path)
 
     def _prepare_out(self, resume: bool) -> tuple[int, float | None]:
         """The iteration to start from and the best validation loss so far."""
@@ -224,6 +249,7 @@ class _Trainer:
         if state["scaler"]:
             self.scaler.load_state_dict(state["scaler"])
         restore_rng_states(state["rng"])
+        self.provenance = checkpoint.provenance or self.provenance  # a fine-tuned run's includes its start
         iteration = int(state["iteration"])
         if self.context.is_main:  # lines logged after the checkpoint belong to the lost part of the run
             kept = [entry for entry in read_log(self.log_path) if entry["iteration"] <= iteration]
@@ -240,6 +266,7 @@ class _Trainer:
                         "epoch": len(self.pool)},  # the training samples, first keyframes repeated
             "validation_episodes": list(self.split.validation_episodes),
             "world_size": self.context.world_size,
+            "init": None if self.init is None else str(self.init),
             "scene": {"cell": self.scene.cell_name, "cameras": list(self.scene.cameras)},
         }
         (self.out / RUN_NAME).write_text(json.dumps(content, indent=2))
@@ -389,6 +416,17 @@ def fit_subset(train: Sequence[int], count: int) -> list[int]:
     if count >= len(train):
         return list(train)
     return [train[i] for i in np.linspace(0, len(train) - 1, count).round().astype(int)]
+
+
+def provenance_with(run: dict, start: dict, start_file: Path) -> dict:
+    """A fine-tuned run's provenance: its own data, and every episode seed and instruction the
+    starting checkpoint had seen as well."""
+    seeds = {task: set(values) for task, values in run["episode_seeds"].items()}
+    for task, values in start.get("episode_seeds", {}).items():
+        seeds.setdefault(task, set()).update(values)
+    return {**run, "episode_seeds": {task: sorted(values) for task, values in sorted(seeds.items())},
+            "instructions": sorted(set(run["instructions"]) | set(start.get("instructions", []))),
+            "initialised_from": {"file": str(start_file), "data": start.get("data")}}
 
 
 def training_provenance(samples, data_source: str) -> dict:

@@ -6,9 +6,11 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 import yaml
 
 from pa_bicoop_ros.cell import load_cell
@@ -19,7 +21,7 @@ from pa_bicoop_ros.data.synthetic_episode import segment_trajectory, write_synth
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.model.checkpoint import load_checkpoint
 from pa_bicoop_ros.training.config import load_training_config
-from pa_bicoop_ros.training.trainer import train
+from pa_bicoop_ros.training.trainer import provenance_with, train
 
 SHIPPED = load_training_config("tiny")
 
@@ -120,6 +122,46 @@ def test_an_ablation_run_changes_the_switch_and_nothing_else(dataset, tmp_path, 
     # So is an iteration count the config refuses, naming the key.
     assert main(arguments[:-3] + ["--out", str(tmp_path / "bad"), "--iterations", "0"]) == 2
     assert "train.yaml for --iterations 0: iterations: must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_init_fine_tunes_from_a_checkpoints_weights_and_refuses_another_model(dataset, tmp_path, capsys):
+    arguments = ["train", "--data", str(dataset), "--no-progress"]
+    first = tmp_path / "first"
+    assert main(arguments + ["--config", write_config(tmp_path, iterations=1), "--out", str(first)]) == 0
+    start = first / "checkpoints" / "last.pt"
+    # An lr so small that one step leaves the weights where --init put them (LAMB moves each tensor
+    # by at most lr x max_trust_norm); a fresh start would be 1e-2 away.
+    tiny_steps = tmp_path / "tiny_steps"
+    tiny_steps.mkdir()
+    config = write_config(tiny_steps, iterations=1, optimizer={**SHIPPED.optimizer.model_dump(), "lr": 1e-12})
+    tuned = tmp_path / "tuned"
+    assert main(arguments + ["--config", config, "--out", str(tuned), "--init", str(start)]) == 0
+    started, finished = (load_checkpoint(run / "checkpoints" / "last.pt").network.state_dict()
+                         for run in (first, tuned))
+    assert all(torch.allclose(started[name], finished[name], atol=1e-9) for name in started)
+    fresh = tmp_path / "fresh"
+    assert main(arguments + ["--config", config, "--out", str(fresh)]) == 0
+    untuned = load_checkpoint(fresh / "checkpoints" / "last.pt").network.state_dict()
+    assert not all(torch.allclose(started[name], untuned[name], atol=1e-6) for name in started)
+    assert json.loads((tuned / "run.json").read_text())["init"] == str(start)
+    assert load_checkpoint(tuned / "checkpoints" / "last.pt").provenance["initialised_from"]["file"] == str(start)
+    capsys.readouterr()
+    # Another model (an ablation switch changed) is refused, naming what differs; so is --resume with it.
+    assert main(arguments + ["--config", config, "--out", str(tmp_path / "other"), "--init", str(start),
+                             "--ablation", "role=fixed_left"]) == 2
+    assert "model config differs from the run's in ablation" in capsys.readouterr().err
+    assert main(arguments + ["--config", config, "--out", str(tuned), "--init", str(start), "--resume"]) == 2
+    assert "--resume continues RUN from its own" in capsys.readouterr().err
+
+
+def test_a_fine_tuned_runs_provenance_holds_every_seed_its_network_has_seen():
+    run = {"data": "mine", "episode_seeds": {"lift_tray": [5, 7]}, "instructions": ["lift it"]}
+    start = {"data": "shipped", "episode_seeds": {"lift_tray": [1, 5], "push_box": [2]}, "instructions": ["push"]}
+    merged = provenance_with(run, start, Path("start.pt"))
+    assert merged["episode_seeds"] == {"lift_tray": [1, 5, 7], "push_box": [2]}
+    assert merged["instructions"] == ["lift it", "push"]
+    assert merged["data"] == "mine"
+    assert merged["initialised_from"] == {"file": "start.pt", "data": "shipped"}
 
 
 def test_torchrun_runs_two_gloo_processes_as_one_ddp_run(dataset, tmp_path):
