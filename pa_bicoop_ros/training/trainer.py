@@ -206,8 +206,7 @@ class _Trainer:
     def _start_from(self, path: Path) -> None:
         """The network's weights from checkpoint `path`, which must be of this run's model and scene."""
         checkpoint = load_checkpoint(path, expected_cell=self.cell)
-        ours, theirs = self.model_config.model_dump(), checkpoint.config.model_dump()
-        changed = sorted(key for key in ours if ours[key] != theirs.get(key))
+        changed = differing_keys(checkpoint.config.model_dump(), self.model_config.model_dump())
         if changed:
             raise InputError(f"--init {path}: the checkpoint's model config differs from the run's in "
                              f"{', '.join(changed)}")
@@ -233,8 +232,8 @@ class _Trainer:
         state = checkpoint.training
         if state is None:
             raise InputError(f"--resume: {last} holds no training state")
-        if state["recipe"] != self.config.recipe():
-            changed = sorted(key for key in state["recipe"] if state["recipe"][key] != self.config.recipe().get(key))
+        changed = differing_keys(state["recipe"], self.config.recipe())
+        if changed:
             raise InputError(f"--resume: the training config differs from the run's in {', '.join(changed)}")
         if tuple(state["validation_episodes"]) != self.split.validation_episodes:
             raise InputError("--resume: the data gives another train / validation split than the run's")
@@ -418,13 +417,22 @@ def fit_subset(train: Sequence[int], count: int) -> list[int]:
     return [train[i] for i in np.linspace(0, len(train) - 1, count).round().astype(int)]
 
 
+def differing_keys(before: dict, now: dict) -> list[str]:
+    """The top-level keys whose values differ between the two (one lacking a key counts), sorted."""
+    return sorted(key for key in before.keys() | now.keys() if before.get(key) != now.get(key))
+
+
+def _seed_lists(seeds: dict[str, set[int]]) -> dict[str, list[int]]:
+    return {task: sorted(values) for task, values in sorted(seeds.items())}
+
+
 def provenance_with(run: dict, start: dict, start_file: Path) -> dict:
     """A fine-tuned run's provenance: its own data, and every episode seed and instruction the
     starting checkpoint had seen as well."""
     seeds = {task: set(values) for task, values in run["episode_seeds"].items()}
     for task, values in start.get("episode_seeds", {}).items():
         seeds.setdefault(task, set()).update(values)
-    return {**run, "episode_seeds": {task: sorted(values) for task, values in sorted(seeds.items())},
+    return {**run, "episode_seeds": _seed_lists(seeds),
             "instructions": sorted(set(run["instructions"]) | set(start.get("instructions", []))),
             "initialised_from": {"file": str(start_file), "data": start.get("data")}}
 
@@ -438,5 +446,5 @@ def training_provenance(samples, data_source: str) -> dict:
         if sample.seed is not None:
             seeds.setdefault(sample.task, set()).add(int(sample.seed))
     instructions = sorted({sample.instruction for sample in samples})  # inference_node warns outside them
-    return {"data": data_source, "episode_seeds": {task: sorted(values) for task, values in sorted(seeds.items())},
+    return {"data": data_source, "episode_seeds": _seed_lists(seeds),
             "instructions": instructions}

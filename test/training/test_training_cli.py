@@ -130,7 +130,8 @@ def test_init_fine_tunes_from_a_checkpoints_weights_and_refuses_another_model(da
     assert main(arguments + ["--config", write_config(tmp_path, iterations=1), "--out", str(first)]) == 0
     start = first / "checkpoints" / "last.pt"
     # An lr so small that one step leaves the weights where --init put them (LAMB moves each tensor
-    # by at most lr x max_trust_norm); a fresh start would be 1e-2 away.
+    # by at most lr x max_trust_norm). A fresh start has the same seed, so it lies `first`'s one step
+    # away from them: up to 1.2e-3.
     tiny_steps = tmp_path / "tiny_steps"
     tiny_steps.mkdir()
     config = write_config(tiny_steps, iterations=1, optimizer={**SHIPPED.optimizer.model_dump(), "lr": 1e-12})
