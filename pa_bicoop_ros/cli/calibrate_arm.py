@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -25,9 +25,10 @@ from pa_bicoop_ros.cell.arm_geometry_update import update_arm_geometry
 from pa_bicoop_ros.cli.cell import add_cell_argument, format_pose
 from pa_bicoop_ros.configuration import ConfigSchema, load_config, vector
 from pa_bicoop_ros.errors import InputError
-from pa_bicoop_ros.hardware import BackendPackageMissing, DofbotArm, I2CBus, SerialBus, ServoBusError
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
-from pa_bicoop_ros.kinematics.touch_calibration import ArmFit, Touch, fit_arm
+
+if TYPE_CHECKING:  # imported where used: the CLI starts without Pinocchio
+    from pa_bicoop_ros.hardware import DofbotArm
+    from pa_bicoop_ros.kinematics.touch_calibration import ArmFit, Touch
 
 # Joint reads averaged per touch (the read-back noise is about a count).
 READS_PER_TOUCH = 5
@@ -60,6 +61,8 @@ def read_points(file: str | Path) -> dict[str, np.ndarray]:
 def touch_points(arm: DofbotArm, points: dict[str, np.ndarray], wait: Callable[[str], None]) -> list[Touch]:
     """Teach mode; for each point, `wait(prompt)` returns once the gripping point is on it, then
     the joints are read. The arm holds where it is when this returns (or fails)."""
+    from pa_bicoop_ros.kinematics.touch_calibration import Touch
+
     arm.set_teach_mode(True)
     touches = []
     try:
@@ -88,6 +91,10 @@ def write_fit(cell_file: Path, out: Path, side: str, fit: ArmFit) -> None:
 
 
 def run_calibrate_arm(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.hardware import BackendPackageMissing, DofbotArm, I2CBus, SerialBus, ServoBusError
+    from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+    from pa_bicoop_ros.kinematics.touch_calibration import fit_arm
+
     if args.cell is None and args.out is None:
         raise InputError("calibrate arm: name the cell file to update (--cell) or a new one (--out)")
     cell = load_cell(args.cell)

@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
 from pa_bicoop_ros.cell import ARM_JOINTS, ARM_SIDES, CellConfig, load_cell
 from pa_bicoop_ros.errors import InputError
 from pa_bicoop_ros.geometry.rotations import matrix_to_euler, matrix_to_quaternion
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+
+if TYPE_CHECKING:
+    from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -50,6 +52,8 @@ def add_camera_source_arguments(parser: argparse.ArgumentParser) -> argparse._Mu
 
 
 def run_show(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+
     cell = load_cell(args.cell)
     print("\n".join(summarise_cell(cell, CellKinematics(cell))))
     return 0

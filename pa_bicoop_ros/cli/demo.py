@@ -19,9 +19,8 @@ import numpy as np
 
 from pa_bicoop_ros.cell import ARM_SIDES, load_cell
 from pa_bicoop_ros.cli.cell import add_cell_argument
-from pa_bicoop_ros.kinematics.cell_model import CellKinematics
+from pa_bicoop_ros.cli.task_names import TaskNames
 from pa_bicoop_ros.resources import default_checkpoint_file
-from pa_bicoop_ros.sim.task_registry import TASKS, make_task
 
 _WALL_TIME_FACTOR = 4.0  # a loaded CPU runs the simulated clock slower than real time
 
@@ -29,8 +28,8 @@ _WALL_TIME_FACTOR = 4.0  # a loaded CPU runs the simulated clock slower than rea
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="one closed-loop episode of the shipped policy in the simulated cell")
     add_cell_argument(parser)
-    parser.add_argument("--task", default="handover_item", choices=tuple(TASKS),
-                        help="task name (default: the role-switching handover)")
+    parser.add_argument("--task", default="handover_item", choices=TaskNames(), metavar="TASK",
+                        help="one of %(choices)s (default: %(default)s, the role-switching handover)")
     parser.add_argument("--seed", type=int, default=100_000, help="episode seed (default: an evaluation seed)")
     parser.add_argument("--checkpoint", help="policy checkpoint (default: the shipped models/pa_bicoop_cpu.pt)")
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="folder for the PNG strip and logs")
@@ -40,9 +39,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
+    from pa_bicoop_ros.kinematics.cell_model import CellKinematics
     from pa_bicoop_ros.orchestration.demo_session import DemoSession
     from pa_bicoop_ros.orchestration.node_processes import NodeProcesses, SessionFailed
     from pa_bicoop_ros.sim.snapshots import write_strip
+    from pa_bicoop_ros.sim.task_registry import make_task
 
     cell = load_cell(args.cell)
     task = make_task(args.task)

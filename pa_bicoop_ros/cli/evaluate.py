@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 
 from pa_bicoop_ros.cli.cell import add_cell_argument
-from pa_bicoop_ros.sim.task_registry import TASKS
+from pa_bicoop_ros.cli.task_names import TaskNames
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -47,7 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--open-loop", action="store_true",
                         help="the expert drives; score the policy's keyframe against the expert's at each of "
                              "its keyframes")
-    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), metavar="TASK",
+    parser.add_argument("--tasks", nargs="+", choices=TaskNames(), metavar="TASK",
                         help="task names (default: every task: %(choices)s)")
     parser.add_argument("--episodes", type=int, default=25, help="episodes per task (default 25)")
     parser.add_argument("--seed-base", type=int, default=100_000, help="seed of each task's first episode")
@@ -78,7 +78,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.baselines import Noise
 
     cell = load_cell(args.cell)
-    tasks = args.tasks or list(TASKS)
+    tasks = args.tasks or list(TaskNames())
     seeds = list(range(args.seed_base, args.seed_base + args.episodes))
     if args.policy == "checkpoint":
         if not args.checkpoint:

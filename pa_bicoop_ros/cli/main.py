@@ -1,7 +1,9 @@
 """`pa-bicoop`: the project's command-line entry point.
 
 Each subcommand group lives in its own module and registers itself through `add_parser(subparsers)`;
-its handler returns the process exit code. Errors the user can fix (a malformed cell file, a bad
+its handler returns the process exit code. Building the parser imports no framework (torch, rclpy,
+MuJoCo, Pinocchio): a handler imports what its command runs, so a command starts in a fraction of
+a second and pays only for what it uses. Errors the user can fix (a malformed cell file, a bad
 argument) are printed as one line naming the problem, never as a traceback.
 """
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from pa_bicoop_ros.cell import load_cell
 from pa_bicoop_ros.cli.cell import add_cell_argument
-from pa_bicoop_ros.sim.task_registry import TASKS, make_task
+from pa_bicoop_ros.cli.task_names import TaskNames
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -31,7 +31,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     expert = actions.add_parser("expert", help="run the scripted expert and report its success rate")
     add_cell_argument(expert)
-    expert.add_argument("--task", required=True, choices=(*TASKS, "all"), help="task name, or 'all'")
+    expert.add_argument("--task", required=True, choices=TaskNames("all"), metavar="TASK",
+                        help="one of %(choices)s")
     expert.add_argument("--episodes", type=_positive_int, default=10, help="episodes per task (default 10)")
     expert.add_argument("--seed", type=int, default=0, help="seed of the first episode; the others follow it")
     expert.add_argument("--json", action="store_true", help="print one JSON object per task instead of text")
@@ -51,7 +52,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     record = actions.add_parser("record", help="record expert episodes through the ROS stack, one rosbag2 each")
     add_cell_argument(record)
-    record.add_argument("--task", required=True, choices=tuple(TASKS), help="task name")
+    record.add_argument("--task", required=True, choices=TaskNames(), metavar="TASK",
+                        help="one of %(choices)s")
     record.add_argument("--episodes", type=_positive_int, default=1)
     record.add_argument("--seed", type=int, default=0, help="seed of the first episode; the others follow it")
     record.add_argument("--out", type=Path, required=True, help="folder of the episodes (numbering resumes)")
@@ -66,7 +68,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_tasks(args: argparse.Namespace) -> int:
-    print("\n".join(TASKS))
+    print("\n".join(TaskNames()))
     return 0
 
 
@@ -76,6 +78,7 @@ def run_expert(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.episode import run_episode
     from pa_bicoop_ros.sim.experts import make_expert
     from pa_bicoop_ros.sim.simulation import CellSimulation, compile_cell_model
+    from pa_bicoop_ros.sim.task_registry import TASKS, make_task
 
     cell = load_cell(args.cell)
     kinematics = CellKinematics(cell)
@@ -113,7 +116,7 @@ def run_snapshots(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.snapshots import write_snapshots
 
     cell = load_cell(args.cell)
-    for name in TASKS:
+    for name in TaskNames():
         result, paths = write_snapshots(cell, name, args.seed, args.out)
         status = "success" if result.success else f"FAILED: {result.failure}"
         print(f"{name} seed {args.seed}: {status}; wrote {', '.join(str(p) for p in paths)}")
@@ -124,7 +127,7 @@ def run_grid(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.sim.snapshots import write_seed_grid
 
     cell = load_cell(args.cell)
-    for name in TASKS:
+    for name in TaskNames():
         print(f"{name}: wrote {write_seed_grid(cell, name, list(range(args.seeds)), args.out)}")
     return 0
 

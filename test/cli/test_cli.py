@@ -19,10 +19,11 @@ def test_help_lists_the_subcommands():
     assert "cell" in result.stdout and "demo" in result.stdout
 
 
-def test_starting_the_cli_imports_neither_torch_nor_rclpy():
-    # Every command pays for what the parser imports: torch and rclpy only where a command runs.
+def test_starting_the_cli_imports_no_framework_a_command_may_not_need():
+    # Every command pays for what the parser imports: torch, rclpy, MuJoCo (the task choices are
+    # read from the registry only when asked) and Pinocchio only where a command runs.
     probe = ("import sys; from pa_bicoop_ros.cli.main import build_parser; build_parser(); "
-             "print(sorted(name for name in ('torch', 'rclpy') if name in sys.modules))")
+             "print(sorted(name for name in ('torch', 'rclpy', 'mujoco', 'pinocchio') if name in sys.modules))")
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "[]"
