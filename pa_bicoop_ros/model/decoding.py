@@ -1,7 +1,8 @@
 """From raw network outputs to one keyframe per sample, per physical arm, in the cell frame C_bc.
 
 Primary: the translation from the multi-view heatmaps (the renderer's heatmaps_to_points: the
-voxel the views' softmax heatmaps agree on best), the rotation from the argmax bins.
+voxel the views' softmax heatmaps agree on best), the rotation from the argmax bins, refined within
+the bin (`refined_bin_angles`; the paper takes the bin centre).
 Auxiliary, auxiliary_frame primary (the paper's coordinate transformation):
 R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, where V_P are the
 2D points of the decoded primary translation in every view (so the auxiliary is placed relative
@@ -83,8 +84,32 @@ def _primary_pose(
     prediction: PrimaryPrediction, projection: ViewProjection, config: ModelConfig
 ) -> _BatchPose:
     position = projection.heatmaps_to_points(prediction.heatmap_logits)
-    euler = bins_to_euler(prediction.rotation_logits.argmax(-1), config.rotation_resolution_deg)
+    euler = refined_bin_angles(prediction.rotation_logits, config.rotation_resolution_deg)
     return _BatchPose(position, euler, *_binary_probabilities(prediction))
+
+
+# Bins on either side of the best one that refine a decoded angle. With 2, v8's open-loop primary
+# rotation errors (two seed blocks, 10 episodes a task) fell by 0.4-1.3 deg; 1 gained less on
+# lift_tray, 4 no more (models/pa_bicoop_cpu.md, fourteenth pass).
+REFINEMENT_NEIGHBOURS = 2
+
+
+def refined_bin_angles(logits: torch.Tensor, resolution_deg: float,
+                       neighbours: int = REFINEMENT_NEIGHBOURS) -> torch.Tensor:
+    """Angles (..., 3) in degrees from bin logits (..., 3, bins): the best bin's centre moved by the
+    softmax-weighted mean offset of the bins within `neighbours` of it, around the circle.
+
+    A network unsure between two neighbouring bins is most likely between them; the bin centre
+    alone is off by up to half a bin (2.5 deg at 5 deg bins) even when it is the right bin. Only
+    the neighbourhood counts, so a second mode far away cannot drag the angle towards it. A
+    distribution with all its mass on one bin gives that bin's centre, as the argmax does.
+    """
+    best = logits.argmax(-1, keepdim=True)
+    offsets = torch.arange(-neighbours, neighbours + 1, device=logits.device)
+    window = torch.remainder(best + offsets, logits.shape[-1])
+    weights = torch.softmax(logits.gather(-1, window), -1)
+    shift = (weights * offsets.to(weights.dtype)).sum(-1)
+    return bins_to_euler(best[..., 0], resolution_deg) + shift * resolution_deg
 
 
 def _auxiliary_pose(

@@ -6,7 +6,7 @@ import torch
 from model_support import make_views, perfect_output
 
 from pa_bicoop_ros.geometry.rotations import euler_to_matrix, euler_to_quaternion, quaternion_to_matrix
-from pa_bicoop_ros.model.decoding import decode_keyframes
+from pa_bicoop_ros.model.decoding import decode_keyframes, refined_bin_angles
 from pa_bicoop_ros.model.targets import KeyframeLabels, build_targets
 
 # Positions on voxel centres (1 cm voxels, centres at 0.5 cm), which the renderer's heatmap
@@ -115,3 +115,40 @@ def test_the_mirrored_frame_gives_a_scene_and_its_mirror_one_auxiliary_target(ti
     # The right primary's targets are the paper's C_pc unchanged.
     right = labels.primary_arm == 1
     torch.testing.assert_close(mirrored[0].auxiliary_points[right], paper[0].auxiliary_points[right])
+
+
+def _bin_logits(probabilities: dict[int, float], bins: int = 72) -> torch.Tensor:
+    """Logits (1, 3, bins) whose softmax puts these probabilities on these bins (the rest ~0), on each axis."""
+    distribution = torch.full((bins,), 1e-12, dtype=torch.float64)
+    for index, probability in probabilities.items():
+        distribution[index] = probability
+    return distribution.log().expand(1, 3, bins)
+
+
+def test_a_bin_alone_decodes_to_its_centre():
+    np.testing.assert_allclose(refined_bin_angles(_bin_logits({10: 1.0}), 5.0).numpy(), 50.0, atol=1e-6)
+
+
+def test_two_neighbouring_bins_decode_between_them_and_far_bins_count_for_nothing():
+    # 0.6 on bin 10, 0.4 on bin 11: 50 + 0.4 * 5 deg. A third of the mass far away changes nothing.
+    np.testing.assert_allclose(refined_bin_angles(_bin_logits({10: 0.6, 11: 0.4}), 5.0).numpy(), 52.0, atol=1e-6)
+    np.testing.assert_allclose(refined_bin_angles(_bin_logits({10: 0.4, 11: 0.27, 40: 0.33}), 5.0).numpy(),
+                               50.0 + 5.0 * 0.27 / 0.67, atol=1e-6)
+
+
+def test_the_neighbourhood_wraps_around_the_circle():
+    # The best bin 0 with mass on bin 71 (-5 deg): the angle goes below 0, not towards 355 / 2.
+    np.testing.assert_allclose(refined_bin_angles(_bin_logits({0: 0.75, 71: 0.25}), 5.0).numpy(), -1.25, atol=1e-6)
+    np.testing.assert_allclose(refined_bin_angles(_bin_logits({71: 0.75, 0: 0.25}), 5.0).numpy(), 356.25, atol=1e-6)
+
+
+def test_the_primary_rotation_is_decoded_between_its_bins(tiny_config):
+    # Sample 0's left arm is primary at Euler (10, 20, 30): its best z bin (6, 30 deg) given 0.4 of
+    # its mass on bin 7 decodes to z = 32 deg, through the whole decoding.
+    views = make_views(tiny_config)
+    output = perfect_output(build_targets(_labels(), views, tiny_config), tiny_config)
+    z_logits = torch.full_like(output.primary.rotation_logits[0, 2], -30.0)
+    z_logits[6], z_logits[7] = np.log(0.6), np.log(0.4)
+    output.primary.rotation_logits[0, 2] = z_logits
+    left = decode_keyframes(output, views, tiny_config)[0].left
+    np.testing.assert_allclose(left.euler_deg, [10.0, 20.0, 32.0], atol=1e-3)
