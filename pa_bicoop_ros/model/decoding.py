@@ -1,8 +1,9 @@
 """From raw network outputs to one keyframe per sample, per physical arm, in the cell frame C_bc.
 
 Primary: the translation from the multi-view heatmaps (the renderer's heatmaps_to_points: the
-voxel the views' softmax heatmaps agree on best), the rotation from the argmax bins, refined within
-the bin (`refined_bin_angles`; the paper takes the bin centre).
+voxel the views' softmax heatmaps agree on best, refined within the voxel), the rotation from the
+argmax bins, refined within the bin (`refined_bin_angles`). The paper takes the voxel's and the
+bin's centres.
 Auxiliary, auxiliary_frame primary (the paper's coordinate transformation):
 R_A = Gamma(R_P) Gamma(R_hat_A) and V_A = V_P + V_hat_A, back-projected to 3D, where V_P are the
 2D points of the decoded primary translation in every view (so the auxiliary is placed relative
@@ -37,6 +38,15 @@ from pa_bicoop_ros.model.outputs import (
 )
 from pa_bicoop_ros.model.targets import left_primary_in_the_mirror
 from pa_bicoop_ros.model.view_projection import ViewProjection
+
+
+# Pixels on either side of the best voxel's, and bins on either side of the best angle's, that
+# refine a decoded translation and angle (v8 open loop, two seed blocks of 10 episodes a task;
+# models/pa_bicoop_cpu.md, fourteenth pass). Translation, 3: primary 0.79-1.17 -> 0.74-1.08 cm,
+# auxiliary 0.58-1.04 -> 0.36-0.82 cm (2 less, 4-5 no better). Rotation, 2: primary 0.4-1.3 deg
+# better (1 less on lift_tray, 4 no better).
+TRANSLATION_NEIGHBOURS = 3
+ROTATION_NEIGHBOURS = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,19 +93,13 @@ def _binary_probabilities(
 def _primary_pose(
     prediction: PrimaryPrediction, projection: ViewProjection, config: ModelConfig
 ) -> _BatchPose:
-    position = projection.heatmaps_to_points(prediction.heatmap_logits)
+    position = projection.heatmaps_to_points(prediction.heatmap_logits, TRANSLATION_NEIGHBOURS)
     euler = refined_bin_angles(prediction.rotation_logits, config.rotation_resolution_deg)
     return _BatchPose(position, euler, *_binary_probabilities(prediction))
 
 
-# Bins on either side of the best one that refine a decoded angle. With 2, v8's open-loop primary
-# rotation errors (two seed blocks, 10 episodes a task) fell by 0.4-1.3 deg; 1 gained less on
-# lift_tray, 4 no more (models/pa_bicoop_cpu.md, fourteenth pass).
-REFINEMENT_NEIGHBOURS = 2
-
-
 def refined_bin_angles(logits: torch.Tensor, resolution_deg: float,
-                       neighbours: int = REFINEMENT_NEIGHBOURS) -> torch.Tensor:
+                       neighbours: int = ROTATION_NEIGHBOURS) -> torch.Tensor:
     """Angles (..., 3) in degrees from bin logits (..., 3, bins): the best bin's centre moved by the
     softmax-weighted mean offset of the bins within `neighbours` of it, around the circle.
 
@@ -121,7 +125,7 @@ def _auxiliary_pose(
 ) -> _BatchPose:
     euler = prediction.euler_deg
     if prediction.heatmap_logits is not None:  # its own point in C_bc (the frame is primary or base)
-        position = projection.heatmaps_to_points(prediction.heatmap_logits)
+        position = projection.heatmaps_to_points(prediction.heatmap_logits, TRANSLATION_NEIGHBOURS)
     else:
         pixels = prediction.points * config.image_size
         if config.ablation.auxiliary_frame == "primary_mirrored":  # back from the mirror, by the role read

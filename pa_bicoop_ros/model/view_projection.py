@@ -22,8 +22,9 @@ class ViewProjection(Protocol):
     def pixels_to_points(self, pixels: torch.Tensor) -> torch.Tensor:
         """(..., V, 2) pixels -> (..., 3) cell-frame points."""
 
-    def heatmaps_to_points(self, heatmaps: torch.Tensor) -> torch.Tensor:
-        """(B, V, S, S) heatmap logits -> (B, 3) the cell-frame point the views agree on."""
+    def heatmaps_to_points(self, heatmaps: torch.Tensor, neighbours: int = 0) -> torch.Tensor:
+        """(B, V, S, S) heatmap logits -> (B, 3) the cell-frame point the views agree on (the best
+        voxel centre; neighbours > 0: refined within the voxel by the pixels around it)."""
 
     def soft_pixels(self, heatmaps: torch.Tensor) -> torch.Tensor:
         """(B, V, S, S) logits -> (B, V, 2) expected pixels under each view's softmax."""

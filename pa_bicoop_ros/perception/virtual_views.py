@@ -264,7 +264,7 @@ class VirtualViews:
         v = probabilities.sum(-1) @ centres
         return torch.stack([u, v], -1)
 
-    def heatmaps_to_points(self, heatmaps: torch.Tensor) -> torch.Tensor:
+    def heatmaps_to_points(self, heatmaps: torch.Tensor, neighbours: int = 0) -> torch.Tensor:
         """The translation (B, 3) that the views' heatmap logits (B, V, S, S) agree on best.
 
         RVT's rule: every voxel centre of an S^3 grid over the box scores the sum over views of the
@@ -278,6 +278,9 @@ class VirtualViews:
         XY[x, y] + max XZ[x, :] + max YZ[y, :]; the (x, y) columns with the highest such bounds are
         scored exactly, and if the best of them beats every other column's bound it is the
         maximum. Otherwise (flat heatmaps, e.g. an untrained network) that sample scores the grid.
+
+        neighbours > 0 refines the best voxel centre within the voxel grid (`_within_the_voxel`); 0
+        is RVT's rule alone.
         """
         self._check_heatmaps(heatmaps)
         if heatmaps.ndim != 4:
@@ -305,8 +308,40 @@ class VirtualViews:
             if len(uncertain):
                 voxel[uncertain] = self._best_voxel_on_grid(xy[uncertain], xz[uncertain], yz[uncertain])
 
+        refined = voxel.to(heatmaps.dtype)
+        if neighbours > 0:
+            refined = refined + self._within_the_voxel(voxel, (xy, xz, yz), neighbours)
         constants = self._constants_for(heatmaps)
-        return constants["bounds_min"] + (voxel.to(heatmaps.dtype) + 0.5) / size * constants["size"]
+        return constants["bounds_min"] + (refined + 0.5) / size * constants["size"]
+
+    def _within_the_voxel(self, voxel: torch.Tensor, maps: tuple[torch.Tensor, ...], neighbours: int) -> torch.Tensor:
+        """Voxel-unit offsets (B, 3) of the point from the best voxel's centre: in each axis-pair map
+        (XY, XZ, YZ), the probability-weighted mean offset of the pixels within `neighbours` of the
+        voxel's pixel; each axis averages its two maps, weighted by their mass there.
+
+        The voxel centre alone is up to half a voxel off a point the views all peak around (0.3-0.4
+        cm at the cpu config's 96 px); its neighbours say which way. Near the image's edge the
+        window shrinks to what fits on both sides (a peak cut off by the edge would pull the point
+        inwards), and a map without mass there (a view the model lacks) drops out.
+        """
+        size = self.image_size
+        offsets = torch.arange(-neighbours, neighbours + 1, device=voxel.device)
+        reach = torch.minimum(voxel, size - 1 - voxel).clamp(max=neighbours)  # (B, 3) symmetric window
+        used = offsets.abs() <= reach[..., None]  # (B, 3, 2n + 1)
+        rows = torch.arange(len(voxel), device=voxel.device)[:, None, None]
+        shifts = maps[0].new_zeros(len(voxel), 3)
+        masses = maps[0].new_zeros(len(voxel), 3)
+        for pair_map, (first, second) in zip(maps, ((0, 1), (0, 2), (1, 2))):
+            a, b = voxel[:, first, None] + offsets, voxel[:, second, None] + offsets  # (B, 2n + 1)
+            inside = used[:, first, :, None] & used[:, second, None, :]
+            patch = pair_map[rows, a.clamp(0, size - 1)[:, :, None], b.clamp(0, size - 1)[:, None, :]] * inside
+            weights = offsets.to(patch.dtype)
+            shifts[:, first] += patch.sum(2) @ weights
+            shifts[:, second] += patch.sum(1) @ weights
+            mass = patch.sum((1, 2))
+            masses[:, first] += mass
+            masses[:, second] += mass
+        return shifts / masses.clamp_min(torch.finfo(masses.dtype).tiny)
 
     def gaussian_heatmaps(self, pixels: torch.Tensor, sigma_px: float) -> torch.Tensor:
         """Per-view Gaussian distributions (..., V, S, S) centred on pixels (..., V, 2) as (u, v).

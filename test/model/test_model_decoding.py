@@ -152,3 +152,17 @@ def test_the_primary_rotation_is_decoded_between_its_bins(tiny_config):
     output.primary.rotation_logits[0, 2] = z_logits
     left = decode_keyframes(output, views, tiny_config)[0].left
     np.testing.assert_allclose(left.euler_deg, [10.0, 20.0, 32.0], atol=1e-3)
+
+
+def test_translations_between_voxel_centres_are_decoded_between_them(tiny_config):
+    # Both arms 0.3 voxel (3 mm) off their voxel centres along every axis: the voxel centre alone
+    # would be 5 mm off, the decoding is within 1 mm.
+    config = tiny_config.changed(ablation=dict(auxiliary_translation="heatmap"))
+    views = make_views(config)
+    labels = _labels()
+    labels = KeyframeLabels(**{**vars(labels), "positions": labels.positions + 0.003})
+    keyframes = decode_keyframes(perfect_output(build_targets(labels, views, config), config), views, config)
+    for row, keyframe in enumerate(keyframes):
+        for index, side in enumerate(("left", "right")):
+            error = np.linalg.norm(keyframe.arm(side).position - labels.positions[row, index].numpy())
+            assert error < 0.001, f"sample {row} {side}: {error * 1000:.2f} mm"

@@ -192,6 +192,31 @@ def test_heatmap_peaks_give_the_translation_within_half_a_voxel():
     assert torch.all(error <= torch.as_tensor(renderer.voxel_size / 2, dtype=torch.float32) + 1e-6)
 
 
+def test_refined_heatmap_peaks_give_the_translation_within_a_tenth_of_a_voxel():
+    # Away from the box's edge, where a window of three pixels a side fits around every peak.
+    renderer = views(size=64)
+    low, high = (torch.as_tensor(bound, dtype=torch.float32) for bound in (renderer.bounds_min, renderer.bounds_max))
+    generator = torch.Generator().manual_seed(3)
+    points = low + (0.1 + 0.8 * torch.rand(32, 3, generator=generator)) * (high - low)
+    logits = renderer.gaussian_heatmaps(renderer.points_to_pixels(points), sigma_px=1.5).log()
+    voxel = torch.as_tensor(renderer.voxel_size, dtype=torch.float32)
+    centre_error = ((renderer.heatmaps_to_points(logits) - points).abs() / voxel).max()
+    refined_error = ((renderer.heatmaps_to_points(logits, neighbours=3) - points).abs() / voxel).max()
+    assert refined_error < 0.1 < 0.4 < centre_error
+
+
+def test_refining_leaves_a_peak_on_a_voxel_centre_and_a_peak_cut_off_by_the_edge_where_they_are():
+    renderer = views(size=64)
+    centre = renderer.heatmaps_to_points(renderer.gaussian_heatmaps(renderer.points_to_pixels(POINT[None]), 1.5).log())
+    on_centre = renderer.gaussian_heatmaps(renderer.points_to_pixels(centre), sigma_px=1.5).log()
+    assert_close(renderer.heatmaps_to_points(on_centre, neighbours=3), centre)
+    # A point just inside the box's lowest corner: its peaks are cut off by the images' edges, and
+    # the window shrinks to nothing there instead of pulling the point inwards.
+    corner = torch.as_tensor(renderer.bounds_min, dtype=torch.float32)[None] + 1e-4
+    cut_off = renderer.gaussian_heatmaps(renderer.points_to_pixels(corner), sigma_px=1.5).log()
+    assert_close(renderer.heatmaps_to_points(cut_off, neighbours=3), renderer.heatmaps_to_points(cut_off))
+
+
 def test_one_hot_heatmaps_at_a_voxel_centre_give_it_exactly():
     renderer = views(ALL_VIEWS)
     one_hot = torch.zeros(1, len(ALL_VIEWS), SIZE, SIZE)
