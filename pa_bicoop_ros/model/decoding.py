@@ -43,7 +43,7 @@ from pa_bicoop_ros.model.view_projection import ViewProjection
 # Pixels on either side of the best voxel's, and bins on either side of the best angle's, that
 # refine a decoded translation and angle (v8 open loop, two seed blocks of 10 episodes a task;
 # models/pa_bicoop_cpu.md, fourteenth pass). Translation, 3: primary 0.79-1.17 -> 0.74-1.08 cm,
-# auxiliary 0.58-1.04 -> 0.36-0.82 cm (2 less, 4-5 no better). Rotation, 2: primary 0.4-1.3 deg
+# auxiliary 0.58-1.04 -> 0.36-0.82 cm (2 less, 4 about the same). Rotation, 2: primary 0.4-1.3 deg
 # better (1 less on lift_tray, 4 no better).
 TRANSLATION_NEIGHBOURS = 3
 ROTATION_NEIGHBOURS = 2
