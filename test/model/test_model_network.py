@@ -5,7 +5,7 @@ import torch
 from model_support import make_views, synthetic_images
 
 from pa_bicoop_ros.model.action_token import PrimaryActionToken
-from pa_bicoop_ros.model.decoding import decode_keyframes
+from pa_bicoop_ros.model.decoding import TRANSLATION_NEIGHBOURS, decode_keyframes
 from pa_bicoop_ros.model.losses import auxiliary_loss
 from pa_bicoop_ros.model.network import PABiCoopNetwork
 from pa_bicoop_ros.model.outputs import PrimaryPrediction
@@ -76,7 +76,7 @@ def test_fixed_roles_have_no_role_module_and_always_the_configured_primary(tiny_
     assert [k.primary_arm for k in keyframes] == [side, side]
     assert all(k.primary_probability == 1.0 for k in keyframes)
     # The configured arm carries the primary decoder's heatmap translation.
-    expected = network.projection.heatmaps_to_points(output.primary.heatmap_logits)
+    expected = network.projection.heatmaps_to_points(output.primary.heatmap_logits, TRANSLATION_NEIGHBOURS)
     assert torch.allclose(_tensor(keyframes[0].arm(side).position), expected[0])
 
 
