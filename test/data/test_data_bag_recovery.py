@@ -63,7 +63,12 @@ def test_a_recording_killed_at_a_random_moment_loses_at_most_its_last_second(tmp
         assert {topic for topic, _ in must_have} == TOPICS
         missing = must_have - recorded
         assert not missing, f"kill {attempt}: {len(missing)} messages older than 1 s lost ({report.summary()})"
-        assert recorded <= {(topic, int(stamp)) for topic, stamp in acknowledged}
+        # Nothing is made up: the kill may fall between a message's write and the driver's line
+        # for it, so the driver's last message may be in the bag unacknowledged; no other may.
+        unacknowledged = recorded - {(topic, int(stamp)) for topic, stamp in acknowledged}
+        last_acknowledged = max(int(stamp) for _, stamp in acknowledged)
+        assert len(unacknowledged) <= 1 and all(stamp > last_acknowledged for _, stamp in unacknowledged), (
+            f"kill {attempt}: {sorted(unacknowledged)} in the bag, never acknowledged")
         episode_metadata = EpisodeMetadata.read(metadata_path(episode))
         assert (episode_metadata.task, episode_metadata.seed, episode_metadata.recovered) == ("lift_tray", 7, True)
         assert sum(episode_metadata.message_counts.values()) == len(recorded)
