@@ -9,19 +9,22 @@ that takes no task never imports the simulator.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cached_property
 
 
 class TaskNames(Sequence):
     def __init__(self, *extra: str) -> None:
         self._extra = extra  # choices beyond the tasks (e.g. "all")
 
+    @cached_property
     def _names(self) -> tuple[str, ...]:
+        # Read once: the registry is complete once imported (a task registers as its class is defined).
         from pa_bicoop_ros.sim.task_registry import TASKS
 
         return (*TASKS, *self._extra)
 
     def __getitem__(self, index):
-        return self._names()[index]
+        return self._names[index]
 
     def __len__(self) -> int:
-        return len(self._names())
+        return len(self._names)
