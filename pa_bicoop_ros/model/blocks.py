@@ -4,19 +4,35 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 
-def additive_padding_mask(padding_mask: torch.Tensor | None, dtype: torch.dtype) -> torch.Tensor | None:
-    """Bool padding mask (B, N), True = ignore -> additive float mask (0 or -inf).
+def attend(
+    attention: nn.MultiheadAttention,
+    queries: torch.Tensor,
+    context: torch.Tensor,
+    padding_mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """nn.MultiheadAttention's output (batch first) with its own weights, through
+    scaled_dot_product_attention; padding_mask (B, N) is True at context tokens to ignore.
 
-    Same result, but nn.MultiheadAttention's CPU fast path takes a slow masked-softmax kernel for
-    a bool mask (about 4x the time of the float mask on the `cpu` config's token count).
+    The same result, but nn.MultiheadAttention checks a key padding mask with torch._check_with,
+    whose first call imports sympy: 0.55 CPU-s at the first inference of every process.
     """
-    if padding_mask is None or padding_mask.is_floating_point():
-        return padding_mask
-    return torch.zeros(padding_mask.shape, dtype=dtype, device=padding_mask.device).masked_fill(
-        padding_mask, float("-inf")
-    )
+    heads = attention.num_heads
+    if queries is context:
+        q, k, v = functional.linear(queries, attention.in_proj_weight, attention.in_proj_bias).chunk(3, dim=-1)
+    else:
+        width = queries.shape[-1]
+        weight_q, weight_kv = attention.in_proj_weight.split([width, 2 * width])
+        bias_q, bias_kv = attention.in_proj_bias.split([width, 2 * width])
+        q = functional.linear(queries, weight_q, bias_q)
+        k, v = functional.linear(context, weight_kv, bias_kv).chunk(2, dim=-1)
+    q, k, v = (x.unflatten(-1, (heads, -1)).transpose(1, 2) for x in (q, k, v))  # (B, heads, N, D / heads)
+    keep = None if padding_mask is None else ~padding_mask[:, None, None, :]
+    dropout = attention.dropout if attention.training else 0.0
+    attended = functional.scaled_dot_product_attention(q, k, v, attn_mask=keep, dropout_p=dropout)
+    return attention.out_proj(attended.transpose(1, 2).flatten(2))
 
 
 class FeedForward(nn.Sequential):
@@ -45,14 +61,7 @@ class SelfAttentionBlock(nn.Module):
     ) -> torch.Tensor:
         """tokens (B, N, D); padding_mask (B, N), True where a token is padding (ignored)."""
         normed = self.attention_norm(tokens)
-        attended, _ = self.attention(
-            normed,
-            normed,
-            normed,
-            key_padding_mask=additive_padding_mask(padding_mask, normed.dtype),
-            need_weights=False,
-        )
-        tokens = tokens + attended
+        tokens = tokens + attend(self.attention, normed, normed, padding_mask)
         return tokens + self.mlp(self.mlp_norm(tokens))
 
 
@@ -74,13 +83,6 @@ class CrossAttentionBlock(nn.Module):
         context_padding_mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """queries (B, Q, D) attend to context (B, N, D); the mask is True at padding tokens."""
-        context = self.context_norm(context)
-        attended, _ = self.attention(
-            self.query_norm(queries),
-            context,
-            context,
-            key_padding_mask=additive_padding_mask(context_padding_mask, context.dtype),
-            need_weights=False,
-        )
-        queries = queries + attended
+        queries = queries + attend(self.attention, self.query_norm(queries), self.context_norm(context),
+                                   context_padding_mask)
         return queries + self.mlp(self.mlp_norm(queries))
