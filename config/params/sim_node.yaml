@@ -8,6 +8,9 @@ sim_node:
     seed: 0                           # the next ~/reset's seed; each reset increments it
     expert: false
     expert_start_delay_s: 0.5
+    expert_detour_share: 0.0          # expert: recovery detours' probability (sim/recovery_detours.py)
+    expert_detour_cm: 2.0
+    expert_detour_deg: 5.0
     rate_factor: 1.0                  # simulated seconds per wall-clock second
     camera_width: 640
     camera_height: 360

@@ -64,6 +64,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="simulated seconds per wall second at most (default 1); above 1 the simulator slows "
                              "down to real time while the nodes it drives lag")
     record.add_argument("--compression", choices=("lz4", "zstd"), help="MCAP chunk compression of the bags")
+    record.add_argument("--detour-share", type=_share, default=0.0, metavar="P",
+                        help="probability that the expert first goes astray before a keyframe, to show how it "
+                             "recovers (sim/recovery_detours.py; default 0: none)")
+    record.add_argument("--detour-cm", type=float, default=2.0, help="a detour's median position error (default 2)")
+    record.add_argument("--detour-deg", type=float, default=5.0, help="a detour's median rotation error (default 5)")
     record.set_defaults(handler=run_record)
 
 
@@ -135,10 +140,17 @@ def run_grid(args: argparse.Namespace) -> int:
 def run_record(args: argparse.Namespace) -> int:
     from pa_bicoop_ros.orchestration.expert_recording import RecordSettings, record_expert_episodes
     from pa_bicoop_ros.orchestration.node_processes import SessionFailed
+    from pa_bicoop_ros.sim.baselines import Noise
+    from pa_bicoop_ros.sim.recovery_detours import DetourSettings
+    try:
+        detours = DetourSettings(args.detour_share, Noise(args.detour_cm, args.detour_deg))
+    except ValueError as error:
+        print(f"sim record: {error}", file=sys.stderr)
+        return 2
     settings = RecordSettings(
         task=args.task, episodes=args.episodes, seed=args.seed, out=args.out, camera_width=args.camera_width,
         camera_height=args.camera_height, camera_rate_hz=args.camera_rate, rate_factor=args.rate_factor,
-        cell=args.cell or "", compression=args.compression or "",
+        cell=args.cell or "", compression=args.compression or "", detours=detours,
     )
     started = time.perf_counter()
     try:
@@ -154,6 +166,13 @@ def run_record(args: argparse.Namespace) -> int:
     print(f"{args.task}: {successes}/{len(episodes)} successful episodes, {megabytes:.1f} MB in {args.out}, "
           f"{time.perf_counter() - started:.1f} s")
     return 0
+
+
+def _share(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
 
 
 def _positive_int(text: str) -> int:

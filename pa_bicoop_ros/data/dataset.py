@@ -6,6 +6,9 @@ observation (perception.point_cloud.fuse_point_cloud, at most ``max_points`` poi
 samples to compressed ``.npz`` shards of ``shard_size`` samples. A bag that cannot be read or used is
 reported and skipped; so is an episode whose metadata says ``success: false`` unless failed episodes
 are included. A malformed roles override file stops the build: it is a person's explicit intent.
+A keyframe inside one of the scripted expert's recovery detours (``EpisodeMetadata.detours_ns``,
+sim/recovery_detours.py) gives no sample: the detour is not a keyframe to learn, and the keyframe
+after it, observed where the detour ended, is the sample that shows the recovery.
 
 Layout of DIR::
 
@@ -119,7 +122,8 @@ class EpisodeReport:
     skipped: str | None = None  # the reason, when the episode is not in the dataset
     frames: int = 0  # aligned frames
     dropped: dict[str, int] = field(default_factory=dict)
-    keyframes: list[dict] = field(default_factory=list)  # {"frame", "reasons", "primary", "role_source"}
+    # {"frame", "reasons", "primary", "role_source", "detour"}; detour: inside a recovery detour, no sample
+    keyframes: list[dict] = field(default_factory=list)
     samples: int = 0
     seconds: float = 0.0
 
@@ -244,10 +248,15 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
     camera_frames = read_camera_frames(timeline, observed.tolist(), cell, topics)
 
     count = len(keyframes)
+    stamps = timeline.stamps_ns[keyframe_frames] if count else np.zeros(0, dtype=np.int64)
+    in_detour = np.array([any(start <= stamp < end for start, end in metadata.detours_ns) for stamp in stamps],
+                         dtype=bool)
     points = np.zeros((count, settings.max_points, 3), dtype=np.float16)
     colors = np.zeros((count, settings.max_points, 3), dtype=np.uint8)
     point_count = np.zeros(count, dtype=np.int32)
     for index, frames in enumerate(camera_frames):
+        if in_detour[index]:
+            continue  # no sample
         # Seeded by episode and keyframe: a rebuild draws the same subset.
         generator = np.random.default_rng([zlib.crc32(identifier.encode()), index])
         cloud, cloud_colors = fuse_point_cloud(frames, cell.workspace, settings.max_points, settings.stride, generator)
@@ -255,12 +264,13 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
         points[index, : len(cloud)] = cloud
         colors[index, : len(cloud)] = np.round(cloud_colors * 255)
     report.keyframes = [
-        {"frame": keyframe.frame, "reasons": list(keyframe.reasons), "primary": ARM_SIDES[role], "role_source": source}
-        for keyframe, role, source in zip(keyframes, roles.primary, roles.sources)
+        {"frame": keyframe.frame, "reasons": list(keyframe.reasons), "primary": ARM_SIDES[role], "role_source": source,
+         "detour": bool(detour)}
+        for keyframe, role, source, detour in zip(keyframes, roles.primary, roles.sources, in_detour)
     ]
-    report.samples = count
+    report.samples = int(count - in_detour.sum())
     instruction = timeline.instruction if timeline.instruction is not None else metadata.instruction
-    return {
+    samples = {
         "points": points,
         "colors": colors,
         "point_count": point_count,
@@ -281,6 +291,7 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
         "task": np.array([metadata.task] * count),
         "seed": np.full(count, -1 if metadata.seed is None else metadata.seed, dtype=np.int64),
     }
+    return {name: array[~in_detour] for name, array in samples.items()}
 
 
 class _ShardWriter:

@@ -42,6 +42,9 @@ class EpisodeMetadata:
     # depth is stored as it came; written at the start, so a recovered episode says it too.
     depth_conversion: str = ""
     converted_depth: dict[str, int] = field(default_factory=dict)  # per topic, the images converted
+    # The scripted expert's recovery detours (sim/recovery_detours.py): [start, end) header stamps of
+    # each; the dataset leaves out the keyframes inside them (a detour is not a keyframe to learn).
+    detours_ns: list[tuple[int, int]] = field(default_factory=list)
 
     def write(self, path: Path) -> None:
         temporary = path.with_name(path.name + ".tmp")  # a crash mid-write keeps the previous version

@@ -204,3 +204,10 @@ def bins_to_euler(bins: Array, resolution: float = 5.0) -> Array:
     """Bin indices to the angles in degrees at their centres (bin * resolution)."""
     _bin_count(resolution)  # only to validate the resolution
     return as_float(bins) * resolution
+
+
+def geodesic_deg(quaternion_a: numpy.ndarray, quaternion_b: numpy.ndarray) -> float:
+    """Angle in degrees of the rotation between two unit quaternions (either sign of each)."""
+    dot = abs(float(numpy.dot(quaternion_a, quaternion_b)))
+    dot /= float(numpy.linalg.norm(quaternion_a) * numpy.linalg.norm(quaternion_b))
+    return float(numpy.degrees(2 * numpy.arccos(min(1.0, dot))))

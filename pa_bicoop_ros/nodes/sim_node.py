@@ -24,9 +24,12 @@ safety layer) built over simulated arms (sim.sim_arm), plus:
 - /pa_bicoop/sim/task_status (diagnostic_msgs/DiagnosticStatus, latched, status_rate_hz and on
   every change): message running | done | no episode; values task, seed, episode, instruction,
   success, done, reason, keyframes, sim_time (the episode's, at its end once done), held_cycles
-  (timer firings the pacing skipped since the start).
+  (timer firings the pacing skipped since the start), detours_ns (the expert's detours so far,
+  "start:end" stamps separated by spaces).
 - expert mode (expert: true): the task's scripted expert publishes its keyframes on
-  /pa_bicoop/keyframe, paced by /pa_bicoop/trajectory_status (sim.live_episode says how).
+  /pa_bicoop/keyframe, paced by /pa_bicoop/trajectory_status (sim.live_episode says how); with
+  expert_detour_share > 0 it goes astray before some of them first (sim.recovery_detours), by
+  expert_detour_cm and expert_detour_deg (median errors).
 The arms start at home with the model's own object placement until the first ~/reset.
 """
 
@@ -55,8 +58,10 @@ from pa_bicoop_ros.messages.keyframe import keyframe_to_message
 from pa_bicoop_ros.nodes.dofbot_driver import DofbotDriverNode
 from pa_bicoop_ros.nodes.parameters import ParameterError, declare
 from pa_bicoop_ros.nodes.ros_io import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS, run_node
+from pa_bicoop_ros.sim.baselines import Noise
 from pa_bicoop_ros.sim.live_episode import LiveEpisode, TrajectoryReport
 from pa_bicoop_ros.sim.pacing import ChainLag, CyclePacing
+from pa_bicoop_ros.sim.recovery_detours import DetourSettings
 from pa_bicoop_ros.sim.rendering import CameraRenderer, resized_camera, with_cameras
 from pa_bicoop_ros.sim.sim_arm import SimArm, SimServos
 from pa_bicoop_ros.sim.simulation import CONTROL_PERIOD_S, CellSimulation, compile_cell_model
@@ -123,6 +128,14 @@ class SimNode(DofbotDriverNode):
         self.expert = parameter("expert", False, "the task's scripted expert publishes the keyframes")
         self.expert_start_delay_s = parameter("expert_start_delay_s", 0.5, "expert: seconds before its first keyframe",
                                               minimum=0.0, maximum=60.0)
+        self.detours = DetourSettings(
+            share=parameter("expert_detour_share", 0.0, "expert: probability of a recovery detour before a keyframe",
+                            minimum=0.0, maximum=1.0),
+            noise=Noise(
+                position_cm=parameter("expert_detour_cm", 2.0, "expert: a detour's median position error (cm)",
+                                      minimum=0.0, maximum=10.0),
+                rotation_deg=parameter("expert_detour_deg", 5.0, "expert: a detour's median rotation error (deg)",
+                                       minimum=0.0, maximum=45.0)))
         self.rate_factor = parameter("rate_factor", 1.0, "simulated seconds per wall-clock second", minimum=0.01,
                                      maximum=100.0)
         # Frames fall on whole control cycles (so their stamps are exactly periodic).
@@ -212,7 +225,8 @@ class SimNode(DofbotDriverNode):
     def _on_reset(self, _request, response):
         task, seed = self.task.name, self.get_parameter("seed").value
         self._time_offset_s += self.sim.time + CONTROL_PERIOD_S  # the clock never runs backwards
-        self.episode = LiveEpisode(self.task, self.sim, self.kinematics, seed, self.expert, self.expert_start_delay_s)
+        self.episode = LiveEpisode(self.task, self.sim, self.kinematics, seed, self.expert, self.expert_start_delay_s,
+                                   self.detours)
         self.episode_count += 1
         self.servos.resync()
         self.restart_driver()  # the arms jumped: no command or hold position of before may apply
@@ -239,6 +253,7 @@ class SimNode(DofbotDriverNode):
                 "reason": episode.reason, "keyframes": episode.keyframes,
                 "sim_time": f"{episode.duration_s if episode.done else self.sim.time:.3f}",
                 "held_cycles": self.pacing.held_cycles,
+                "detours_ns": " ".join(f"{start}:{end}" for start, end in episode.detours_ns),
             }
         self._published_done = None if episode is None else episode.done
         failed = episode is not None and episode.done and not episode.success

@@ -7,9 +7,9 @@ stopped (it holds the previous episode's pose and would plan from it), ~/reset o
 recorder ~/start, a fresh trajectory_node (it first sees the reset arms; the expert starts once it
 reports idle, so each bag begins with a few still seconds), wait for the task status to say done,
 recorder ~/stop with the episode's success. Metadata: the recorder writes the YAML beside the bag at
-~/stop (success, times, message counts); task, instruction and seed are written into it right after,
-from the simulator's task status (the one way this command sets them). Process logs go to OUT/logs/.
-Any process that dies ends the run with an error.
+~/stop (success, times, message counts); task, instruction, seed and the expert's recovery detours
+are written into it right after, from the simulator's task status (the one way this command sets
+them). Process logs go to OUT/logs/. Any process that dies ends the run with an error.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from pa_bicoop_ros.data.episodes import EpisodeMetadata, metadata_path
 from pa_bicoop_ros.data.record_session import cell_topics
 from pa_bicoop_ros.orchestration.node_processes import NodeProcesses
 from pa_bicoop_ros.orchestration.sim_session import SERVICE_TIMEOUT_S, SimSession
+from pa_bicoop_ros.sim.recovery_detours import DetourSettings
 
 _TRAJECTORY_STATUS_TOPIC = "/pa_bicoop/trajectory_status"
 
@@ -44,6 +45,7 @@ class RecordSettings:
     cell: str = ""
     compression: str = ""  # MCAP chunk compression of the bags (data/mcap_storage.COMPRESSIONS)
     episode_timeout_s: float = 600.0  # wall time per episode
+    detours: DetourSettings = DetourSettings()  # the expert's recovery detours (none by default)
 
 
 @dataclass(frozen=True)
@@ -105,7 +107,10 @@ def record_expert_episodes(settings: RecordSettings, report: Callable[[str], Non
         processes.start_node("sim_node", {
             **cell_parameter, "task": settings.task, "seed": settings.seed, "expert": "true",
             "camera_width": settings.camera_width, "camera_height": settings.camera_height,
-            "camera_rate_hz": float(settings.camera_rate_hz), "rate_factor": float(settings.rate_factor)})
+            "camera_rate_hz": float(settings.camera_rate_hz), "rate_factor": float(settings.rate_factor),
+            "expert_detour_share": float(settings.detours.share),
+            "expert_detour_cm": float(settings.detours.noise.position_cm),
+            "expert_detour_deg": float(settings.detours.noise.rotation_deg)})
         topics = [argument for topic in topic_entries for argument in ("--topic", topic)]
         compression = ["--compression", settings.compression] if settings.compression else []
         processes.start("recorder", ["-m", "pa_bicoop_ros.cli.main", "record", "--out", str(settings.out),
@@ -155,6 +160,7 @@ def _record_episode(settings: RecordSettings, processes: NodeProcesses, observer
     metadata_file = metadata_path(bag)
     metadata = EpisodeMetadata.read(metadata_file)
     metadata.task, metadata.instruction, metadata.seed = status["task"], status["instruction"], int(status["seed"])
+    metadata.detours_ns = [tuple(int(stamp) for stamp in span.split(":")) for span in status["detours_ns"].split()]
     metadata.write(metadata_file)
     sim_duration = float(status["sim_time"])
     return RecordedEpisode(

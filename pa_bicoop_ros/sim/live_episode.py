@@ -15,6 +15,9 @@ node starts are counted and the episode ends when it stops or refuses MAX_REFUSA
 keyframes in a row (the policy is asked again after each refusal, as in sim.episode).
 The expert waits `start_delay_s` after the reset (so a recorder started after the reset sees the
 first motion) and until the trajectory node is ready (it reported idle, arrived or aborted).
+With `detours` (sim.recovery_detours) the expert sometimes goes astray before a keyframe; each
+detour's span, from its stamp to the next keyframe's (or the episode's end), is kept in
+`detours_ns`, and a refused detour is skipped instead of ending the episode.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pa_bicoop_ros.kinematics.cell_model import CellKinematics
 from pa_bicoop_ros.sim.controller import arms_settled
 from pa_bicoop_ros.sim.episode import MAX_REFUSALS_IN_A_ROW, PolicyGaveUp, start_episode
 from pa_bicoop_ros.sim.experts import ScriptedExpert, make_expert
+from pa_bicoop_ros.sim.recovery_detours import DetourSettings, RecoveryDetours
 from pa_bicoop_ros.sim.simulation import CellSimulation
 from pa_bicoop_ros.sim.tasks.base import Task
 
@@ -54,12 +58,19 @@ class LiveEpisode:
         seed: int,
         expert: bool,
         start_delay_s: float = 0.5,
+        detours: DetourSettings = DetourSettings(),
     ) -> None:
         self.task = task
         self.sim = sim
         self.seed = seed
         self.instruction = start_episode(task, sim, seed)
-        self.expert: ScriptedExpert | None = make_expert(task, sim, kinematics) if expert else None
+        self.expert: ScriptedExpert | RecoveryDetours | None = make_expert(task, sim, kinematics) if expert else None
+        if self.expert is not None and detours.share > 0:
+            # Seeded by the episode: the same seed records the same detours.
+            self.expert = RecoveryDetours(self.expert, kinematics, detours, np.random.default_rng([seed, 0xDE7]))
+        self.detours_ns: list[tuple[int, int]] = []  # [start, end) of each detour, on the keyframes' clock
+        self._detour_start_ns: int | None = None
+        self._stamp_ns = 0  # the clock at the latest step
         self.start_delay_s = start_delay_s
         self.keyframes = 0
         self.done = False
@@ -81,6 +92,7 @@ class LiveEpisode:
         clock the keyframe is stamped with (it must differ from every earlier keyframe's)."""
         if self.done:
             return None
+        self._stamp_ns = stamp_ns
         now = self.sim.time
         if self.expert is None and self.task.success(self.sim):
             return self._finish(True, "success")
@@ -95,9 +107,11 @@ class LiveEpisode:
         if self._sent_stamp_ns is not None:
             if self._keyframe_unreported(report):
                 return None
-            if report.state in ("refused", "stopped"):
+            if report.state == "refused" and self._detour_start_ns is not None:
+                self.expert.on_refused(None, report.reason)  # the keyframe it went before comes next
+            elif report.state in ("refused", "stopped"):
                 return self._finish(False, f"keyframe {self.keyframes - 1} {report.state}: {report.reason}")
-            if report.state not in ("arrived", "aborted") or not self._settled(now, command):
+            elif report.state not in ("arrived", "aborted") or not self._settled(now, command):
                 return None
             self._sent_stamp_ns = None
         elif report.state not in READY_STATES:
@@ -113,7 +127,15 @@ class LiveEpisode:
         keyframe = dataclasses.replace(keyframe, stamp_ns=stamp_ns)
         self._sent_stamp_ns, self._arrived_at = stamp_ns, None
         self.keyframes += 1
+        self._end_detour()
+        if isinstance(self.expert, RecoveryDetours) and self.expert.on_detour:
+            self._detour_start_ns = stamp_ns
         return keyframe
+
+    def _end_detour(self) -> None:
+        if self._detour_start_ns is not None:
+            self.detours_ns.append((self._detour_start_ns, self._stamp_ns))
+            self._detour_start_ns = None
 
     def waiting_for_report(self, report: TrajectoryReport | None) -> bool:
         """The expert waits on the trajectory node: no report on the new scene yet, or none on the
@@ -153,5 +175,6 @@ class LiveEpisode:
 
     def _finish(self, success: bool, reason: str) -> None:
         """End the episode (returns no keyframe)."""
+        self._end_detour()
         self.done, self.success, self.reason, self.duration_s = True, success, reason, self.sim.time
         return None

@@ -17,6 +17,7 @@ from typing import Protocol
 
 import numpy as np
 
+from pa_bicoop_ros.geometry.rotations import geodesic_deg
 from pa_bicoop_ros.model.decoding import KeyframePrediction
 from pa_bicoop_ros.model.outputs import ARM_SIDES
 from pa_bicoop_ros.model.targets import KeyframeLabels
@@ -92,10 +93,3 @@ class ValidationMetrics:
             figures[f"{role}_rotation_deg"] = float(np.median(rotation[rows, arm]))
             figures[f"{role}_gripper_accuracy"] = float(gripper[rows, arm].mean())
         return figures
-
-
-def geodesic_deg(quaternion_a: np.ndarray, quaternion_b: np.ndarray) -> float:
-    """Angle in degrees of the rotation between two unit quaternions (either sign of each)."""
-    dot = abs(float(np.dot(quaternion_a, quaternion_b)))
-    dot /= float(np.linalg.norm(quaternion_a) * np.linalg.norm(quaternion_b))
-    return float(np.degrees(2 * np.arccos(min(1.0, dot))))

@@ -201,6 +201,22 @@ def test_failed_episodes_are_skipped_unless_included_and_dropped_frames_are_coun
     assert episode.frames == 59
 
 
+def test_a_keyframe_inside_a_recovery_detour_gives_no_sample(tmp_path, cell):
+    # The reach's stop keyframe (frame 16 at 30 Hz) inside a detour span: the expert's detour, not
+    # a keyframe to learn. The grasp after it is kept, observed where the detour ended.
+    start_ns, frame_ns = 1_000 * 10**9, 10**9 / 30
+    span = (start_ns + round(10 * frame_ns), start_ns + round(20 * frame_ns))
+    folder = tmp_path / "demos"
+    write_synthetic_episode(folder, cell, demo_positions(), EpisodeMetadata(success=True, detours_ns=[span]))
+    summary = build_dataset([folder], tmp_path / "dataset", cell, SETTINGS, progress=lambda line: None)
+    (episode,) = summary.built
+    assert [keyframe["detour"] for keyframe in episode.keyframes] == [True, False, False, False]
+    assert episode.samples == 3
+    dataset = load_dataset(tmp_path / "dataset")
+    assert [sample.keyframe_index for sample in dataset] == [1, 2, 3]
+    assert dataset[0].observation_frame == 16  # the grasp, observed at the detour's end
+
+
 def test_the_override_file_beside_the_bag_wins(demos, tmp_path, cell):
     folder = copy_demos(demos, tmp_path)
     roles_override_path(folder / "episode_0000").write_text("primary:\n  3: left\n")
