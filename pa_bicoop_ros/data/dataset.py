@@ -7,8 +7,10 @@ samples to compressed ``.npz`` shards of ``shard_size`` samples. A bag that cann
 reported and skipped; so is an episode whose metadata says ``success: false`` unless failed episodes
 are included. A malformed roles override file stops the build: it is a person's explicit intent.
 A keyframe inside one of the scripted expert's recovery detours (``EpisodeMetadata.detours_ns``,
-sim/recovery_detours.py) gives no sample: the detour is not a keyframe to learn, and the keyframe
-after it, observed where the detour ended, is the sample that shows the recovery.
+sim/recovery_detours.py) is not a keyframe to learn: its sample is labelled with the keyframe the
+detour went before (the next one), like the sample observed where the detour ended, so both the
+state before the detour and the one it led to lead to the expert's keyframe (DART's labels). A
+detour the episode ended in gives no sample.
 
 Layout of DIR::
 
@@ -122,7 +124,8 @@ class EpisodeReport:
     skipped: str | None = None  # the reason, when the episode is not in the dataset
     frames: int = 0  # aligned frames
     dropped: dict[str, int] = field(default_factory=dict)
-    # {"frame", "reasons", "primary", "role_source", "detour"}; detour: inside a recovery detour, no sample
+    # {"frame", "reasons", "primary", "role_source", "detour"}; detour: inside a recovery detour (labelled
+    # with the next keyframe's action)
     keyframes: list[dict] = field(default_factory=list)
     samples: int = 0
     seconds: float = 0.0
@@ -243,19 +246,23 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
     tool_poses = tool_poses_per_frame(kinematics, positions)
     override_file = roles_override_path(bag)
     overrides = read_roles_override(override_file, len(keyframes)) if override_file.exists() else None
-    roles = label_roles(observed, keyframe_frames, closed, tool_poses[:, :, :3, 3], settings.roles, overrides)
-    actions = keyframe_actions(keyframe_frames, tool_poses, closed, roles.primary)
-    camera_frames = read_camera_frames(timeline, observed.tolist(), cell, topics)
-
     count = len(keyframes)
     stamps = timeline.stamps_ns[keyframe_frames] if count else np.zeros(0, dtype=np.int64)
     in_detour = np.array([any(start <= stamp < end for start, end in metadata.detours_ns) for stamp in stamps],
                          dtype=bool)
+    label_frames = keyframe_frames.copy()  # the frame each sample's action is read at
+    relabelled = in_detour & (np.arange(count) + 1 < count)
+    label_frames[relabelled] = keyframe_frames[np.flatnonzero(relabelled) + 1]  # a detour's next keyframe is its own
+    unlabelled = in_detour & ~relabelled
+    roles = label_roles(observed, label_frames, closed, tool_poses[:, :, :3, 3], settings.roles, overrides)
+    actions = keyframe_actions(label_frames, tool_poses, closed, roles.primary)
+    camera_frames = read_camera_frames(timeline, observed.tolist(), cell, topics)
+
     points = np.zeros((count, settings.max_points, 3), dtype=np.float16)
     colors = np.zeros((count, settings.max_points, 3), dtype=np.uint8)
     point_count = np.zeros(count, dtype=np.int32)
     for index, frames in enumerate(camera_frames):
-        if in_detour[index]:
+        if unlabelled[index]:
             continue  # no sample
         # Seeded by episode and keyframe: a rebuild draws the same subset.
         generator = np.random.default_rng([zlib.crc32(identifier.encode()), index])
@@ -268,7 +275,7 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
          "detour": bool(detour)}
         for keyframe, role, source, detour in zip(keyframes, roles.primary, roles.sources, in_detour)
     ]
-    report.samples = int(count - in_detour.sum())
+    report.samples = int(count - unlabelled.sum())
     instruction = timeline.instruction if timeline.instruction is not None else metadata.instruction
     samples = {
         "points": points,
@@ -286,12 +293,12 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
         "episode": np.array([identifier] * count),
         "keyframe_index": np.arange(count, dtype=np.int32),
         "observation_frame": observed.astype(np.int32),
-        "keyframe_frame": keyframe_frames.astype(np.int32),
+        "keyframe_frame": label_frames.astype(np.int32),
         "stamp_ns": timeline.stamps_ns[observed],
         "task": np.array([metadata.task] * count),
         "seed": np.full(count, -1 if metadata.seed is None else metadata.seed, dtype=np.int64),
     }
-    return {name: array[~in_detour] for name, array in samples.items()}
+    return {name: array[~unlabelled] for name, array in samples.items()}
 
 
 class _ShardWriter:

@@ -201,20 +201,26 @@ def test_failed_episodes_are_skipped_unless_included_and_dropped_frames_are_coun
     assert episode.frames == 59
 
 
-def test_a_keyframe_inside_a_recovery_detour_gives_no_sample(tmp_path, cell):
-    # The reach's stop keyframe (frame 16 at 30 Hz) inside a detour span: the expert's detour, not
-    # a keyframe to learn. The grasp after it is kept, observed where the detour ended.
+def test_a_keyframe_inside_a_recovery_detour_is_labelled_with_the_keyframe_after_it(tmp_path, cell):
+    # The reach's stop keyframe (frame 16 at 30 Hz) inside a detour span: the expert's detour, not a
+    # keyframe to learn. Its observation (the start) and the one where it ended (frame 16) both lead
+    # to the keyframe the detour went before (the grasp, frame 27). A detour the episode ends in
+    # (the last keyframe, frame 60) gives no sample.
     start_ns, frame_ns = 1_000 * 10**9, 10**9 / 30
-    span = (start_ns + round(10 * frame_ns), start_ns + round(20 * frame_ns))
+    spans = [(start_ns + round(10 * frame_ns), start_ns + round(20 * frame_ns)),
+             (start_ns + round(58 * frame_ns), start_ns + round(61 * frame_ns))]
     folder = tmp_path / "demos"
-    write_synthetic_episode(folder, cell, demo_positions(), EpisodeMetadata(success=True, detours_ns=[span]))
+    write_synthetic_episode(folder, cell, demo_positions(), EpisodeMetadata(success=True, detours_ns=spans))
     summary = build_dataset([folder], tmp_path / "dataset", cell, SETTINGS, progress=lambda line: None)
     (episode,) = summary.built
-    assert [keyframe["detour"] for keyframe in episode.keyframes] == [True, False, False, False]
+    assert [keyframe["detour"] for keyframe in episode.keyframes] == [True, False, False, True]
     assert episode.samples == 3
     dataset = load_dataset(tmp_path / "dataset")
-    assert [sample.keyframe_index for sample in dataset] == [1, 2, 3]
-    assert dataset[0].observation_frame == 16  # the grasp, observed at the detour's end
+    assert [(s.keyframe_index, s.observation_frame, s.keyframe_frame) for s in dataset] == [
+        (0, 0, 27), (1, 16, 27), (2, 34, 55)]  # 34: once the gripper has settled
+    np.testing.assert_array_equal(dataset[0].tool_poses, dataset[1].tool_poses)
+    assert dataset[0].gripper_closed.tolist() == dataset[1].gripper_closed.tolist()
+    assert (dataset[0].primary, dataset[0].role_source) == (0, "gripper")  # the left arm grasps on the way
 
 
 def test_the_override_file_beside_the_bag_wins(demos, tmp_path, cell):

@@ -75,8 +75,9 @@ def test_sim_record_writes_one_bag_per_episode(cell, tmp_path, start_cli):
     assert abs(counts[camera.topics.camera_info] - paired.size) <= 2
     np.testing.assert_allclose(np.diff(paired) * 1e-9, 0.1, atol=1e-6)
 
-    # The dataset finds the detour's stop among the keyframes and gives it no sample.
+    # The dataset finds the detour's stop among the keyframes and labels it with the keyframe after it.
     (built,) = build_dataset([out], tmp_path / "dataset", cell, DatasetSettings(max_points=256),
                              progress=lambda line: None).built
-    assert [keyframe["detour"] for keyframe in built.keyframes].count(True) == 1
-    assert built.samples == len(built.keyframes) - 1
+    detours = [index for index, keyframe in enumerate(built.keyframes) if keyframe["detour"]]
+    assert len(detours) == 1 and 0 < detours[0] < len(built.keyframes) - 1
+    assert built.samples == len(built.keyframes)
