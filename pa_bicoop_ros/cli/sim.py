@@ -64,7 +64,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="simulated seconds per wall second at most (default 1); above 1 the simulator slows "
                              "down to real time while the nodes it drives lag")
     record.add_argument("--compression", choices=("lz4", "zstd"), help="MCAP chunk compression of the bags")
-    record.add_argument("--detour-share", type=_share, default=0.0, metavar="P",
+    record.add_argument("--detour-share", type=float, default=0.0, metavar="P",
                         help="probability that the expert first goes astray before a keyframe, to show how it "
                              "recovers (sim/recovery_detours.py; default 0: none)")
     record.add_argument("--detour-cm", type=float, default=2.0, help="a detour's median position error (default 2)")
@@ -166,13 +166,6 @@ def run_record(args: argparse.Namespace) -> int:
     print(f"{args.task}: {successes}/{len(episodes)} successful episodes, {megabytes:.1f} MB in {args.out}, "
           f"{time.perf_counter() - started:.1f} s")
     return 0
-
-
-def _share(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
-    return value
 
 
 def _positive_int(text: str) -> int:

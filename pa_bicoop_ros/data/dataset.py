@@ -252,7 +252,7 @@ def _episode_samples(bag, identifier, metadata, cell, kinematics, topics, settin
                          dtype=bool)
     label_frames = keyframe_frames.copy()  # the frame each sample's action is read at
     relabelled = in_detour & (np.arange(count) + 1 < count)
-    label_frames[relabelled] = keyframe_frames[np.flatnonzero(relabelled) + 1]  # a detour's next keyframe is its own
+    label_frames[relabelled] = keyframe_frames[np.flatnonzero(relabelled) + 1]  # the keyframe it went before
     unlabelled = in_detour & ~relabelled
     roles = label_roles(observed, label_frames, closed, tool_poses[:, :, :3, 3], settings.roles, overrides)
     actions = keyframe_actions(label_frames, tool_poses, closed, roles.primary)

@@ -43,7 +43,7 @@ class EpisodeMetadata:
     depth_conversion: str = ""
     converted_depth: dict[str, int] = field(default_factory=dict)  # per topic, the images converted
     # The scripted expert's recovery detours (sim/recovery_detours.py): [start, end) header stamps of
-    # each; the dataset leaves out the keyframes inside them (a detour is not a keyframe to learn).
+    # each; the dataset labels a keyframe inside one with the keyframe after it (data/dataset.py).
     detours_ns: list[tuple[int, int]] = field(default_factory=list)
 
     def write(self, path: Path) -> None:

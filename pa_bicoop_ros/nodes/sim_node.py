@@ -128,14 +128,15 @@ class SimNode(DofbotDriverNode):
         self.expert = parameter("expert", False, "the task's scripted expert publishes the keyframes")
         self.expert_start_delay_s = parameter("expert_start_delay_s", 0.5, "expert: seconds before its first keyframe",
                                               minimum=0.0, maximum=60.0)
+        noise = DetourSettings().noise
         self.detours = DetourSettings(
             share=parameter("expert_detour_share", 0.0, "expert: probability of a recovery detour before a keyframe",
                             minimum=0.0, maximum=1.0),
             noise=Noise(
-                position_cm=parameter("expert_detour_cm", 2.0, "expert: a detour's median position error (cm)",
-                                      minimum=0.0, maximum=10.0),
-                rotation_deg=parameter("expert_detour_deg", 5.0, "expert: a detour's median rotation error (deg)",
-                                       minimum=0.0, maximum=45.0)))
+                position_cm=parameter("expert_detour_cm", noise.position_cm,
+                                      "expert: a detour's median position error (cm)", minimum=0.0, maximum=10.0),
+                rotation_deg=parameter("expert_detour_deg", noise.rotation_deg,
+                                       "expert: a detour's median rotation error (deg)", minimum=0.0, maximum=45.0)))
         self.rate_factor = parameter("rate_factor", 1.0, "simulated seconds per wall-clock second", minimum=0.01,
                                      maximum=100.0)
         # Frames fall on whole control cycles (so their stamps are exactly periodic).

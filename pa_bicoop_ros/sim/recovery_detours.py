@@ -13,8 +13,8 @@ with the experts' joint margin is not made, nor one while both grippers are clos
 hold one object together); one the stack refuses is skipped.
 
 A recording keeps each detour's span on the simulated clock (`EpisodeMetadata.detours_ns`), and
-the dataset builder leaves out the sample whose target is a detour (not a keyframe to learn) and
-keeps the next: observed where the detour ended, labelled with the expert's keyframe.
+the dataset builder labels the keyframe found inside it with the keyframe the detour went before,
+as it labels the keyframe observed where the detour ended (data/dataset.py).
 """
 
 from __future__ import annotations
@@ -105,7 +105,6 @@ class RecoveryDetours:
         if not moving:
             return None  # only a gripper changes in this keyframe: nothing to stray from
         return replace(keyframe, left=targets["left"], right=targets["right"])
-
 
     def _reachable(self, side: str, target: ArmTarget, arm_joints: np.ndarray) -> bool:
         ik = self.ik[side]
